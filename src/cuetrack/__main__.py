@@ -1,0 +1,3 @@
+from cuetrack.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,167 @@
+"""The ``cuetrack`` command line: a thin layer over the public API.
+
+    cuetrack demo                      synthesise a sequence, track it, show the result
+    cuetrack synth PRESET --out SEQ    write a synthetic sequence with ground truth
+    cuetrack track SEQ --out RUN       track a sequence folder, RBOT folder or video
+    cuetrack eval RUN SEQ              errors against ground truth, report and plot
+    cuetrack bench ...                 the paper's experiments and the RBOT protocol
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cuetrack import __version__
+from cuetrack.errors import CuetrackError
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = text.lower().split("x")
+        w, h = int(w), int(h)
+        if w <= 0 or h <= 0:
+            raise ValueError
+        return w, h
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 640x480, got {text!r}") from None
+
+
+def _frame_range(text: str) -> tuple[int | None, int | None]:
+    try:
+        a, b = text.split(":")
+        return (int(a) if a else None, int(b) if b else None)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected A:B such as 0:100, got {text!r}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cuetrack",
+        description="Track the 3D pose of a known rigid or articulated object through calibrated video "
+        "by combining region (level-set contour) and motion (optical flow, SIFT) cues.",
+    )
+    parser.add_argument("--version", action="version", version=f"cuetrack {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    demo = sub.add_parser("demo", help="synthesise a sequence, track it with all cues, write overlays and an error plot")
+    demo.add_argument("--out", type=Path, default=Path("cuetrack-demo"), help="output folder (default: ./cuetrack-demo)")
+    demo.add_argument("--frames", type=int, default=None, help="number of frames (default: the preset's)")
+    demo.add_argument("--preset", default="teabox-fast", help="synthetic preset to track (default: teabox-fast)")
+
+    synth = sub.add_parser("synth", help="write a synthetic sequence with ground truth")
+    synth.add_argument("preset", nargs="?", help="preset name (see --list)")
+    synth.add_argument("--list", action="store_true", help="list the presets and exit")
+    synth.add_argument("--out", type=Path, help="sequence folder to write")
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--frames", type=int, default=None, help="number of frames (before --every)")
+    synth.add_argument("--noise", type=float, default=None, metavar="SIGMA", help="Gaussian noise, 0-255 scale")
+    synth.add_argument("--uniform-noise", type=float, default=None, metavar="FRACTION",
+                       help="fraction of pixels replaced by uniform random values, e.g. 0.5")
+    synth.add_argument("--blur", type=float, default=None, metavar="SIGMA", help="Gaussian blur in pixels")
+    synth.add_argument("--every", type=int, default=1, metavar="K", help="keep every K-th frame (frame-rate subsampling)")
+    synth.add_argument("--size", type=_size, default=None, metavar="WxH", help="image size, e.g. 640x480")
+    synth.add_argument("--rbot", type=Path, default=None, metavar="DIR", help="also write the sequence in RBOT's layout")
+
+    track = sub.add_parser("track", help="track a sequence folder, an RBOT folder, an image folder or a video")
+    track.add_argument("sequence", type=Path, help="sequence folder, RBOT object folder, image folder or video file")
+    track.add_argument("--out", type=Path, required=True, help="run folder to write")
+    track.add_argument("--config", type=Path, default=None, help="YAML config file (see `cuetrack track --print-config`)")
+    track.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a config key, e.g. --set flow.smoothness_weight=400")
+    track.add_argument("--print-config", action="store_true", help="print the full default config as YAML and exit")
+    track.add_argument("--cues", default=None, help="comma list of region, flow, sift (default: all)")
+    track.add_argument("--no-occlusion", action="store_true", help="disable occlusion detection")
+    track.add_argument("--frames", type=_frame_range, default=None, metavar="A:B", help="frame range to track")
+    track.add_argument("--cameras", default=None, help="comma list of camera names to use")
+    track.add_argument("--reset-on-failure", action="store_true",
+                       help="RBOT protocol: after a frame with error > 5 cm or 5 deg, restart from ground truth")
+    track.add_argument("--resume", action="store_true", help="continue an interrupted run")
+    track.add_argument("--no-overlays", action="store_true", help="do not write overlay images")
+    track.add_argument("--video", action="store_true", help="also write an overlay video (mp4)")
+    track.add_argument("--camera-file", type=Path, default=None, help="cameras.json or RBOT camera_calibration.txt")
+    track.add_argument("--model", type=Path, default=None, help="mesh file (with skeleton.json beside it if articulated)")
+    track.add_argument("--model-scale", type=float, default=1.0, help="scale of the mesh file, e.g. 0.001 for mm")
+    track.add_argument("--initial-pose", type=Path, default=None,
+                       help="JSON/JSONL with T_world_object (4x4) [and joints], or a text file with 16 or 12 numbers")
+    track.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    evaluate = sub.add_parser("eval", help="errors of a run against a sequence's ground truth")
+    evaluate.add_argument("run", type=Path)
+    evaluate.add_argument("sequence", type=Path)
+    evaluate.add_argument("--out", type=Path, default=None, help="report folder (default: the run folder)")
+
+    bench = sub.add_parser("bench", help="run the paper's experiments or the RBOT protocol")
+    bench.add_argument("--suite", default="paper", choices=["paper", "rbot"])
+    bench.add_argument("--quick", action="store_true", help="small sizes and few frames (minutes)")
+    bench.add_argument("--out", type=Path, default=Path("cuetrack-bench"))
+    bench.add_argument("--data", type=Path, default=None, help="RBOT dataset folder (rbot suite)")
+    bench.add_argument("--workers", type=int, default=1)
+    bench.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        if args.command == "demo":
+            from cuetrack.demo import run_demo
+
+            return run_demo(args.out, preset=args.preset, frames=args.frames)
+        if args.command == "synth":
+            return _synth(args, parser)
+        if args.command == "track":
+            from cuetrack.tracking.run import track_command
+
+            return track_command(args)
+        if args.command == "eval":
+            from cuetrack.eval import evaluate_run, write_report
+
+            evaluation = evaluate_run(args.run, args.sequence)
+            paths = write_report(evaluation, args.out or args.run)
+            print(evaluation.summary_markdown() if hasattr(evaluation, "summary_markdown") else evaluation)
+            for p in (paths.values() if isinstance(paths, dict) else paths):
+                print(f"wrote {p}")
+            return 0
+        if args.command == "bench":
+            from cuetrack.eval.bench import bench_command
+
+            return bench_command(args)
+    except CuetrackError as exc:
+        print(f"cuetrack: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("cuetrack: interrupted; finished results are kept", file=sys.stderr)
+        return 130
+    parser.error(f"unknown command {args.command}")
+    return 2
+
+
+def _synth(args, parser) -> int:
+    from cuetrack.synth import list_presets, write_preset
+
+    if args.list:
+        for name, description in list_presets():
+            print(f"{name:20s} {description}")
+        return 0
+    if not args.preset or args.out is None:
+        parser.error("synth needs PRESET and --out SEQ (or --list)")
+    out = write_preset(
+        args.preset, args.out, seed=args.seed, frames=args.frames, noise=args.noise,
+        uniform_noise=args.uniform_noise, every=args.every, size=args.size, blur=args.blur,
+    )
+    print(f"wrote {out}")
+    if args.rbot is not None:
+        from cuetrack.io.rbot import export_rbot
+
+        print(f"wrote {export_rbot(out, args.rbot)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,63 @@
+"""The project's exceptions.
+
+Bad input is an exception (a :class:`CuetrackError`, which is also a ``ValueError``);
+numerical trouble is a result (see ``SolverResult``, ``FrameResult.status``).
+Messages follow the pattern "expected ... got ... for `name`".
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class CuetrackError(ValueError):
+    """Base class of every error this package raises on purpose."""
+
+
+class ShapeError(CuetrackError):
+    """An array has the wrong shape or dtype."""
+
+
+class ConfigError(CuetrackError):
+    """A configuration value is invalid."""
+
+
+class InputError(CuetrackError):
+    """Input data (images, poses, sequences) is missing or inconsistent."""
+
+
+class FileFormatError(InputError):
+    """A file could not be read or has a malformed field.
+
+    The message names the file and, where known, the field.
+    """
+
+    def __init__(self, path, message: str, field: str | None = None):
+        self.path = str(path)
+        self.field = field
+        where = f"{self.path}" + (f", field `{field}`" if field else "")
+        super().__init__(f"{where}: {message}")
+
+
+class ModelError(InputError):
+    """A mesh or skeleton is degenerate or inconsistent."""
+
+
+def check_array(value, shape: tuple, name: str, dtype=np.float64, finite: bool = True) -> np.ndarray:
+    """Convert ``value`` to an array of ``dtype`` and check its shape.
+
+    ``shape`` entries that are ``None`` match any size. Raises :class:`ShapeError` with an
+    "expected ... got ... for `name`" message; NaN or inf raises :class:`InputError`
+    when ``finite``.
+    """
+    try:
+        array = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"expected a numeric array for `{name}`, got {type(value).__name__}") from exc
+    ok = array.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, array.shape))
+    if not ok:
+        wanted = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise ShapeError(f"expected shape {wanted} for `{name}`, got {array.shape}")
+    if finite and array.dtype.kind == "f" and not np.all(np.isfinite(array)):
+        raise InputError(f"expected finite values for `{name}`, got NaN or inf")
+    return array

@@ -1,0 +1,113 @@
+"""Config files: frozen dataclass configs <-> nested dicts / YAML, with ``KEY=VALUE`` overrides.
+
+Every stage has one frozen ``kw_only`` dataclass config (defaults from the paper); a YAML file
+maps onto them 1:1: top-level keys are the :class:`~cuetrack.tracking.config.TrackerConfig`
+fields, nested sections the stage configs. Unknown keys are errors naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from pathlib import Path
+
+import yaml
+
+from cuetrack.errors import ConfigError, FileFormatError
+
+
+def config_to_dict(config) -> dict:
+    """A dataclass config as a nested dict of plain YAML-friendly values."""
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = config_to_dict(value)
+        elif isinstance(value, tuple):
+            out[f.name] = list(value)
+        else:
+            out[f.name] = value
+    return out
+
+
+def _field_types(cls) -> dict:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints.get(f.name) for f in dataclasses.fields(cls)}
+
+
+def config_from_dict(cls, data: dict | None, where: str = "config"):
+    """Build ``cls`` from a (partial) nested dict; missing keys keep their defaults."""
+    data = data or {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"expected a mapping for `{where}`, got {type(data).__name__}")
+    types = _field_types(cls)
+    defaults = cls()
+    kwargs = {}
+    for key, value in data.items():
+        if key not in types:
+            raise ConfigError(f"unknown key `{where}.{key}`; expected one of {sorted(types)}")
+        default = getattr(defaults, key)
+        if dataclasses.is_dataclass(default):
+            kwargs[key] = config_from_dict(type(default), value, f"{where}.{key}")
+        elif isinstance(default, tuple):
+            if isinstance(value, str):
+                value = [v.strip() for v in value.split(",") if v.strip()]
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f"expected a list for `{where}.{key}`, got {value!r}")
+            kwargs[key] = tuple(value)
+        elif isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise ConfigError(f"expected true or false for `{where}.{key}`, got {value!r}")
+            kwargs[key] = value
+        elif isinstance(default, (int, float)) and not isinstance(default, bool):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ConfigError(f"expected a number for `{where}.{key}`, got {value!r}")
+            kwargs[key] = type(default)(value) if isinstance(default, float) or float(value).is_integer() else value
+        else:
+            kwargs[key] = value
+    try:
+        return dataclasses.replace(defaults, **kwargs)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"invalid value in `{where}`: {exc}") from None
+
+
+def apply_overrides(data: dict, overrides: list[str]) -> dict:
+    """Apply ``section.key=value`` strings (YAML-parsed values) to a nested dict."""
+    data = dict(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"expected KEY=VALUE, got {item!r}")
+        key, raw = item.split("=", 1)
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            value = raw
+        node = data
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"`{key}`: `{part}` is not a section")
+        node[parts[-1]] = value
+    return data
+
+
+def load_config_file(path) -> dict:
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise FileFormatError(path, "file not found") from None
+    except yaml.YAMLError as exc:
+        raise FileFormatError(path, f"invalid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise FileFormatError(path, "expected a mapping of config sections at the top level")
+    return data
+
+
+def dump_config(config) -> str:
+    return yaml.safe_dump(config_to_dict(config), sort_keys=False)

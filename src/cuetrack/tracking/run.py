@@ -1,0 +1,268 @@
+"""Tracking a whole sequence into a run folder (DESIGN §9), frame by frame.
+
+The run folder gets ``poses.jsonl`` (the schema of ``gt/poses.jsonl``), ``diagnostics.jsonl``,
+``config.yaml``, ``overlays/<camera>/NNNNNN.png`` (and ``overlay_<camera>.mp4`` on request)
+and, where ground truth exists, ``report.md`` with an error plot. Every line is flushed as
+soon as its frame is done, so a crash or Ctrl-C keeps every finished frame; ``--resume``
+continues after the last one.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from cuetrack.errors import InputError
+from cuetrack.geometry.chain import Pose
+from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.config_io import (
+    apply_overrides,
+    config_from_dict,
+    config_to_dict,
+    dump_config,
+    load_config_file,
+)
+from cuetrack.tracking.overlay import draw_overlay
+from cuetrack.tracking.tracker import FrameResult, Tracker, pose_error
+
+RBOT_RESET_ROTATION_DEG = 5.0
+RBOT_RESET_TRANSLATION_M = 0.05
+
+
+@dataclass
+class RunSummary:
+    run_dir: Path
+    num_frames: int
+    num_lost: int
+    num_failed: int
+    median_ms_per_frame: float
+    stage_ms: dict
+
+
+def build_config(config_path=None, overrides=(), cues=None, no_occlusion=False) -> TrackerConfig:
+    """TrackerConfig from an optional YAML file, ``KEY=VALUE`` overrides and CLI switches."""
+    data = load_config_file(config_path) if config_path else {}
+    data = apply_overrides(data, list(overrides))
+    if cues is not None:
+        data["cues"] = [c.strip() for c in cues.split(",") if c.strip()]
+    if no_occlusion:
+        data["occlusion_detection"] = False
+    return config_from_dict(TrackerConfig, data, "config")
+
+
+def _json_line(handle, record: dict) -> None:
+    handle.write(json.dumps(record) + "\n")
+    handle.flush()
+
+
+def pose_record(frame: int, pose: Pose, joint_names: list[str]) -> dict:
+    record = {"frame": int(frame), "T_world_object": np.asarray(pose.object2world).tolist()}
+    if joint_names:
+        record["joints"] = {name: float(a) for name, a in zip(joint_names, pose.joint_angles)}
+    return record
+
+
+def pose_from_record(record: dict, joint_names: list[str]) -> Pose:
+    angles = np.array([record.get("joints", {}).get(n, 0.0) for n in joint_names], dtype=np.float64)
+    return Pose(np.asarray(record["T_world_object"], dtype=np.float64), angles)
+
+
+def _read_jsonl(path: Path) -> list[dict]:
+    """Lines of a JSONL file; a torn last line (a crash mid-write) is dropped."""
+    out = []
+    if not path.exists():
+        return out
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return out
+
+
+def track_sequence(
+    sequence,
+    run_dir,
+    config: TrackerConfig | None = None,
+    *,
+    frames: tuple[int | None, int | None] | None = None,
+    reset_on_failure: bool = False,
+    resume: bool = False,
+    overlays: bool = True,
+    video: bool = False,
+    progress: bool = True,
+    overlay_every: int = 1,
+) -> RunSummary:
+    """Track an opened sequence (``cuetrack.io.sequence.Sequence``) into ``run_dir``."""
+    config = config or TrackerConfig()
+    run_dir = Path(run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    model, cameras = sequence.model, list(sequence.cameras)
+    joint_names = model.tree.joint_names
+    start = frames[0] if frames and frames[0] is not None else 0
+    stop = frames[1] if frames and frames[1] is not None else sequence.num_frames
+    stop = min(stop, sequence.num_frames)
+    if not 0 <= start < stop:
+        raise InputError(f"expected a frame range within 0:{sequence.num_frames}, got {start}:{stop}")
+    gt = sequence.gt_poses if getattr(sequence, "gt_poses", None) else None
+    if reset_on_failure and not gt:
+        raise InputError("expected ground truth for --reset-on-failure, got a sequence without gt/poses.jsonl")
+
+    poses_path, diag_path = run_dir / "poses.jsonl", run_dir / "diagnostics.jsonl"
+    done: list[dict] = []
+    if resume:
+        done = [r for r in _read_jsonl(poses_path) if start <= r.get("frame", -1) < stop]
+        diag_done = _read_jsonl(diag_path)[: len(done)]
+    if not resume or not done:
+        done, diag_done = [], []
+    # Rewrite the files with only complete lines, then append.
+    poses_file = poses_path.open("w")
+    diag_file = diag_path.open("w")
+    for record in done:
+        _json_line(poses_file, record)
+    for record in diag_done:
+        _json_line(diag_file, record)
+    (run_dir / "config.yaml").write_text(dump_config(config))
+
+    tracker = Tracker(model, cameras, config)
+    overlay_dir = run_dir / "overlays"
+    writers = {}
+    first = start + len(done)
+    if done:
+        initial = pose_from_record(done[-1], joint_names)
+        tracker.start(sequence.images(first - 1), initial, frame=first - 1)
+    else:
+        initial = sequence.initial_pose if first == 0 or not gt else gt[first]
+        result = tracker.start(sequence.images(first), initial, frame=first)
+        _json_line(poses_file, pose_record(first, result.pose, joint_names))
+        _json_line(diag_file, {"frame": first, "status": "initial"})
+        _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt)
+        first += 1
+
+    iterator = range(first, stop)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(iterator, desc=f"tracking {getattr(sequence, 'name', '')}", unit="frame", file=sys.stderr)
+        iterator = bar
+    frame_ms, num_lost, num_failed = [], 0, 0
+    stage_times: dict[str, list[float]] = {}
+    for frame in iterator:
+        t0 = time.perf_counter()
+        try:
+            images = sequence.images(frame)
+        except InputError as exc:
+            print(f"cuetrack: warning: frame {frame}: {exc}; keeping the last pose", file=sys.stderr)
+            result = tracker.skip_frame(str(exc))
+        else:
+            result = tracker.step(images)
+        elapsed = 1e3 * (time.perf_counter() - t0)
+        diag = dict(result.diagnostics)
+        diag["ms_per_frame"] = round(elapsed, 2)
+        if result.status == "lost":
+            num_lost += 1
+        if gt is not None and frame < len(gt):
+            rot, trans = pose_error(result.pose, gt[frame])
+            diag["rotation_error_deg"], diag["translation_error_mm"] = round(rot, 4), round(1e3 * trans, 3)
+            if reset_on_failure and (rot > RBOT_RESET_ROTATION_DEG or trans > RBOT_RESET_TRANSLATION_M):
+                diag["failed"] = True
+                num_failed += 1
+        _json_line(poses_file, pose_record(frame, result.pose, joint_names))
+        _json_line(diag_file, diag)
+        if diag.get("failed"):
+            tracker.reset(images, gt[frame], frame)
+        if result.status != "bad_frame":
+            frame_ms.append(elapsed)
+            for k, v in diag.get("timings_ms", {}).items():
+                stage_times.setdefault(k, []).append(v)
+        if overlays and (frame % overlay_every == 0):
+            _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, frame, writers, video, gt)
+        if bar is not None and frame_ms:
+            bar.set_postfix(fps=f"{1e3 / np.median(frame_ms):.1f}", status=result.status)
+    poses_file.close()
+    diag_file.close()
+    for writer in writers.values():
+        writer.close()
+    return RunSummary(
+        run_dir,
+        stop - start,
+        num_lost,
+        num_failed,
+        float(np.median(frame_ms)) if frame_ms else float("nan"),
+        {k: float(np.median(v)) for k, v in stage_times.items()},
+    )
+
+
+def _write_overlays(enabled, folder, sequence, cameras, result: FrameResult, model, frame, writers, video, gt):
+    if not enabled or not result.renders:
+        return
+    try:
+        images = sequence.images(frame)
+    except InputError:
+        return
+    for c, (camera, render) in enumerate(zip(cameras, result.renders)):
+        reference = None
+        masks = getattr(sequence, "gt_mask", None)
+        if masks is not None:
+            try:
+                reference = sequence.gt_mask(frame, c)
+            except Exception:  # missing masks only drop the reference contour
+                reference = None
+        label = f"frame {frame}  {result.status}"
+        out = draw_overlay(images[c], camera, result.pose, render.mask, render.roi, 0.5 * model.diameter,
+                           reference_mask=reference, label=label)
+        path = folder / camera.name / f"{frame:06d}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(path), out)
+        if video:
+            if camera.name not in writers:
+                import imageio.v2 as imageio
+
+                writers[camera.name] = imageio.get_writer(
+                    str(folder.parent / f"overlay_{camera.name}.mp4"), fps=getattr(sequence, "fps", 25) or 25,
+                    macro_block_size=1,
+                )
+            writers[camera.name].append_data(cv2.cvtColor(out, cv2.COLOR_BGR2RGB))
+
+
+def track_command(args) -> int:
+    """``cuetrack track``: see ``cuetrack track --help``."""
+    if args.print_config:
+        print(dump_config(build_config()))
+        return 0
+    from cuetrack.io.sequence import open_any
+
+    config = build_config(args.config, args.set, args.cues, args.no_occlusion)
+    sequence = open_any(
+        args.sequence, camera_file=args.camera_file, model_file=args.model, model_scale=args.model_scale,
+        initial_pose_file=args.initial_pose,
+    )
+    if args.cameras:
+        sequence = sequence.select_cameras([c.strip() for c in args.cameras.split(",") if c.strip()])
+    summary = track_sequence(
+        sequence, args.out, config, frames=args.frames, reset_on_failure=args.reset_on_failure,
+        resume=args.resume, overlays=not args.no_overlays, video=args.video, progress=not args.quiet,
+    )
+    print(f"tracked {summary.num_frames} frames into {summary.run_dir}: "
+          f"{summary.median_ms_per_frame:.1f} ms/frame median, {summary.num_lost} flagged lost"
+          + (f", {summary.num_failed} failed (reset)" if args.reset_on_failure else ""))
+    stages = ", ".join(f"{k} {v:.1f}" for k, v in summary.stage_ms.items())
+    if stages:
+        print(f"per-stage medians (ms): {stages}")
+    if getattr(sequence, "gt_poses", None):
+        from cuetrack.eval import evaluate_run, write_report
+
+        evaluation = evaluate_run(args.out, sequence.path)
+        write_report(evaluation, args.out)
+        print(f"report: {Path(args.out) / 'report.md'}")
+    return 0

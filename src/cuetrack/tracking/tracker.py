@@ -1,0 +1,382 @@
+"""The per-frame tracking loop, paper Fig. 2 and Sections III-V (DESIGN §1).
+
+For each new frame t+1, given the pose at t:
+
+1. tracking render of the model at the pose of frame t in every camera (silhouette, depth,
+   surface points, visible vertices, Phi0);
+2. optical flow I_t -> I_{t+1} inside the object region, data term switched off where the
+   occlusion map of frame t says occluded (Eq. 7); visible, unoccluded vertices give flow
+   correspondences weighted by the confidence (Eq. 8);
+3. SIFT matches t -> t+1 in the unoccluded object region, moved onto vertices (III-D);
+4. prediction: pose from flow + SIFT only (Section V with n_C := n_OF);
+5. refinement: render at the current pose, a few level-set steps (Eq. 13), contour matching
+   (IV-B), solve with contour + flow + SIFT (Section V); repeat until the pose stops changing;
+6. occlusion detection and appearance update at the final pose of t+1 (Eqs. 9-10).
+
+Only this module wires the stages together: cues never call the solver.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from cuetrack.camera import Camera
+from cuetrack.correspondences import Correspondences
+from cuetrack.errors import InputError
+from cuetrack.fusion import fuse
+from cuetrack.geometry.chain import Pose
+from cuetrack.geometry.twist import rotation_angle_between
+from cuetrack.model.mesh import Model
+from cuetrack.render.tracking import TrackingRender, render_tracking
+from cuetrack.solver import GaussNewtonSolver
+from cuetrack.tracking.config import TrackerConfig
+
+
+@dataclass
+class FrameResult:
+    """What the tracker returns for one frame.
+
+    Attributes
+    ----------
+    frame : int
+    pose : Pose
+    status : str
+        ``"initial"``, ``"ok"``, ``"lost"`` (the lost-track detector fired) or ``"bad_frame"``
+        (an unusable image: the predicted pose is returned).
+    diagnostics : dict
+        Per-cue correspondence counts and total weights, solver iterations and residuals,
+        timings per stage (ms), the lost-track measure.
+    renders : list of TrackingRender
+        Tracking renders at the final pose (for overlays).
+    """
+
+    frame: int
+    pose: Pose
+    status: str
+    diagnostics: dict = field(default_factory=dict)
+    renders: list = field(default_factory=list)
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """float32 grey values on the 0-255 scale."""
+    image = np.asarray(image)
+    if image.ndim == 3:
+        if image.shape[2] == 4:
+            image = image[..., :3]
+        image = cv2.cvtColor(image.astype(np.float32), cv2.COLOR_RGB2GRAY)
+    return image.astype(np.float32)
+
+
+class Tracker:
+    """Combined region- and motion-based tracker for one model seen by a camera rig.
+
+    Parameters
+    ----------
+    model : Model
+        Rigid or articulated model.
+    cameras : sequence of Camera
+    config : TrackerConfig
+        Cue switches and every stage's parameters.
+
+    Feed frames one at a time: :meth:`start` with the first images and the initial pose, then
+    :meth:`step` for every new set of images (one image per camera, colour RGB or grey).
+    """
+
+    def __init__(self, model: Model, cameras: list[Camera], config: TrackerConfig | None = None):
+        self.model = model
+        self.cameras = list(cameras)
+        if not self.cameras:
+            raise InputError("expected at least one camera, got none")
+        self.config = config or TrackerConfig()
+        self.solver = GaussNewtonSolver(self.config.solver)
+        self._cues = self._build_cues()
+        self.frame = -1
+        self.pose: Pose | None = None
+        self._previous_images = None
+        self._previous_grey = None
+        self._renders: list[TrackingRender] | None = None
+        self._occluded_vertices: list[np.ndarray] | None = None
+
+    # -- set-up ---------------------------------------------------------------------------
+    def _build_cues(self) -> dict:
+        cfg = self.config
+        cues = {}
+        if "region" in cfg.cues:
+            from cuetrack.cues.region import RegionCue
+
+            cues["region"] = RegionCue(cfg.region)
+        if cfg.occlusion_detection and ("flow" in cfg.cues or "sift" in cfg.cues):
+            from cuetrack.cues.occlusion import AppearanceModel
+
+            cues["occlusion"] = AppearanceModel(
+                self.model.vertices.shape[0], len(self.cameras), config=cfg.occlusion
+            )
+        return cues
+
+    def _check_images(self, images) -> list[np.ndarray]:
+        if len(images) != len(self.cameras):
+            raise InputError(f"expected {len(self.cameras)} images (one per camera), got {len(images)}")
+        out = []
+        for camera, image in zip(self.cameras, images):
+            image = np.asarray(image)
+            if image.ndim not in (2, 3) or image.shape[:2] != (camera.height, camera.width):
+                raise InputError(
+                    f"expected a {camera.width}x{camera.height} image for camera `{camera.name}`, "
+                    f"got shape {image.shape}"
+                )
+            out.append(image)
+        return out
+
+    def _render_all(self, pose: Pose) -> list[TrackingRender]:
+        return [render_tracking(self.model, pose, camera, margin=self.config.roi_margin_px) for camera in self.cameras]
+
+    def _check_pose(self, pose: Pose) -> Pose:
+        if not isinstance(pose, Pose):
+            raise InputError(f"expected a Pose, got {type(pose).__name__}")
+        self.model.tree.check_angles(pose.joint_angles)
+        renders = self._render_all(pose)
+        if not any(r.mask.any() for r in renders):
+            raise InputError("expected the initial pose to show the object in at least one camera, got it outside every view")
+        return pose
+
+    # -- public API -----------------------------------------------------------------------
+    def start(self, images, pose: Pose, frame: int = 0) -> FrameResult:
+        """Initialise on the first frame with a known pose."""
+        images = self._check_images(images)
+        pose = self._check_pose(pose)
+        self.frame = frame
+        self.pose = pose
+        self._previous_images = images
+        self._previous_grey = [to_grey(im) for im in images]
+        self._renders = self._render_all(pose)
+        if "region" in self._cues:
+            self._cues["region"].reset()
+        self._occluded_vertices = [np.zeros(self.model.vertices.shape[0], bool) for _ in self.cameras]
+        if "occlusion" in self._cues:
+            appearance = self._cues["occlusion"]
+            for c, render in enumerate(self._renders):
+                appearance.initialise(c, self._previous_grey[c], render.vertices_pixels, render.visible_vertices)
+        return FrameResult(frame, pose, "initial", {"frame": frame}, self._renders)
+
+    def reset(self, images, pose: Pose, frame: int) -> FrameResult:
+        """Restart from a known pose (e.g. after a failure in the RBOT protocol)."""
+        return self.start(images, pose, frame)
+
+    def step(self, images) -> FrameResult:
+        """Track one new frame; returns its pose and diagnostics."""
+        if self.pose is None:
+            raise InputError("expected start() before step()")
+        images = self._check_images(images)
+        cfg = self.config
+        timings: dict[str, float] = {}
+        diagnostics: dict = {"frame": self.frame + 1}
+        grey = [to_grey(im) for im in images]
+        previous_pose = self.pose
+
+        # Steps 2-3: motion cues between t and t+1.
+        flow_corrs: list[Correspondences] = []
+        sift_corrs: list[Correspondences] = []
+        t0 = time.perf_counter()
+        if "flow" in cfg.cues:
+            flow_corrs = self._flow_correspondences(grey)
+        timings["flow"] = 1e3 * (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        if "sift" in cfg.cues:
+            sift_corrs = self._sift_correspondences(images, grey)
+        timings["sift"] = 1e3 * (time.perf_counter() - t0)
+
+        # Step 4: prediction from the motion cues.
+        pose = previous_pose
+        t0 = time.perf_counter()
+        prediction = None
+        if flow_corrs or sift_corrs:
+            fused = fuse([], flow_corrs, sift_corrs, cfg.fusion)
+            if fused:
+                prediction = self.solver.solve(self.model, self.cameras, fused, pose)
+                if not prediction.degenerate:
+                    pose = prediction.pose
+        timings["prediction"] = 1e3 * (time.perf_counter() - t0)
+        diagnostics["prediction"] = _solver_summary(prediction)
+
+        # Step 5: refinement with region cues.
+        t0 = time.perf_counter()
+        num_refinements = 0
+        region_diag = {}
+        last_solve = prediction
+        contour_corrs: list[Correspondences] = []
+        renders = None
+        if "region" in cfg.cues:
+            region = self._cues["region"]
+            region.new_frame()
+            tol = cfg.refinement_tol * self.model.diameter
+            for _ in range(cfg.max_refinement_iter):
+                renders = self._render_all(pose)
+                contour_corrs = []
+                for c, render in enumerate(renders):
+                    if not render.mask.any():
+                        continue
+                    corr, info = region.step(c, grey[c] if cfg.region_grey else images[c], render)
+                    contour_corrs.append(corr)
+                    region_diag[c] = info
+                fused = fuse(contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
+                if not fused:
+                    break
+                result = self.solver.solve(self.model, self.cameras, fused, pose)
+                last_solve = result
+                num_refinements += 1
+                if result.degenerate:
+                    break
+                change = _pose_change(self.model, pose, result.pose)
+                pose = result.pose
+                if change < tol:
+                    break
+        timings["refinement"] = 1e3 * (time.perf_counter() - t0)
+        diagnostics["refinement_iterations"] = num_refinements
+        diagnostics["solver"] = _solver_summary(last_solve)
+
+        # Step 6: renders at the final pose, occlusion detection and appearance update.
+        t0 = time.perf_counter()
+        renders = self._render_all(pose)
+        occluded_fraction = []
+        if "occlusion" in self._cues:
+            appearance = self._cues["occlusion"]
+            for c, render in enumerate(renders):
+                occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices)
+                self._occluded_vertices[c] = occluded
+                appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded)
+                visible = max(int(render.visible_vertices.sum()), 1)
+                occluded_fraction.append(float((occluded & render.visible_vertices).sum()) / visible)
+        timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
+
+        # Lost-track detector: agreement of the segmentation with the projected model.
+        lost_measure = _lost_measure(region_diag)
+        status = "ok"
+        if lost_measure is not None and lost_measure < cfg.lost_agreement_threshold:
+            status = "lost"
+        if last_solve is not None and last_solve.degenerate and not contour_corrs:
+            status = "lost"
+        if not any(r.mask.any() for r in renders):
+            status = "lost"
+
+        diagnostics.update(
+            {
+                "status": status,
+                "cues": {
+                    "contour": _counts(contour_corrs),
+                    "flow": _counts(flow_corrs),
+                    "sift": _counts(sift_corrs),
+                },
+                "region": {str(k): v for k, v in region_diag.items()},
+                "occluded_fraction": occluded_fraction,
+                "lost_measure": lost_measure,
+                "timings_ms": {k: round(v, 3) for k, v in timings.items()},
+            }
+        )
+        self.frame += 1
+        self.pose = pose
+        self._previous_images = images
+        self._previous_grey = grey
+        self._renders = renders
+        return FrameResult(self.frame, pose, status, diagnostics, renders)
+
+    def skip_frame(self, reason: str) -> FrameResult:
+        """Account for an unusable frame: keep the pose, flag it (the next step uses the last good images)."""
+        self.frame += 1
+        return FrameResult(self.frame, self.pose, "bad_frame", {"frame": self.frame, "status": "bad_frame", "reason": reason}, self._renders or [])
+
+    # -- cues -----------------------------------------------------------------------------
+    def _vertex_arrays(self):
+        return self.model.vertices, self.model.vertex_segments
+
+    def _flow_correspondences(self, grey) -> list[Correspondences]:
+        from cuetrack.cues.flow import compute_flow, flow_correspondences
+
+        points, segments = self._vertex_arrays()
+        out = []
+        for c, render in enumerate(self._renders):
+            if not render.mask.any():
+                continue
+            occluded = self._occluded_vertices[c]
+            weights = None
+            if occluded.any():
+                weights = self._occlusion_weights(render, occluded)
+            result = compute_flow(
+                self._previous_grey[c], grey[c], mask=render.mask, weights=weights, roi=render.roi,
+                config=self.config.flow,
+            )
+            out.append(
+                flow_correspondences(
+                    result, render.vertices_pixels, render.visible_vertices, points, segments, c, occluded=occluded
+                )
+            )
+        return [c for c in out if len(c)]
+
+    def _occlusion_weights(self, render: TrackingRender, occluded: np.ndarray) -> np.ndarray:
+        """r(x) (Eq. 7) in the render's ROI from per-vertex occlusion decisions."""
+        from cuetrack.cues.occlusion import occlusion_map
+
+        occluded_map = occlusion_map(render.mask, render.roi, render.vertices_pixels, render.visible_vertices, occluded)
+        return (~occluded_map).astype(np.float32)
+
+    def _sift_correspondences(self, images, grey) -> list[Correspondences]:
+        from cuetrack.cues.sift import match_sift, sift_correspondences
+
+        points, segments = self._vertex_arrays()
+        out = []
+        for c, render in enumerate(self._renders):
+            if not render.mask.any():
+                continue
+            mask = render.mask
+            occluded = self._occluded_vertices[c]
+            if occluded.any():
+                mask = mask & (self._occlusion_weights(render, occluded) > 0)
+            matches = match_sift(
+                self._previous_grey[c].astype(np.uint8), grey[c].astype(np.uint8), mask, roi_t=render.roi,
+                config=self.config.sift,
+            )
+            out.append(
+                sift_correspondences(
+                    matches, render.vertices_pixels, render.visible_vertices & ~occluded, points, segments, c,
+                    self.config.sift,
+                )
+            )
+        return [c for c in out if len(c)]
+
+
+def _pose_change(model: Model, a: Pose, b: Pose) -> float:
+    """Mean vertex displacement between two poses (metres), on a vertex subset."""
+    index = slice(None, None, max(1, model.vertices.shape[0] // 500))
+    va = model.tree.posed_points(a, model.vertices[index], model.vertex_segments[index])
+    vb = model.tree.posed_points(b, model.vertices[index], model.vertex_segments[index])
+    return float(np.linalg.norm(va - vb, axis=1).mean())
+
+
+def _counts(corrs: list[Correspondences]) -> dict:
+    return {"count": int(sum(len(c) for c in corrs)), "weight": float(sum(c.total_weight for c in corrs))}
+
+
+def _solver_summary(result) -> dict | None:
+    if result is None:
+        return None
+    return {
+        "converged": bool(result.converged),
+        "num_iter": int(result.num_iter),
+        "rms_residual_m": float(result.rms_residual),
+        "degenerate": bool(result.degenerate),
+        "reason": result.degenerate_reason,
+    }
+
+
+def _lost_measure(region_diag: dict) -> float | None:
+    values = [v.get("agreement") for v in region_diag.values() if isinstance(v, dict) and v.get("agreement") is not None]
+    return float(np.mean(values)) if values else None
+
+
+def pose_error(a: Pose, b: Pose) -> tuple[float, float]:
+    """(rotation error in degrees, translation error in metres) between two poses."""
+    rot = np.degrees(rotation_angle_between(a.object2world[:3, :3], b.object2world[:3, :3]))
+    return float(rot), float(np.linalg.norm(a.object2world[:3, 3] - b.object2world[:3, 3]))
