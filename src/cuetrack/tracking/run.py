@@ -171,7 +171,7 @@ def track_sequence(
         diag["ms_per_frame"] = round(elapsed, 2)
         if result.status == "lost":
             num_lost += 1
-        if gt is not None and frame < len(gt):
+        if gt is not None and frame in gt:
             rot, trans = pose_error(result.pose, gt[frame])
             diag["rotation_error_deg"], diag["translation_error_mm"] = round(rot, 4), round(1e3 * trans, 3)
             if reset_on_failure and (rot > RBOT_RESET_ROTATION_DEG or trans > RBOT_RESET_TRANSLATION_M):
@@ -212,11 +212,10 @@ def _write_overlays(enabled, folder, sequence, cameras, result: FrameResult, mod
         return
     for c, (camera, render) in enumerate(zip(cameras, result.renders)):
         reference = None
-        masks = getattr(sequence, "gt_mask", None)
-        if masks is not None:
+        if hasattr(sequence, "mask"):
             try:
-                reference = sequence.gt_mask(frame, c)
-            except Exception:  # missing masks only drop the reference contour
+                reference = sequence.mask(frame, c)
+            except InputError:  # a missing mask only drops the reference contour
                 reference = None
         label = f"frame {frame}  {result.status}"
         out = draw_overlay(images[c], camera, result.pose, render.mask, render.roi, 0.5 * model.diameter,

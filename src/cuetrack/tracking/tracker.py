@@ -100,6 +100,11 @@ class Tracker:
         self._previous_grey = None
         self._renders: list[TrackingRender] | None = None
         self._occluded_vertices: list[np.ndarray] | None = None
+        self._sift_cache = None
+        if "sift" in self.config.cues:
+            from cuetrack.cues.sift import SiftFeatureCache
+
+            self._sift_cache = SiftFeatureCache(max_entries=2 * len(self.cameras))
 
     # -- set-up ---------------------------------------------------------------------------
     def _build_cues(self) -> dict:
@@ -159,7 +164,8 @@ class Tracker:
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
-                appearance.initialise(c, self._previous_grey[c], render.vertices_pixels, render.visible_vertices)
+                appearance.initialise(c, self._previous_grey[c], render.vertices_pixels, render.visible_vertices,
+                                      mask=render.mask, roi=render.roi)
         return FrameResult(frame, pose, "initial", {"frame": frame}, self._renders)
 
     def reset(self, images, pose: Pose, frame: int) -> FrameResult:
@@ -197,7 +203,7 @@ class Tracker:
             fused = fuse([], flow_corrs, sift_corrs, cfg.fusion)
             if fused:
                 prediction = self.solver.solve(self.model, self.cameras, fused, pose)
-                if not prediction.degenerate:
+                if prediction.pose_estimated:
                     pose = prediction.pose
         timings["prediction"] = 1e3 * (time.perf_counter() - t0)
         diagnostics["prediction"] = _solver_summary(prediction)
@@ -228,7 +234,7 @@ class Tracker:
                 result = self.solver.solve(self.model, self.cameras, fused, pose)
                 last_solve = result
                 num_refinements += 1
-                if result.degenerate:
+                if not result.pose_estimated:
                     break
                 change = _pose_change(self.model, pose, result.pose)
                 pose = result.pose
@@ -245,9 +251,11 @@ class Tracker:
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(renders):
-                occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices)
+                occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices,
+                                                mask=render.mask, roi=render.roi)
                 self._occluded_vertices[c] = occluded
-                appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded)
+                appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded,
+                                  mask=render.mask, roi=render.roi)
                 visible = max(int(render.visible_vertices.sum()), 1)
                 occluded_fraction.append(float((occluded & render.visible_vertices).sum()) / visible)
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
@@ -257,7 +265,7 @@ class Tracker:
         status = "ok"
         if lost_measure is not None and lost_measure < cfg.lost_agreement_threshold:
             status = "lost"
-        if last_solve is not None and last_solve.degenerate and not contour_corrs:
+        if last_solve is not None and not last_solve.pose_estimated and not contour_corrs:
             status = "lost"
         if not any(r.mask.any() for r in renders):
             status = "lost"
@@ -303,9 +311,10 @@ class Tracker:
             occluded = self._occluded_vertices[c]
             weights = None
             if occluded.any():
-                weights = self._occlusion_weights(render, occluded)
+                weights = render.paste(self._occlusion_weights(render, occluded), fill=1.0)
             result = compute_flow(
-                self._previous_grey[c], grey[c], mask=render.mask, weights=weights, roi=render.roi,
+                self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False), weights=weights,
+                roi=render.roi,
                 config=self.config.flow,
             )
             out.append(
@@ -319,24 +328,23 @@ class Tracker:
         """r(x) (Eq. 7) in the render's ROI from per-vertex occlusion decisions."""
         from cuetrack.cues.occlusion import occlusion_map
 
-        occluded_map = occlusion_map(render.mask, render.roi, render.vertices_pixels, render.visible_vertices, occluded)
+        occluded_map = occlusion_map(render.vertices_pixels, render.visible_vertices, occluded, render.mask, roi=render.roi)
         return (~occluded_map).astype(np.float32)
 
     def _sift_correspondences(self, images, grey) -> list[Correspondences]:
         from cuetrack.cues.sift import match_sift, sift_correspondences
 
         points, segments = self._vertex_arrays()
+        grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
         out = []
         for c, render in enumerate(self._renders):
             if not render.mask.any():
                 continue
-            mask = render.mask
             occluded = self._occluded_vertices[c]
-            if occluded.any():
-                mask = mask & (self._occlusion_weights(render, occluded) > 0)
+            occluded_map = self._occlusion_weights(render, occluded) == 0 if occluded.any() else None
             matches = match_sift(
-                self._previous_grey[c].astype(np.uint8), grey[c].astype(np.uint8), mask, roi_t=render.roi,
-                config=self.config.sift,
+                np.clip(self._previous_grey[c], 0, 255).astype(np.uint8), grey_u8[c], render.mask, roi_t=render.roi, config=self.config.sift,
+                occluded_t=occluded_map, cache=self._sift_cache, key_t=(c, self.frame), key_t1=(c, self.frame + 1),
             )
             out.append(
                 sift_correspondences(

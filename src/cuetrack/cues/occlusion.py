@@ -1,0 +1,613 @@
+"""Occlusion detection with an appearance model on the model surface (Section III-C, Eqs. 9-10).
+
+The appearance model ``f_t(X)`` keeps, for every model vertex and every camera, the grey-value
+patch around the vertex's projection seen in the last unoccluded views. In a new frame each
+projected visible vertex compares the grey-value histogram ``p_a`` of its stored patch with the
+histogram ``p_b`` of the current image patch,
+
+    d = ½ Σ_b |p_a(b) − p_b(b)| ∈ [0, 1]                                  (Eq. 9)
+
+and is occluded (``r(x) = 0``) when ``d`` exceeds a threshold. Unoccluded vertices update
+their appearance, ``f_t = (1 − a) f_{t−1} + a I`` (Eq. 10); occluded ones keep it.
+:func:`occlusion_map` spreads the vertex decisions to a dense pixel map for the flow cue
+(each silhouette pixel takes the decision of its nearest projected visible vertex).
+
+The OCR of the paper lost the threshold and ``a``; the defaults of :class:`OcclusionConfig`
+come from the precision/recall experiment in ``benchmarks/bench_sift.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+from numba import njit
+from scipy.ndimage import distance_transform_edt
+
+from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
+
+# ITU-R 601 luma weights, RGB order (images are read as RGB).
+_LUMA = np.array([0.299, 0.587, 0.114], np.float32)
+
+
+def to_grey(image, name: str = "image") -> np.ndarray:
+    """Grey-value image on the 0–255 scale.
+
+    Parameters
+    ----------
+    image : (H, W), (H, W, 1), (H, W, 3) or (H, W, 4) array
+        Grey or RGB(A) values 0–255.
+
+    Returns
+    -------
+    (H, W) uint8 when the input is uint8, else float32.
+    """
+    array = np.asarray(image)
+    if array.ndim == 3 and array.shape[2] == 1:
+        array = array[..., 0]
+    if array.ndim == 2:
+        if array.dtype == np.uint8 or array.dtype == np.float32:
+            return array
+        return array.astype(np.float32)
+    if (
+        array.ndim != 3
+        or array.shape[2] not in (3, 4)
+        or array.shape[0] == 0
+        or array.shape[1] == 0
+    ):
+        raise ShapeError(
+            f"expected an (H, W) or (H, W, 3) image for `{name}`, got shape {array.shape}"
+        )
+    if array.dtype == np.uint8:
+        return cv2.cvtColor(np.ascontiguousarray(array[..., :3]), cv2.COLOR_RGB2GRAY)
+    return np.asarray(array[..., :3], np.float32) @ _LUMA
+
+
+@dataclass(frozen=True, kw_only=True)
+class OcclusionConfig:
+    """Parameters of the occlusion detector (Section III-C).
+
+    Parameters
+    ----------
+    threshold : float
+        A vertex is occluded when the histogram distance ``d`` of Eq. (9) exceeds it
+        (the paper's value is lost in the OCR). Default 0.5, chosen by the precision/recall
+        sweep of ``benchmarks/bench_sift.py``.
+    update_rate : float
+        ``a`` of Eq. (10), the weight of the current image in the appearance update (value
+        lost in the OCR). Default 0.2 (same experiment).
+    patch_size : int
+        Side of the square grey-value patch around each projected vertex, odd. Default 9.
+    num_bins : int
+        Histogram bins over 0–255. Default 16.
+    soft_binning : bool
+        Linear interpolation between neighbouring bins (less quantisation noise). Default True.
+    min_patch_fraction : float
+        With a silhouette mask, patch pixels count only where they are inside the silhouette in
+        both the stored and the current view; a vertex with less than this fraction of its
+        patch left is not tested (left unoccluded). Default 0.25.
+
+    Notes
+    -----
+    Choice of the defaults (``benchmarks/bench_sift.py``: three photo-textured objects, a
+    textured board and a dark stick as moving occluders, 24 frames, lighting drifting by 0.6 %
+    a frame, 1 px pose error, noise σ = 3; pixel precision/recall of the dense map): the best
+    F1 was at ``threshold = 0.5``, ``update_rate = 0.2`` (precision 0.88, recall 0.87, F1
+    0.874; 0.55 gave 0.873). Lower thresholds raise recall (0.96 at 0.3) at the cost of
+    precision (0.60); a slow update (``a = 0.05``) cannot follow the lighting drift (precision
+    0.75 at 0.5), a fast one (``a = 0.5``) lets missed occluder pixels leak into the model
+    (recall drops at high thresholds).
+    """
+
+    threshold: float = 0.5
+    update_rate: float = 0.2
+    patch_size: int = 9
+    num_bins: int = 16
+    soft_binning: bool = True
+    min_patch_fraction: float = 0.25
+
+    def __post_init__(self):
+        if not 0.0 <= self.threshold <= 1.0:
+            raise ConfigError(f"expected a value in [0, 1] for `threshold`, got {self.threshold}")
+        if not 0.0 < self.update_rate <= 1.0:
+            raise ConfigError(
+                f"expected a value in (0, 1] for `update_rate`, got {self.update_rate}"
+            )
+        if (
+            not isinstance(self.patch_size, (int, np.integer))
+            or self.patch_size < 1
+            or self.patch_size % 2 == 0
+        ):
+            raise ConfigError(
+                f"expected an odd positive integer for `patch_size`, got {self.patch_size!r}"
+            )
+        if not isinstance(self.num_bins, (int, np.integer)) or not 2 <= self.num_bins <= 256:
+            raise ConfigError(
+                f"expected an integer in [2, 256] for `num_bins`, got {self.num_bins!r}"
+            )
+        if not 0.0 <= self.min_patch_fraction <= 1.0:
+            raise ConfigError(
+                f"expected a value in [0, 1] for `min_patch_fraction`, got {self.min_patch_fraction}"
+            )
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled kernels
+
+
+@njit(cache=True)
+def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, constant_border, out):
+    """Bilinear samples of ``image`` on a ``patch_size``² grid (1 px step) around each centre.
+
+    Centres are shifted by ``-offset`` first (image is a crop starting there). Outside the
+    image: nearest edge value, or 0 when ``constant_border``.
+    """
+    height, width = image.shape
+    half = patch_size // 2
+    for n in range(centres.shape[0]):
+        cx = centres[n, 0] - offset_x
+        cy = centres[n, 1] - offset_y
+        for j in range(patch_size):
+            y = cy + (j - half)
+            for i in range(patch_size):
+                x = cx + (i - half)
+                if constant_border and (
+                    x < -0.5 or y < -0.5 or x > width - 0.5 or y > height - 0.5
+                ):
+                    out[n, j * patch_size + i] = 0.0
+                    continue
+                xc = min(max(x, 0.0), width - 1.0)
+                yc = min(max(y, 0.0), height - 1.0)
+                x0 = int(np.floor(xc))
+                y0 = int(np.floor(yc))
+                x1 = min(x0 + 1, width - 1)
+                y1 = min(y0 + 1, height - 1)
+                fx = xc - x0
+                fy = yc - y0
+                top = (1.0 - fx) * image[y0, x0] + fx * image[y0, x1]
+                bottom = (1.0 - fx) * image[y1, x0] + fx * image[y1, x1]
+                out[n, j * patch_size + i] = (1.0 - fy) * top + fy * bottom
+
+
+@njit(cache=True)
+def _histograms_kernel(values, weights, num_bins, soft, out, totals):
+    """Weighted, normalised grey-value histograms of each row of ``values`` (0–255)."""
+    scale = num_bins / 256.0
+    for n in range(values.shape[0]):
+        total = 0.0
+        for k in range(values.shape[1]):
+            w = weights[n, k]
+            if w <= 0.0:
+                continue
+            total += w
+            if soft:
+                # bin b has its centre at (b + 0.5) / scale
+                v = values[n, k] * scale - 0.5
+                b0 = int(np.floor(v))
+                if b0 < 0:
+                    out[n, 0] += w
+                elif b0 >= num_bins - 1:
+                    out[n, num_bins - 1] += w
+                else:
+                    f = v - b0
+                    out[n, b0] += w * (1.0 - f)
+                    out[n, b0 + 1] += w * f
+            else:
+                b = int(values[n, k] * scale)
+                b = min(max(b, 0), num_bins - 1)
+                out[n, b] += w
+        totals[n] = total
+        if total > 0.0:
+            for b in range(num_bins):
+                out[n, b] /= total
+
+
+# --------------------------------------------------------------------------------------------
+# Patches and histograms
+
+
+def extract_patches(
+    image, centres, patch_size: int, *, offset=(0, 0), constant_border: bool = False
+) -> np.ndarray:
+    """Grey-value patches around sub-pixel centres, bilinear, vectorised.
+
+    Parameters
+    ----------
+    image : (H, W) array
+        Grey values (or a mask as floats).
+    centres : (N, 2) float
+        Patch centres ``(x, y)`` in the coordinates of the full image.
+    patch_size : int
+        Odd side length.
+    offset : (x0, y0)
+        Where ``image`` starts in full-image coordinates (an ROI crop).
+    constant_border : bool
+        Samples outside ``image`` are 0 (for masks) instead of the nearest edge value.
+
+    Returns
+    -------
+    (N, patch_size²) float32
+        Row-major patches.
+    """
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    centres = np.ascontiguousarray(centres, dtype=np.float64)
+    out = np.empty((centres.shape[0], patch_size * patch_size), np.float32)
+    if centres.shape[0]:
+        _sample_patches_kernel(
+            image,
+            centres,
+            float(offset[0]),
+            float(offset[1]),
+            int(patch_size),
+            bool(constant_border),
+            out,
+        )
+    return out
+
+
+def patch_histograms(
+    patches: np.ndarray, weights: np.ndarray | None, num_bins: int = 16, soft_binning: bool = True
+):
+    """Normalised weighted histograms of patches.
+
+    Parameters
+    ----------
+    patches : (N, K) float
+        Grey values 0–255.
+    weights : (N, K) float or None
+        Per-pixel weights (``None``: all 1).
+    num_bins : int
+    soft_binning : bool
+
+    Returns
+    -------
+    histograms : (N, num_bins) float
+        Each row sums to 1 (0 where the total weight is 0).
+    totals : (N,) float
+        Total weight of each row.
+    """
+    patches = np.ascontiguousarray(patches, dtype=np.float32)
+    if weights is None:
+        weights = np.ones_like(patches)
+    weights = np.ascontiguousarray(weights, dtype=np.float32)
+    out = np.zeros((patches.shape[0], int(num_bins)), np.float64)
+    totals = np.zeros(patches.shape[0], np.float64)
+    if patches.shape[0]:
+        _histograms_kernel(patches, weights, int(num_bins), bool(soft_binning), out, totals)
+    return out, totals
+
+
+def histogram_distance(histograms_a: np.ndarray, histograms_b: np.ndarray) -> np.ndarray:
+    """Eq. (9): ``d = ½ Σ |p_a − p_b|`` per row, in [0, 1] for normalised histograms.
+
+    Parameters
+    ----------
+    histograms_a, histograms_b : (N, B) float
+
+    Returns
+    -------
+    (N,) float
+    """
+    distance = 0.5 * np.abs(np.asarray(histograms_a) - np.asarray(histograms_b)).sum(axis=-1)
+    return np.minimum(distance, 1.0)  # rounding of the normalisation
+
+
+def _mask_geometry(mask, roi, height: int, width: int, name: str):
+    """Return (mask float32, offset) for a full-image or ROI-shaped silhouette."""
+    if mask is None:
+        return None, (0, 0)
+    mask = np.asarray(mask)
+    if mask.shape == (height, width) and roi is None:
+        return mask.astype(np.float32), (0, 0)
+    if roi is None:
+        raise ShapeError(
+            f"expected shape {(height, width)} for `{name}` (or pass its `roi`), got {mask.shape}"
+        )
+    x0, y0, x1, y1 = (int(v) for v in np.asarray(roi).ravel()[:4])
+    if mask.shape == (height, width):
+        return mask[max(y0, 0) : y1, max(x0, 0) : x1].astype(np.float32), (max(x0, 0), max(y0, 0))
+    if mask.shape != (y1 - y0, x1 - x0):
+        raise ShapeError(
+            f"expected shape {(y1 - y0, x1 - x0)} (the ROI's) for `{name}`, got {mask.shape}"
+        )
+    return mask.astype(np.float32), (x0, y0)
+
+
+# --------------------------------------------------------------------------------------------
+# The appearance model
+
+
+class AppearanceModel:
+    """Per-camera appearance model ``f_t(X)`` of the model vertices (Section III-C).
+
+    Parameters
+    ----------
+    num_vertices : int
+        V, vertices of the model.
+    num_cameras : int
+        C, cameras of the rig; each camera keeps its own appearance.
+    patch_size : int, optional
+        Overrides ``config.patch_size``.
+    config : OcclusionConfig, optional
+
+    Attributes
+    ----------
+    patches : (C, V, P²) float32
+        Stored grey-value patches.
+    patch_weights : (C, V, P²) float32
+        How much each stored pixel belonged to the object's silhouette (1 without masks).
+    valid : (C, V) bool
+        Whether a vertex has an appearance in a camera yet.
+
+    Notes
+    -----
+    The paper stores the appearance on the surface; here each vertex keeps the image patch of
+    its projection. Histograms ignore the arrangement of the pixels, so small rotations between
+    views do not matter. When silhouette masks are given, only patch pixels inside the
+    silhouette in both views enter the histograms, so that background seen next to the
+    contour does not look like an occluder.
+    """
+
+    def __init__(
+        self,
+        num_vertices: int,
+        num_cameras: int = 1,
+        patch_size: int | None = None,
+        *,
+        config: OcclusionConfig | None = None,
+    ):
+        config = config if config is not None else OcclusionConfig()
+        if patch_size is not None:
+            config = replace(config, patch_size=patch_size)
+        if int(num_vertices) < 1 or int(num_cameras) < 1:
+            raise ConfigError(
+                f"expected positive `num_vertices` and `num_cameras`, got {num_vertices}, {num_cameras}"
+            )
+        self.config = config
+        self.num_vertices = int(num_vertices)
+        self.num_cameras = int(num_cameras)
+        size = config.patch_size * config.patch_size
+        self.patches = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
+        self.patch_weights = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
+        self.valid = np.zeros((self.num_cameras, self.num_vertices), bool)
+
+    @property
+    def patch_size(self) -> int:
+        return self.config.patch_size
+
+    # -- checks ------------------------------------------------------------------------------
+
+    def _inputs(self, camera_index, image, vertices_pixels, selection, selection_name):
+        if not 0 <= int(camera_index) < self.num_cameras:
+            raise InputError(
+                f"expected a camera index in [0, {self.num_cameras}) for `camera_index`, got {camera_index}"
+            )
+        grey = to_grey(image, "image")
+        if grey.dtype != np.float32:
+            grey = grey.astype(np.float32)
+        pixels = check_array(
+            vertices_pixels, (self.num_vertices, 2), "vertices_pixels", finite=False
+        )
+        selection = np.asarray(selection)
+        if selection.shape != (self.num_vertices,):
+            raise ShapeError(
+                f"expected shape ({self.num_vertices},) for `{selection_name}`, got {selection.shape}"
+            )
+        height, width = grey.shape
+        inside = (
+            np.all(np.isfinite(pixels), axis=1)
+            & (pixels[:, 0] >= -0.5)
+            & (pixels[:, 1] >= -0.5)
+            & (pixels[:, 0] <= width - 0.5)
+            & (pixels[:, 1] <= height - 0.5)
+        )
+        return int(camera_index), grey, pixels, np.flatnonzero(selection.astype(bool) & inside)
+
+    def _sample(self, grey, pixels, index, mask, roi):
+        size = self.config.patch_size
+        values = extract_patches(grey, pixels[index], size)
+        mask_image, offset = _mask_geometry(mask, roi, grey.shape[0], grey.shape[1], "mask")
+        if mask_image is None:
+            weights = np.ones_like(values)
+        else:
+            weights = extract_patches(
+                mask_image, pixels[index], size, offset=offset, constant_border=True
+            )
+        return values, weights
+
+    # -- Section III-C -----------------------------------------------------------------------
+
+    def initialise(
+        self, camera_index: int, image, vertices_pixels, visible, *, mask=None, roi=None
+    ) -> None:
+        """Reset camera ``camera_index``'s appearance to the current view.
+
+        Parameters
+        ----------
+        camera_index : int
+        image : (H, W) or (H, W, 3) array
+            Grey or RGB values 0–255.
+        vertices_pixels : (V, 2) float
+            Projected vertices ``(x, y)``.
+        visible : (V,) bool
+            Vertices visible (and not occluded) in this view.
+        mask : bool array, optional
+            Object silhouette, full image or ROI-shaped with ``roi`` = ``(x0, y0, x1, y1)``.
+        """
+        camera, grey, pixels, index = self._inputs(
+            camera_index, image, vertices_pixels, visible, "visible"
+        )
+        self.valid[camera] = False
+        values, weights = self._sample(grey, pixels, index, mask, roi)
+        self.patches[camera, index] = values
+        self.patch_weights[camera, index] = weights
+        self.valid[camera, index] = True
+
+    def detect(self, camera_index: int, image, vertices_pixels, visible, *, mask=None, roi=None):
+        """Occlusion test of Eq. (9) for the projected visible vertices.
+
+        Parameters
+        ----------
+        camera_index : int
+        image : (H, W) or (H, W, 3) array
+        vertices_pixels : (V, 2) float
+            Projections at the current pose estimate.
+        visible : (V,) bool
+        mask, roi : optional
+            Silhouette of the projected model (see :meth:`initialise`).
+
+        Returns
+        -------
+        occluded : (V,) bool
+            ``d > threshold``; false for vertices that were not tested.
+        distances : (V,) float
+            ``d`` of Eq. (9); NaN where not tested (invisible, outside the image, no stored
+            appearance, or too little of the patch inside the silhouette).
+        """
+        camera, grey, pixels, index = self._inputs(
+            camera_index, image, vertices_pixels, visible, "visible"
+        )
+        index = index[self.valid[camera, index]]
+        distances = np.full(self.num_vertices, np.nan)
+        occluded = np.zeros(self.num_vertices, bool)
+        if index.size == 0:
+            return occluded, distances
+        config = self.config
+        values, weights = self._sample(grey, pixels, index, mask, roi)
+        weights = weights * self.patch_weights[camera, index]
+        hist_b, totals = patch_histograms(values, weights, config.num_bins, config.soft_binning)
+        hist_a, _ = patch_histograms(
+            self.patches[camera, index], weights, config.num_bins, config.soft_binning
+        )
+        tested = totals >= config.min_patch_fraction * values.shape[1]
+        d = histogram_distance(hist_a, hist_b)  # Eq. (9)
+        distances[index[tested]] = d[tested]
+        occluded[index[tested]] = d[tested] > config.threshold
+        return occluded, distances
+
+    def update(
+        self, camera_index: int, image, vertices_pixels, update_vertices, *, mask=None, roi=None
+    ) -> None:
+        """Eq. (10): ``f_t = (1 − a) f_{t−1} + a I`` at the selected vertices.
+
+        Pass ``visible & ~occluded``: occluded vertices keep their appearance. Vertices without
+        a stored appearance take the current patch.
+        """
+        camera, grey, pixels, index = self._inputs(
+            camera_index, image, vertices_pixels, update_vertices, "update_vertices"
+        )
+        if index.size == 0:
+            return
+        values, weights = self._sample(grey, pixels, index, mask, roi)
+        a = self.config.update_rate
+        old = self.valid[camera, index]
+        blended = index[old]
+        fresh = index[~old]
+        self.patches[camera, blended] = (1.0 - a) * self.patches[camera, blended] + a * values[old]
+        self.patch_weights[camera, blended] = (1.0 - a) * self.patch_weights[
+            camera, blended
+        ] + a * weights[old]
+        self.patches[camera, fresh] = values[~old]
+        self.patch_weights[camera, fresh] = weights[~old]
+        self.valid[camera, index] = True
+
+
+# --------------------------------------------------------------------------------------------
+# Dense map r(x)
+
+
+def occlusion_map(
+    vertices_pixels,
+    visible_vertices,
+    occluded_vertices,
+    mask,
+    roi: tuple | None = None,
+    *,
+    max_distance_px: float | None = None,
+) -> np.ndarray:
+    """Dense occlusion map inside the silhouette: each pixel takes the decision of the nearest
+    projected visible vertex (the flow cue uses ``r(x) = ~map``, Eq. 7).
+
+    Parameters
+    ----------
+    vertices_pixels : (V, 2) float
+        Projected vertices ``(x, y)``, full-image pixels.
+    visible_vertices : (V,) bool
+    occluded_vertices : (V,) bool
+        Output of :meth:`AppearanceModel.detect`.
+    mask : (h, w) bool
+        Silhouette: the ROI's shape when ``roi`` is given (or the full image, then cropped),
+        else the full image.
+    roi : (x0, y0, x1, y1), optional
+        Exclusive end.
+    max_distance_px : float, optional
+        Pixels farther than this from every visible vertex stay unoccluded.
+
+    Returns
+    -------
+    (h, w) bool
+        True = occluded, false outside the silhouette. Where several vertices fall on one
+        pixel and disagree, occluded wins.
+    """
+    pixels = check_array(vertices_pixels, (None, 2), "vertices_pixels", finite=False)
+    num_vertices = pixels.shape[0]
+    visible = np.asarray(visible_vertices)
+    occluded = np.asarray(occluded_vertices)
+    for value, name in ((visible, "visible_vertices"), (occluded, "occluded_vertices")):
+        if value.shape != (num_vertices,):
+            raise ShapeError(f"expected shape ({num_vertices},) for `{name}`, got {value.shape}")
+    mask = np.asarray(mask)
+    if mask.ndim != 2:
+        raise ShapeError(f"expected a 2D mask for `mask`, got shape {mask.shape}")
+    if roi is None:
+        x0, y0 = 0, 0
+        height, width = mask.shape
+    else:
+        x0, y0, x1, y1 = (int(v) for v in np.asarray(roi).ravel()[:4])
+        height, width = y1 - y0, x1 - x0
+        if height <= 0 or width <= 0:
+            raise InputError(f"expected a non-empty region for `roi`, got {roi!r}")
+        if mask.shape != (height, width):
+            if mask.shape[0] >= y1 and mask.shape[1] >= x1 and x0 >= 0 and y0 >= 0:
+                mask = mask[y0:y1, x0:x1]
+            else:
+                raise ShapeError(
+                    f"expected shape {(height, width)} (the ROI's) for `mask`, got {mask.shape}"
+                )
+    mask = mask.astype(bool)
+    result = np.zeros((height, width), bool)
+    use = visible.astype(bool) & np.all(np.isfinite(pixels), axis=1)
+    if not use.any() or not mask.any():
+        return result
+    # Seeds on a canvas a little larger than the ROI, so that vertices just outside still count.
+    pad = 8
+    ij = np.rint(pixels[use]).astype(np.int64) - (x0 - pad, y0 - pad)
+    flags = occluded.astype(bool)[use]
+    canvas = np.full((height + 2 * pad, width + 2 * pad), -1, np.int8)
+    inside = (
+        (ij[:, 0] >= 0)
+        & (ij[:, 1] >= 0)
+        & (ij[:, 0] < canvas.shape[1])
+        & (ij[:, 1] < canvas.shape[0])
+    )
+    if not inside.any():
+        return result
+    ij, flags = ij[inside], flags[inside]
+    canvas[ij[~flags, 1], ij[~flags, 0]] = 0
+    canvas[ij[flags, 1], ij[flags, 0]] = 1
+    if not flags.any():
+        return result
+    want_distance = max_distance_px is not None
+    transformed = distance_transform_edt(
+        canvas < 0, return_distances=want_distance, return_indices=True
+    )
+    if want_distance:
+        distance, indices = transformed
+    else:
+        distance, indices = None, transformed
+    nearest = canvas[indices[0], indices[1]][pad : pad + height, pad : pad + width]
+    result = (nearest == 1) & mask
+    if want_distance:
+        result &= distance[pad : pad + height, pad : pad + width] <= max_distance_px
+    return result

@@ -1,0 +1,1054 @@
+"""Region cue: level-set segmentation with the projected model as shape prior, Section IV.
+
+Eq. (11): E(Φ, p1, p2, χ) = −∫ H(Φ) log p1 + (1 − H(Φ)) log p2 dx + ν ∫ |∇H(Φ)| dx
++ λ ∫ (Φ − Φ0(χ))² dx, with Φ a signed distance (> 0 inside the object), Φ0 the signed
+distance of the projected model's silhouette and H a smoothed step.
+
+- Eq. (12): p1, p2 are local Gaussian densities per feature channel (channels independent),
+  estimated at every pixel with a Gaussian window ρ = 12 px restricted to each region
+  (normalised convolution): :func:`estimate_densities`, :class:`RegionDensities`.
+- Eq. (13): gradient descent Φ ← Φ + τ [H'(Φ)(log p1/p2 + ν div(∇Φ/|∇Φ|)) + 2λ(Φ0 − Φ)],
+  Φ kept a signed distance by re-initialisation: :func:`evolve_level_set`. In a new frame a
+  few iterations run with the previous frame's densities before they are re-estimated.
+- The result is matched to the silhouette (Section IV-B, :mod:`cuetrack.cues.shape_match`),
+  giving contour correspondences of weight 1 (Section V): :class:`RegionCue`.
+
+Feature space (:func:`image_features`): colour (RGB as given, CIELAB, or grey) plus, by
+default, three texture channels from the structure tensor J = K_σ * (∇I ∇Iᵀ) of the grey
+image: sqrt(J11), sqrt(J22) and sign(J12) sqrt(|J12|), so they are in grey values per pixel
+like the image gradient. The variances weigh every channel by its discriminative power.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numba import njit
+
+from cuetrack.correspondences import Correspondences
+from cuetrack.cues.shape_match import contour_correspondences
+from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
+
+__all__ = [
+    "RegionConfig",
+    "RegionCue",
+    "RegionDensities",
+    "RegionRenderArrays",
+    "estimate_densities",
+    "evolve_level_set",
+    "heaviside",
+    "image_features",
+    "signed_distance",
+]
+
+_COLOR_SPACES = ("rgb", "lab", "grey")
+_MATCHINGS = ("closest", "regularised")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RegionConfig:
+    """Parameters of the region cue (Section IV).
+
+    Parameters
+    ----------
+    window_sigma : float
+        ρ, standard deviation of the Gaussian window of the local densities (Eq. 12), pixels;
+        paper: 12.
+    shape_weight : float
+        λ, weight of the shape prior (Eq. 11); paper: 0.05.
+    curvature_weight : float
+        ν, weight of the contour length (Eq. 11); default 2 (chosen by experiment, see Notes).
+    time_step : float
+        τ of the gradient descent (Eq. 13); default 1.
+    max_step : float
+        Per-pixel bound on the change of Φ in one iteration, pixels (a CFL-like limit that
+        keeps the fixed points of Eq. 13); default 1.
+    num_iter : int
+        Level-set iterations per refinement step with freshly estimated densities; default 10.
+    num_iter_previous : int
+        Iterations with the densities from the previous call (previous frame) before the
+        densities are re-estimated (Section IV-A); default 5.
+    heaviside_width : float
+        ε of the smoothed step H(s) = 1/2 + arctan(s/ε)/π, pixels; default 1.
+    reinit_interval : int
+        Φ is re-initialised to a signed distance every this many iterations and at the end;
+        default 5.
+    color_space : {"rgb", "lab", "grey"}
+        Colour channels: the image's three channels as given, CIELAB of an RGB image (L scaled
+        to 0-255), or one grey channel. Grey images always give one grey channel.
+    texture : bool
+        Add the three structure-tensor texture channels; default True.
+    texture_sigma : float
+        Integration scale of the structure tensor, pixels; default 1.5.
+    variance_floor : float
+        Lower bound of every local variance, (grey value)²; default 4.
+    statistics_downsample : int
+        The local statistics are computed on a grid this many times coarser (cell-averaged
+        sums, window ρ/f) and interpolated bilinearly; 1 computes them at full resolution.
+        Default 4: 8x faster than full resolution at the same segmentation (benchmark).
+    density_prior_weight : float
+        Weight (in units of the normalised window mass) of each region's global mean and
+        variance mixed into its local estimates, so that far from a region its density tends
+        to the region's global one instead of being undefined; default 0.001.
+    matching : {"closest", "regularised"}
+        Contour matching of Section IV-B: closest point (Eq. 14) or regularised (Eq. 15);
+        default "regularised" (better on every measured case, see Notes).
+    max_match_distance : float
+        Matches longer than this are dropped, pixels; default 20.
+    matching_smoothness : float
+        α of Eq. (15); paper (Fig. 4): 10.
+    matching_epsilon : float
+        ε of Ψ in Eq. (15); paper: 0.001.
+    matching_levels, matching_finest_level, matching_warps, matching_sor_iter : int
+        Numerics of the regularised matching, see
+        :func:`~cuetrack.cues.shape_match.regularised_displacement_field`; defaults 8, 2
+        (quarter resolution), 2, 10.
+
+    Notes
+    -----
+    The evolution starts at Φ0 in each call. With the per-pixel step bound the contour moves
+    at most about `max_step` pixels per iteration, so a call follows the image by up to
+    roughly `num_iter` pixels; the alternation with pose updates does the rest. Where the
+    image does not separate the regions (log p1/p2 ≈ 0) the contour stays at Φ0 and the
+    correspondences have zero length (Section V).
+
+    ν: the available text of the paper garbles its value (it reads like "0.001/ε²"). On
+    synthetic textured objects with image noise σ = 20-60 (``benchmarks/bench_region.py``)
+    the overlap with the true silhouette is flat for ν in [0.5, 2], best at 2, and drops for
+    ν ≥ 4 (the curvature of a pixelated contour then erodes corners); drift on featureless
+    images is the same for all ν ≤ 4.
+
+    Matching: with a model 8 px and 4° off, a 2D region-only tracker reaches 0.4 px / 0.4°
+    with the regularised matching against 1.3 px / 3.1° with closest point (σ = 20), and a
+    3D refinement of a box in one camera 1.4 mm / 3.1° against 5.9 mm / 8.0°: closest point
+    sees only the normal component of the displacement, so rotations converge slowly.
+    """
+
+    window_sigma: float = 12.0
+    shape_weight: float = 0.05
+    curvature_weight: float = 2.0
+    time_step: float = 1.0
+    max_step: float = 1.0
+    num_iter: int = 10
+    num_iter_previous: int = 5
+    heaviside_width: float = 1.0
+    reinit_interval: int = 5
+    color_space: str = "rgb"
+    texture: bool = True
+    texture_sigma: float = 1.5
+    variance_floor: float = 4.0
+    statistics_downsample: int = 4
+    density_prior_weight: float = 1e-3
+    matching: str = "regularised"
+    max_match_distance: float = 20.0
+    matching_smoothness: float = 10.0
+    matching_epsilon: float = 0.001
+    matching_levels: int = 8
+    matching_finest_level: int = 2
+    matching_warps: int = 2
+    matching_sor_iter: int = 10
+
+    def __post_init__(self):
+        positive = (
+            "window_sigma",
+            "time_step",
+            "max_step",
+            "heaviside_width",
+            "texture_sigma",
+            "variance_floor",
+            "max_match_distance",
+            "matching_smoothness",
+            "matching_epsilon",
+        )
+        for name in positive:
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"expected a finite number > 0 for `{name}`, got {value!r}")
+        for name in ("shape_weight", "curvature_weight", "density_prior_weight"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ConfigError(f"expected a finite number >= 0 for `{name}`, got {value!r}")
+        for name, low in (
+            ("num_iter", 0),
+            ("num_iter_previous", 0),
+            ("reinit_interval", 1),
+            ("statistics_downsample", 1),
+            ("matching_levels", 1),
+            ("matching_finest_level", 0),
+            ("matching_warps", 1),
+            ("matching_sor_iter", 1),
+        ):
+            value = getattr(self, name)
+            if not (
+                isinstance(value, (int, np.integer))
+                and not isinstance(value, bool)
+                and value >= low
+            ):
+                raise ConfigError(f"expected an integer >= {low} for `{name}`, got {value!r}")
+        if self.matching_finest_level >= self.matching_levels:
+            raise ConfigError(
+                f"expected `matching_finest_level` < matching_levels={self.matching_levels}, "
+                f"got {self.matching_finest_level}"
+            )
+        if self.color_space not in _COLOR_SPACES:
+            raise ConfigError(
+                f"expected one of {_COLOR_SPACES} for `color_space`, got {self.color_space!r}"
+            )
+        if self.matching not in _MATCHINGS:
+            raise ConfigError(f"expected one of {_MATCHINGS} for `matching`, got {self.matching!r}")
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def heaviside(phi: np.ndarray, width: float = 1.0) -> np.ndarray:
+    """Smoothed step H(s) = 1/2 + arctan(s/ε)/π used in Eqs. (11), (13).
+
+    Parameters
+    ----------
+    phi : array
+        Level-set values, pixels.
+    width : float
+        ε, pixels.
+
+    Returns
+    -------
+    array, same shape
+    """
+    return 0.5 + np.arctan(np.asarray(phi, dtype=np.float64) / width) / np.pi
+
+
+def signed_distance(mask: np.ndarray) -> np.ndarray:
+    """Signed Euclidean distance of a region's boundary, > 0 inside, pixels.
+
+    The boundary lies half-way between inside and outside pixel centres, so pixels next to
+    it get ±0.5.
+
+    Parameters
+    ----------
+    mask : (h, w) bool
+
+    Returns
+    -------
+    (h, w) float32
+        Bounded by the array diagonal where the region or its complement is empty.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ShapeError(f"expected shape (h, w) for `mask`, got {mask.shape}")
+    limit = float(np.hypot(*mask.shape))
+    inside = np.ascontiguousarray(mask.astype(np.uint8))
+    d_in = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    d_out = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    phi = np.where(mask, d_in - 0.5, 0.5 - d_out)
+    return np.clip(phi, -limit, limit).astype(np.float32)
+
+
+def _check_roi(roi, image_shape) -> tuple[int, int, int, int]:
+    try:
+        x0, y0, x1, y1 = (int(value) for value in roi)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"expected four integers (x0, y0, x1, y1) for `roi`, got {roi!r}") from exc
+    height, width = image_shape[:2]
+    if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
+        raise InputError(
+            f"expected 0 <= x0 < x1 <= {width} and 0 <= y0 < y1 <= {height} for `roi`, "
+            f"got {(x0, y0, x1, y1)}"
+        )
+    return x0, y0, x1, y1
+
+
+# --------------------------------------------------------------------------- features
+
+
+def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
+    """Feature channels of the region model inside a region of interest (Eq. 12).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, 3) numeric
+        Grey or RGB image, values on the 0-255 scale.
+    roi : (4,) int
+        ``(x0, y0, x1, y1)``, end exclusive, inside the image.
+    config : RegionConfig
+        Uses ``color_space``, ``texture``, ``texture_sigma``.
+
+    Returns
+    -------
+    (h, w, C) float32
+        Colour (3) or grey (1) channels, then 3 texture channels when ``config.texture``.
+    """
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3)):
+        raise ShapeError(f"expected shape (H, W) or (H, W, 3) for `image`, got {image.shape}")
+    if image.dtype.kind not in "uif":
+        raise ShapeError(f"expected a numeric array for `image`, got dtype {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[..., 0]
+    x0, y0, x1, y1 = _check_roi(roi, image.shape)
+    # texture needs context beyond the region of interest
+    margin = math.ceil(3.0 * config.texture_sigma) + 2 if config.texture else 0
+    cx0, cy0 = max(x0 - margin, 0), max(y0 - margin, 0)
+    cx1, cy1 = min(x1 + margin, image.shape[1]), min(y1 + margin, image.shape[0])
+    crop = np.ascontiguousarray(image[cy0:cy1, cx0:cx1], dtype=np.float32)
+    if crop.ndim == 2:
+        grey = crop
+        colour = [crop]
+    else:
+        grey = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
+        if config.color_space == "rgb":
+            colour = [crop[..., 0], crop[..., 1], crop[..., 2]]
+        elif config.color_space == "lab":
+            lab = cv2.cvtColor(crop / 255.0, cv2.COLOR_RGB2Lab)
+            colour = [lab[..., 0] * 2.55, lab[..., 1], lab[..., 2]]
+        else:
+            colour = [grey]
+    channels = list(colour)
+    if config.texture:
+        # structure tensor J = K_sigma * (grad I grad I^T), central differences
+        gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+        gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+        tensor = cv2.GaussianBlur(
+            np.dstack([gx * gx, gy * gy, gx * gy]), (0, 0), config.texture_sigma
+        )
+        channels += [
+            np.sqrt(np.maximum(tensor[..., 0], 0)),
+            np.sqrt(np.maximum(tensor[..., 1], 0)),
+            np.sign(tensor[..., 2]) * np.sqrt(np.abs(tensor[..., 2])),
+        ]
+    features = np.dstack(channels)[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
+    return np.ascontiguousarray(features, dtype=np.float32)
+
+
+# --------------------------------------------------------------------------- densities
+
+
+@dataclass(frozen=True)
+class RegionDensities:
+    """Local Gaussian densities inside (p1) and outside (p2) the contour, Eq. (12).
+
+    The fields live on a regular grid in full-image coordinates (the pixels of the region of
+    interest, or a coarser grid, see ``RegionConfig.statistics_downsample``) and are read
+    anywhere by bilinear interpolation, nearest grid value beyond the grid: they vary
+    slowly (window ρ), so densities from the previous frame serve the next one's region of
+    interest as well (Section IV-A).
+
+    Attributes
+    ----------
+    grid_origin : (2,) float
+        Full-image position ``(x, y)`` of grid point ``[0, 0]``.
+    grid_spacing : float
+        Distance between grid points, pixels.
+    mean_inside, variance_inside, mean_outside, variance_outside : (gh, gw, C) float32
+        Per-channel local means μ_ij and variances σ_ij² on the grid.
+    """
+
+    grid_origin: tuple[float, float]
+    grid_spacing: float
+    mean_inside: np.ndarray
+    variance_inside: np.ndarray
+    mean_outside: np.ndarray
+    variance_outside: np.ndarray
+
+    def __post_init__(self):
+        origin = check_array(self.grid_origin, (2,), "grid_origin")
+        object.__setattr__(self, "grid_origin", (float(origin[0]), float(origin[1])))
+        if not (math.isfinite(self.grid_spacing) and self.grid_spacing > 0):
+            raise ShapeError(f"expected grid_spacing > 0, got {self.grid_spacing!r}")
+        shape = np.shape(self.mean_inside)
+        if len(shape) != 3 or min(shape) < 1:
+            raise ShapeError(f"expected shape (gh, gw, C) for `mean_inside`, got {shape}")
+        for name in ("mean_inside", "variance_inside", "mean_outside", "variance_outside"):
+            value = check_array(getattr(self, name), shape, name, np.float32)
+            object.__setattr__(self, name, np.ascontiguousarray(value))
+        for name in ("variance_inside", "variance_outside"):
+            if not np.all(getattr(self, name) > 0):
+                raise ShapeError(f"expected positive values for `{name}`, got some <= 0")
+
+    @property
+    def num_channels(self) -> int:
+        return self.mean_inside.shape[2]
+
+    def _grid_args(self, roi):
+        x0, y0 = int(roi[0]), int(roi[1])
+        cache = self.__dict__.get("_cache")
+        if cache is None:
+            # per grid point: 1/σ1², 1/σ2², log(σ2²/σ1²)
+            cache = (
+                np.ascontiguousarray(1.0 / self.variance_inside, np.float32),
+                np.ascontiguousarray(1.0 / self.variance_outside, np.float32),
+                np.ascontiguousarray(
+                    np.log(self.variance_outside / self.variance_inside), np.float32
+                ),
+            )
+            object.__setattr__(self, "_cache", cache)
+        return (
+            self.mean_inside,
+            cache[0],
+            self.mean_outside,
+            cache[1],
+            cache[2],
+            np.float32((x0 - self.grid_origin[0]) / self.grid_spacing),
+            np.float32((y0 - self.grid_origin[1]) / self.grid_spacing),
+            np.float32(1.0 / self.grid_spacing),
+        )
+
+    def log_likelihood_ratio(self, features: np.ndarray, roi) -> np.ndarray:
+        """log p1(s(x)) − log p2(s(x)), summed over independent channels.
+
+        Parameters
+        ----------
+        features : (h, w, C) float
+            Features of a region of interest.
+        roi : (4,) int
+            ``(x0, y0, x1, y1)`` of `features` in the full image.
+
+        Returns
+        -------
+        (h, w) float32
+        """
+        features = _check_features(features, self.num_channels, roi)
+        out = np.empty(features.shape[:2], np.float32)
+        _log_ratio_all(features, *self._grid_args(roi), out)
+        return out
+
+    def sample(self, roi) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Means and variances at the pixels of a region of interest.
+
+        Parameters
+        ----------
+        roi : (4,) int
+
+        Returns
+        -------
+        mean_inside, variance_inside, mean_outside, variance_outside : (h, w, C) float32
+        """
+        x0, y0, x1, y1 = (int(value) for value in roi)
+        s = self.grid_spacing
+        gx = np.clip(
+            (np.arange(x0, x1) - self.grid_origin[0]) / s, 0, self.mean_inside.shape[1] - 1
+        )
+        gy = np.clip(
+            (np.arange(y0, y1) - self.grid_origin[1]) / s, 0, self.mean_inside.shape[0] - 1
+        )
+        map_x, map_y = np.meshgrid(gx.astype(np.float32), gy.astype(np.float32))
+        out = []
+        for value in (
+            self.mean_inside,
+            self.variance_inside,
+            self.mean_outside,
+            self.variance_outside,
+        ):
+            sampled = cv2.remap(
+                value, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+            )
+            out.append(sampled.reshape(y1 - y0, x1 - x0, -1))
+        return tuple(out)
+
+
+def _check_features(features, num_channels, roi) -> np.ndarray:
+    features = np.asarray(features)
+    if features.ndim != 3 or features.shape[2] != num_channels:
+        raise ShapeError(
+            f"expected shape (h, w, {num_channels}) for `features`, got {features.shape}"
+        )
+    x0, y0, x1, y1 = (int(value) for value in roi)
+    if (y1 - y0, x1 - x0) != features.shape[:2]:
+        raise ShapeError(
+            f"expected `roi` of size {features.shape[1]}x{features.shape[0]} (w x h) matching "
+            f"`features`, got {(x0, y0, x1, y1)} for `roi`"
+        )
+    return np.ascontiguousarray(check_array(features, features.shape, "features", np.float32))
+
+
+@njit(cache=True, inline="always")
+def _pixel_log_ratio(
+    features, y, x, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing
+):
+    """Eq. (12): Σ_channels log N(s; μ1, σ1) − log N(s; μ2, σ2) at one pixel.
+
+    The grid fields (means, inverse variances, log variance ratio) are interpolated
+    bilinearly at the pixel.
+    """
+    gh, gw, c = mean1.shape
+    gx = gx0 + x * inv_spacing
+    gy = gy0 + y * inv_spacing
+    gx = min(max(gx, 0.0), gw - 1.0)
+    gy = min(max(gy, 0.0), gh - 1.0)
+    ix = min(int(gx), gw - 1)
+    iy = min(int(gy), gh - 1)
+    jx = min(ix + 1, gw - 1)
+    jy = min(iy + 1, gh - 1)
+    ax = gx - ix
+    ay = gy - iy
+    w00 = (1.0 - ax) * (1.0 - ay)
+    w01 = ax * (1.0 - ay)
+    w10 = (1.0 - ax) * ay
+    w11 = ax * ay
+    total = np.float32(0.0)
+    for k in range(c):
+        m1 = (
+            w00 * mean1[iy, ix, k]
+            + w01 * mean1[iy, jx, k]
+            + w10 * mean1[jy, ix, k]
+            + w11 * mean1[jy, jx, k]
+        )
+        a1 = (
+            w00 * ivar1[iy, ix, k]
+            + w01 * ivar1[iy, jx, k]
+            + w10 * ivar1[jy, ix, k]
+            + w11 * ivar1[jy, jx, k]
+        )
+        m2 = (
+            w00 * mean2[iy, ix, k]
+            + w01 * mean2[iy, jx, k]
+            + w10 * mean2[jy, ix, k]
+            + w11 * mean2[jy, jx, k]
+        )
+        a2 = (
+            w00 * ivar2[iy, ix, k]
+            + w01 * ivar2[iy, jx, k]
+            + w10 * ivar2[jy, ix, k]
+            + w11 * ivar2[jy, jx, k]
+        )
+        lv = (
+            w00 * log_var_ratio[iy, ix, k]
+            + w01 * log_var_ratio[iy, jx, k]
+            + w10 * log_var_ratio[jy, ix, k]
+            + w11 * log_var_ratio[jy, jx, k]
+        )
+        s = features[y, x, k]
+        d1 = s - m1
+        d2 = s - m2
+        total += np.float32(0.5) * (lv + d2 * d2 * a2 - d1 * d1 * a1)
+    return total
+
+
+@njit(cache=True)
+def _log_ratio_all(features, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing, out):
+    h, w, _ = features.shape
+    for y in range(h):
+        for x in range(w):
+            out[y, x] = _pixel_log_ratio(
+                features, y, x, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing
+            )
+
+
+@njit(cache=True)
+def _cell_sums(features, inside, factor, gh, gw):
+    """Cell averages of H, s, s², H s, H s² on a grid `factor` times coarser."""
+    h, w, c = features.shape
+    out = np.zeros((gh, gw, 1 + 4 * c), np.float32)
+    count = np.zeros((gh, gw), np.float32)
+    for y in range(h):
+        cy = y // factor
+        for x in range(w):
+            cx = x // factor
+            hv = inside[y, x]
+            out[cy, cx, 0] += hv
+            for k in range(c):
+                s = features[y, x, k]
+                ss = s * s
+                out[cy, cx, 1 + k] += s
+                out[cy, cx, 1 + c + k] += ss
+                out[cy, cx, 1 + 2 * c + k] += hv * s
+                out[cy, cx, 1 + 3 * c + k] += hv * ss
+            count[cy, cx] += 1.0
+    for cy in range(gh):
+        for cx in range(gw):
+            n = count[cy, cx]
+            for k in range(1 + 4 * c):
+                out[cy, cx, k] /= n
+    return out, count
+
+
+def _gaussian_kernel_size(sigma: float) -> int:
+    return 2 * math.ceil(3.0 * sigma) + 1
+
+
+def estimate_densities(
+    features: np.ndarray,
+    phi: np.ndarray,
+    config: RegionConfig,
+    roi=None,
+) -> RegionDensities:
+    """Local Gaussian densities of Eq. (12) by normalised convolution.
+
+    With K the Gaussian window (σ = ρ) and H the inside indicator (Φ > 0):
+    μ1 = K*(H s) / K*H, σ1² = K*(H s²) / K*H − μ1², and the same with 1 − H outside;
+    K*((1 − H) s) = K*s − K*(H s), so only K*s, K*s², K*H, K*(H s), K*(H s²) are filtered.
+    Borders are reflected (OpenCV's BORDER_REFLECT_101), kernel radius 3σ.
+
+    Parameters
+    ----------
+    features : (h, w, C) float
+        Feature channels (:func:`image_features`).
+    phi : (h, w) float
+        Level set; the inside is Φ > 0.
+    config : RegionConfig
+        Uses ``window_sigma``, ``variance_floor``, ``statistics_downsample``,
+        ``density_prior_weight``.
+    roi : (4,) int, optional
+        Position of the arrays in the full image; default ``(0, 0, w, h)``.
+
+    Returns
+    -------
+    RegionDensities
+
+    Notes
+    -----
+    The paper restricts the window to the region; the inside indicator here is the hard step
+    of Φ (the smoothed H has long tails that would mix the regions). Each local estimate is
+    mixed with the region's global statistics with weight ``density_prior_weight``, which
+    leaves it unchanged where the window holds region pixels and defines it elsewhere. With
+    ``statistics_downsample`` f > 1 the sums are averaged over f×f cells (exact cell sums;
+    partial cells at the far border of the region of interest are averaged over their pixels)
+    and filtered with σ = ρ/f; the window is then the Gaussian convolved with the cell box.
+    """
+    features = np.asarray(features)
+    if features.ndim != 3:
+        raise ShapeError(f"expected shape (h, w, C) for `features`, got {features.shape}")
+    h, w, c = features.shape
+    roi = (0, 0, w, h) if roi is None else tuple(int(value) for value in roi)
+    features = _check_features(features, c, roi)
+    phi = check_array(phi, (h, w), "phi", np.float32)
+    inside = (phi > 0).astype(np.float32)
+    factor = config.statistics_downsample
+    gh, gw = -(-h // factor), -(-w // factor)
+    # cell averages of H, s, s^2, H s, H s^2 (factor 1: the pixels themselves)
+    stack, count = _cell_sums(features, inside, factor, gh, gw)
+    # global statistics per region (the prior of the local estimates)
+    totals = (stack * count[..., None]).reshape(-1, stack.shape[2]).sum(axis=0, dtype=np.float64)
+    tiny = 1e-9
+    n_in = totals[0]
+    n_out = h * w - n_in
+    g_mean_in = totals[1 + 2 * c : 1 + 3 * c] / max(n_in, tiny)
+    g_sq_in = totals[1 + 3 * c :] / max(n_in, tiny)
+    g_mean_out = (totals[1 : 1 + c] - totals[1 + 2 * c : 1 + 3 * c]) / max(n_out, tiny)
+    g_sq_out = (totals[1 + c : 1 + 2 * c] - totals[1 + 3 * c :]) / max(n_out, tiny)
+
+    sigma = config.window_sigma / factor
+    ksize = _gaussian_kernel_size(sigma)
+    filtered = cv2.GaussianBlur(
+        stack, (ksize, ksize), sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT_101
+    ).reshape(stack.shape)
+    k_in = filtered[..., :1]
+    k_out = np.maximum(1.0 - k_in, 0.0)
+    k_s = filtered[..., 1 : 1 + c]
+    k_ss = filtered[..., 1 + c : 1 + 2 * c]
+    k_hs = filtered[..., 1 + 2 * c : 1 + 3 * c]
+    k_hss = filtered[..., 1 + 3 * c :]
+    kappa = config.density_prior_weight
+    weight_in = k_in + (kappa + tiny)
+    weight_out = k_out + (kappa + tiny)
+    mean_in = (k_hs + kappa * g_mean_in) / weight_in
+    sq_in = (k_hss + kappa * g_sq_in) / weight_in
+    mean_out = (k_s - k_hs + kappa * g_mean_out) / weight_out
+    sq_out = (k_ss - k_hss + kappa * g_sq_out) / weight_out
+    floor = config.variance_floor
+    var_in = np.maximum(sq_in - mean_in * mean_in, floor)
+    var_out = np.maximum(sq_out - mean_out * mean_out, floor)
+    # grid point [0, 0] sits at the centre of the first cell
+    offset = 0.5 * (factor - 1)
+    return RegionDensities(
+        (roi[0] + offset, roi[1] + offset), float(factor), mean_in, var_in, mean_out, var_out
+    )
+
+
+# --------------------------------------------------------------------------- Eq. (13)
+
+
+@njit(cache=True)
+def _band_iterations(
+    phi,
+    phi0,
+    band_radius,
+    num_iter,
+    time_step,
+    max_step,
+    width,
+    curvature_weight,
+    shape_weight,
+    log_ratio,
+    known,
+    features,
+    mean1,
+    ivar1,
+    mean2,
+    ivar2,
+    log_var_ratio,
+    gx0,
+    gy0,
+    inv_spacing,
+):
+    """Explicit steps of Eq. (13) on the narrow band, Neumann borders; returns the new Φ.
+
+    The log-likelihood ratio is evaluated where first needed and kept in `log_ratio`.
+    """
+    h, w = phi.shape
+    band_y = np.empty(h * w, np.int32)
+    band_x = np.empty(h * w, np.int32)
+    n = 0
+    for y in range(h):
+        for x in range(w):
+            if abs(phi[y, x]) < band_radius:
+                band_y[n] = y
+                band_x[n] = x
+                n += 1
+    for i in range(n):
+        y = band_y[i]
+        x = band_x[i]
+        if not known[y, x]:
+            log_ratio[y, x] = _pixel_log_ratio(
+                features, y, x, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing
+            )
+            known[y, x] = True
+    current = phi.copy()
+    nxt = phi.copy()
+    inv_pi = np.float32(1.0 / np.pi)
+    eps2 = width * width
+    for _ in range(num_iter):
+        for i in range(n):
+            y = band_y[i]
+            x = band_x[i]
+            ym = max(y - 1, 0)
+            yp = min(y + 1, h - 1)
+            xm = max(x - 1, 0)
+            xp = min(x + 1, w - 1)
+            c = current[y, x]
+            # curvature div(grad phi / |grad phi|), central differences
+            px = np.float32(0.5) * (current[y, xp] - current[y, xm])
+            py = np.float32(0.5) * (current[yp, x] - current[ym, x])
+            pxx = current[y, xp] - 2 * c + current[y, xm]
+            pyy = current[yp, x] - 2 * c + current[ym, x]
+            pxy = np.float32(0.25) * (
+                current[yp, xp] - current[yp, xm] - current[ym, xp] + current[ym, xm]
+            )
+            inv_norm = 1.0 / np.sqrt(px * px + py * py + np.float32(1e-8))
+            curvature = (pxx * py * py - 2 * px * py * pxy + pyy * px * px) * (
+                inv_norm * inv_norm * inv_norm
+            )
+            curvature = min(max(curvature, -1.0), 1.0)
+            # H'(phi) of H(s) = 1/2 + arctan(s / eps) / pi
+            dirac = width * inv_pi / (eps2 + c * c)
+            speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
+                2 * shape_weight * (phi0[y, x] - c)
+            )
+            step = min(max(time_step * speed, -max_step), max_step)
+            nxt[y, x] = c + step
+        current, nxt = nxt, current
+    return current
+
+
+def _signed_distance_fast(mask: np.ndarray) -> np.ndarray:
+    # 5x5 chamfer distance (within about 2% of Euclidean, 3x faster) for re-initialisation
+    inside = np.ascontiguousarray(mask.astype(np.uint8))
+    d_in = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_5)
+    d_out = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_5)
+    limit = float(np.hypot(*mask.shape))
+    return np.clip(np.where(mask, d_in - 0.5, 0.5 - d_out), -limit, limit).astype(np.float32)
+
+
+def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=None, known=None):
+    """Eq. (13) for `num_iter` iterations; returns (Φ, log ratio, where it is known)."""
+    h, w = phi0.shape
+    if log_ratio is None:
+        log_ratio = np.zeros((h, w), np.float32)
+        known = np.zeros((h, w), np.bool_)
+    if num_iter <= 0:
+        return phi, log_ratio, known
+    # a pixel can change sign only within reach of the per-iteration bound
+    band_radius = config.reinit_interval * config.max_step + 2.0
+    grid = densities._grid_args(roi)
+    remaining = num_iter
+    while remaining > 0:
+        count = min(config.reinit_interval, remaining)
+        phi = _band_iterations(
+            phi,
+            phi0,
+            np.float32(band_radius),
+            count,
+            np.float32(config.time_step),
+            np.float32(config.max_step),
+            np.float32(config.heaviside_width),
+            np.float32(config.curvature_weight),
+            np.float32(config.shape_weight),
+            log_ratio,
+            known,
+            features,
+            *grid,
+        )
+        remaining -= count
+        # keep phi a signed distance
+        phi = _signed_distance_fast(phi > 0)
+    return phi, log_ratio, known
+
+
+def evolve_level_set(
+    features: np.ndarray,
+    phi0: np.ndarray,
+    densities: RegionDensities,
+    config: RegionConfig,
+    phi_init: np.ndarray | None = None,
+    *,
+    roi=None,
+    num_iter: int | None = None,
+) -> np.ndarray:
+    """Gradient descent of Eq. (13) on the level set Φ with the shape prior Φ0.
+
+    Φ ← Φ + τ [H'(Φ)(log p1/p2 + ν div(∇Φ/|∇Φ|)) + 2λ(Φ0 − Φ)], each step bounded by
+    ``max_step`` per pixel, Φ re-initialised to a signed distance every ``reinit_interval``
+    iterations and at the end.
+
+    Parameters
+    ----------
+    features : (h, w, C) float
+        Feature channels in the region of interest.
+    phi0 : (h, w) float
+        Signed distance of the projected silhouette, pixels, > 0 inside.
+    densities : RegionDensities
+        p1, p2 (e.g. from the previous frame).
+    config : RegionConfig
+    phi_init : (h, w) float, optional
+        Start of the evolution; default Φ0.
+    roi : (4,) int, optional
+        Position of the arrays in the full image; default ``(0, 0, w, h)``.
+    num_iter : int, optional
+        Iterations; default ``config.num_iter``.
+
+    Returns
+    -------
+    (h, w) float32
+        Φ, a signed distance (> 0 inside); the start itself when no iteration runs.
+
+    Notes
+    -----
+    Only a narrow band |Φ| < ``reinit_interval`` · ``max_step`` + 2 is updated between
+    re-initialisations: farther pixels cannot change sign in that time and are reset by the
+    re-initialisation anyway. The re-initialisation is the distance transform of the region
+    with the 5x5 chamfer mask (within about 2% of the Euclidean distance, three times faster);
+    it snaps the contour to pixel boundaries. The log-likelihood ratio is evaluated only at
+    the band's pixels.
+    """
+    phi0 = np.asarray(phi0)
+    if phi0.ndim != 2:
+        raise ShapeError(f"expected shape (h, w) for `phi0`, got {phi0.shape}")
+    h, w = phi0.shape
+    phi0 = np.ascontiguousarray(check_array(phi0, (h, w), "phi0", np.float32))
+    roi = (0, 0, w, h) if roi is None else tuple(int(value) for value in roi)
+    features = _check_features(features, densities.num_channels, roi)
+    if features.shape[:2] != (h, w):
+        raise ShapeError(f"expected shape ({h}, {w}, C) for `features`, got {features.shape}")
+    phi = phi0 if phi_init is None else check_array(phi_init, (h, w), "phi_init", np.float32)
+    num_iter = config.num_iter if num_iter is None else int(num_iter)
+    phi, _, _ = _evolve(features, densities, roi, phi0, np.ascontiguousarray(phi), num_iter, config)
+    return phi
+
+
+# --------------------------------------------------------------------------- the cue
+
+
+@dataclass(frozen=True)
+class RegionRenderArrays:
+    """What the region cue needs from a tracking render of one camera.
+
+    Attributes
+    ----------
+    mask : (h, w) bool
+        Silhouette of the model at the current pose in the region of interest.
+    sdf : (h, w) float32
+        Its signed distance Φ0, pixels, > 0 inside.
+    points_model : (h, w, 3) float
+        Rest-frame surface point seen at each pixel.
+    segment_ids : (h, w) int
+        Segment seen at each pixel, −1 outside.
+    roi : (4,) int
+        ``(x0, y0, x1, y1)`` in the full image, end exclusive.
+    """
+
+    mask: np.ndarray
+    sdf: np.ndarray
+    points_model: np.ndarray
+    segment_ids: np.ndarray
+    roi: tuple[int, int, int, int]
+
+
+class RegionCue:
+    """Region-based correspondences for one camera rig (Section IV).
+
+    Holds, per camera, the densities of the last call: every call first runs
+    ``num_iter_previous`` level-set iterations with them, then re-estimates the densities
+    from that segmentation and runs ``num_iter`` more. In the first call of a new frame they
+    are the previous frame's densities (Section IV-A); in later calls of the same frame they
+    come from the same image at the previous pose. Also keeps the last segmentation Φ per
+    camera (:meth:`segmentation`).
+
+    Parameters
+    ----------
+    config : RegionConfig, optional
+    """
+
+    def __init__(self, config: RegionConfig | None = None):
+        self.config = RegionConfig() if config is None else config
+        if not isinstance(self.config, RegionConfig):
+            raise ConfigError(
+                f"expected a RegionConfig for `config`, got {type(self.config).__name__}"
+            )
+        self._densities: dict[int, RegionDensities] = {}
+        self._from_previous_frame: set[int] = set()
+        self._segmentations: dict[int, tuple[np.ndarray, tuple[int, int, int, int]]] = {}
+
+    def reset(self, camera_index: int | None = None) -> None:
+        """Forget the stored densities and segmentations (all cameras, or one)."""
+        if camera_index is None:
+            self._densities.clear()
+            self._segmentations.clear()
+            self._from_previous_frame.clear()
+        else:
+            self._densities.pop(int(camera_index), None)
+            self._segmentations.pop(int(camera_index), None)
+            self._from_previous_frame.discard(int(camera_index))
+
+    def new_frame(self) -> None:
+        """Mark the start of a new frame: the stored densities become the previous frame's."""
+        self._from_previous_frame = set(self._densities)
+
+    def segmentation(self, camera_index: int) -> tuple[np.ndarray, tuple] | None:
+        """The last segmentation of a camera: Φ (h, w) float32 (> 0 inside) and its roi."""
+        return self._segmentations.get(int(camera_index))
+
+    def densities(self, camera_index: int) -> RegionDensities | None:
+        """The densities stored for a camera, or None."""
+        return self._densities.get(int(camera_index))
+
+    def step(self, camera_index: int, image: np.ndarray, render) -> tuple[Correspondences, dict]:
+        """One refinement step: features, densities, level set, contour matching.
+
+        Parameters
+        ----------
+        camera_index : int
+            Camera of the image and render.
+        image : (H, W) or (H, W, 3) numeric
+            The camera's image, 0-255 scale.
+        render : RegionRenderArrays or mapping or object with the same fields
+            ``mask, sdf, points_model, segment_ids, roi`` of the model at the current pose
+            (e.g. :class:`cuetrack.render.tracking.TrackingRender`); ``sdf`` None is
+            computed from ``mask``.
+
+        Returns
+        -------
+        correspondences : Correspondences
+            Cue ``"contour"``, weight 1 each, pixels in full-image coordinates.
+        diagnostics : dict
+            JSON-friendly scalars: ``num_contour``, ``mean_length`` (pixels), ``agreement``
+            (IoU of the segmentation with the projected silhouette; low values mean the
+            image disagrees with the pose), ``mean_abs_log_ratio`` (on the silhouette
+            contour), ``previous_frame_densities``, ``roi`` and ``timings`` (seconds per
+            stage). The segmentation itself: :meth:`segmentation`. A render with an empty
+            silhouette gives no correspondences (``agreement`` None) and leaves the stored
+            densities alone.
+        """
+        config = self.config
+        camera_index = int(camera_index)
+        mask, sdf, points_model, segment_ids, roi = _unpack_render(render)
+        timings = {}
+        mask = np.asarray(mask, dtype=bool)
+        if mask.size == 0 or not mask.any():
+            # the model is not visible in this camera: no contour, nothing to learn
+            self._segmentations.pop(camera_index, None)
+            empty = Correspondences.empty(camera_index, cue="contour")
+            return empty, {
+                "num_contour": 0,
+                "mean_length": 0.0,
+                "agreement": None,
+                "mean_abs_log_ratio": 0.0,
+                "previous_frame_densities": False,
+                "roi": [int(v) for v in roi],
+                "timings": timings,
+            }
+        start = time.perf_counter()
+        roi = _check_roi(roi, np.shape(image))
+        features = image_features(image, roi, config)
+        if mask.shape != features.shape[:2]:
+            raise ShapeError(
+                f"expected shape {features.shape[:2]} for `mask` (the roi), got {mask.shape}"
+            )
+        if sdf is None:
+            sdf = signed_distance(mask)
+        phi0 = np.ascontiguousarray(check_array(sdf, mask.shape, "sdf", np.float32))
+        timings["features"] = time.perf_counter() - start
+
+        start = time.perf_counter()
+        phi = phi0
+        previous = self._densities.get(camera_index)
+        from_previous_frame = camera_index in self._from_previous_frame
+        self._from_previous_frame.discard(camera_index)
+        if (
+            previous is not None
+            and previous.num_channels == features.shape[2]
+            and config.num_iter_previous > 0
+        ):
+            # Section IV-A: a few iterations with the previous frame's densities first
+            phi, _, _ = _evolve(
+                features, previous, roi, phi0, phi, config.num_iter_previous, config
+            )
+        timings["level_set_previous"] = time.perf_counter() - start
+
+        start = time.perf_counter()
+        densities = estimate_densities(features, phi, config, roi=roi)
+        timings["densities"] = time.perf_counter() - start
+
+        start = time.perf_counter()
+        phi, log_ratio, known = _evolve(
+            features, densities, roi, phi0, phi, config.num_iter, config
+        )
+        timings["level_set"] = time.perf_counter() - start
+        self._densities[camera_index] = densities
+        self._segmentations[camera_index] = (phi, tuple(int(v) for v in roi))
+
+        start = time.perf_counter()
+        correspondences = contour_correspondences(
+            mask, phi0, points_model, segment_ids, phi, camera_index, roi, config
+        )
+        timings["matching"] = time.perf_counter() - start
+
+        inside, outside = phi > 0, mask
+        union = np.count_nonzero(inside | outside)
+        iou = np.count_nonzero(inside & outside) / union if union else 1.0
+        source = correspondences.info.get("source_pixels")
+        if source is not None and len(source):
+            local = source - np.array(roi[:2])
+            ratios = log_ratio[local[:, 1], local[:, 0]][known[local[:, 1], local[:, 0]]]
+            mean_abs_ratio = float(np.mean(np.abs(ratios))) if ratios.size else 0.0
+        else:
+            mean_abs_ratio = 0.0
+        lengths = correspondences.info.get("lengths", np.zeros(0))
+        diagnostics = {
+            "num_contour": len(correspondences),
+            "mean_length": float(np.mean(lengths)) if len(lengths) else 0.0,
+            "agreement": float(iou),
+            "mean_abs_log_ratio": mean_abs_ratio,
+            "previous_frame_densities": bool(from_previous_frame and previous is not None),
+            "roi": [int(v) for v in roi],
+            "timings": timings,
+        }
+        return correspondences, diagnostics
+
+
+def _unpack_render(render):
+    names = ("mask", "sdf", "points_model", "segment_ids", "roi")
+    try:
+        if isinstance(render, dict):
+            values = tuple(render[name] for name in names)
+        else:
+            values = tuple(getattr(render, name) for name in names)
+    except (KeyError, AttributeError) as exc:
+        raise InputError(
+            f"expected `render` with fields {', '.join(names)}, got {type(render).__name__} "
+            f"without {exc}"
+        ) from exc
+    return values

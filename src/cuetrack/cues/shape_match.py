@@ -1,0 +1,451 @@
+"""Shape matching between the projected model and the extracted region, Section IV-B.
+
+The projected silhouette of the model (its signed distance Φ0, Eq. 11) and the segmented
+region (the level set Φ after Eq. 13) are matched contour to contour; every contour pixel of
+the projected silhouette carries the model surface point seen there, so each match is a
+2D-3D correspondence for the pose solver (Eqs. 4-5).
+
+Two matchers:
+
+- **closest point** (Eq. 14): each silhouette contour pixel goes to the nearest contour pixel
+  of Φ, found with a linear-time Euclidean distance transform that returns nearest-point
+  indices (``cv2.distanceTransformWithLabels`` with ``DIST_LABEL_PIXEL``);
+- **regularised** (Eq. 15): a dense displacement field between the two distance images,
+  found with the optical-flow numerics (robust data term Ψ(s²) = sqrt(s² + ε²), ε = 0.001,
+  quadratic smoothness with weight α = 10 as in the paper's Fig. 4; coarse-to-fine warping,
+  lagged Ψ' fixed point, SOR), read at the silhouette contour pixels.
+
+Where the segmentation is ambiguous the level set stays at Φ0 and the correspondences have
+zero length, i.e. they hold the pose (Section V); matches longer than a maximum distance are
+dropped.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+from numba import njit
+
+from cuetrack.correspondences import Correspondences
+from cuetrack.errors import ConfigError, ShapeError, check_array
+
+if TYPE_CHECKING:  # pragma: no cover
+    from cuetrack.cues.region import RegionConfig
+
+__all__ = [
+    "closest_point_targets",
+    "contour_correspondences",
+    "inner_contour",
+    "regularised_displacement_field",
+    "regularised_targets",
+]
+
+
+def inner_contour(mask: np.ndarray) -> np.ndarray:
+    """Inner boundary of a region: pixels inside with a 4-neighbour outside.
+
+    Pixels on the array border count as contour only where the region ends inside the
+    array (the outside of the array repeats the border pixel), so a region cut by the
+    region of interest or the image edge gives no contour there.
+
+    Parameters
+    ----------
+    mask : (h, w) bool
+        The region.
+
+    Returns
+    -------
+    (h, w) bool
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ShapeError(f"expected shape (h, w) for `mask`, got {mask.shape}")
+    padded = np.pad(mask, 1, mode="edge")
+    outside_neighbour = (
+        ~padded[:-2, 1:-1] | ~padded[2:, 1:-1] | ~padded[1:-1, :-2] | ~padded[1:-1, 2:]
+    )
+    return mask & outside_neighbour
+
+
+def closest_point_targets(source_pixels: np.ndarray, target_contour: np.ndarray) -> np.ndarray:
+    """Closest target contour pixel for each source pixel, Eq. (14).
+
+    A Euclidean distance transform with nearest-point labels of the target contour,
+    linear in the number of pixels.
+
+    Parameters
+    ----------
+    source_pixels : (N, 2) int
+        ``(x, y)`` positions in the array.
+    target_contour : (h, w) bool
+        Target contour pixels; at least one.
+
+    Returns
+    -------
+    (N, 2) float
+        ``(x, y)`` of the nearest target contour pixel.
+    """
+    target_contour = np.asarray(target_contour, dtype=bool)
+    ys, xs = np.nonzero(target_contour)  # row-major: the order of the labels
+    if ys.size == 0:
+        raise ShapeError("expected at least one pixel in `target_contour`, got none")
+    source = np.asarray(source_pixels, dtype=np.int64).reshape(-1, 2)
+    # zero pixels are the sources of the transform
+    not_target = np.ascontiguousarray((~target_contour).astype(np.uint8))
+    _, labels = cv2.distanceTransformWithLabels(
+        not_target, cv2.DIST_L2, cv2.DIST_MASK_PRECISE, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    index = labels[source[:, 1], source[:, 0]] - 1
+    return np.stack([xs[index], ys[index]], axis=1).astype(np.float64)
+
+
+# --------------------------------------------------------------------------- Eq. (15)
+
+
+@njit(cache=True)
+def _bilinear(image, x, y):
+    h, w = image.shape
+    x = max(x, 0.0)
+    y = max(y, 0.0)
+    x = min(x, w - 1.0)
+    y = min(y, h - 1.0)
+    x0 = int(x)
+    y0 = int(y)
+    x1 = min(x0 + 1, w - 1)
+    y1 = min(y0 + 1, h - 1)
+    ax = x - x0
+    ay = y - y0
+    top = (1.0 - ax) * image[y0, x0] + ax * image[y0, x1]
+    bottom = (1.0 - ax) * image[y1, x0] + ax * image[y1, x1]
+    return (1.0 - ay) * top + ay * bottom
+
+
+@njit(cache=True)
+def _solve_level(
+    reference, target, u, v, alpha, epsilon, num_warps, num_fixed_point, num_sor, omega
+):
+    """One pyramid level: warping, lagged-Ψ' fixed point, SOR; updates u, v in place."""
+    h, w = reference.shape
+    grad_x = np.zeros((h, w), np.float32)
+    grad_y = np.zeros((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            xm = max(x - 1, 0)
+            xp = min(x + 1, w - 1)
+            ym = max(y - 1, 0)
+            yp = min(y + 1, h - 1)
+            grad_x[y, x] = (target[y, xp] - target[y, xm]) / max(xp - xm, 1)
+            grad_y[y, x] = (target[yp, x] - target[ym, x]) / max(yp - ym, 1)
+    tx = np.empty((h, w), np.float32)
+    ty = np.empty((h, w), np.float32)
+    tz = np.empty((h, w), np.float32)
+    a12 = np.empty((h, w), np.float32)
+    b1 = np.empty((h, w), np.float32)
+    b2 = np.empty((h, w), np.float32)
+    inv_u = np.empty((h, w), np.float32)
+    inv_v = np.empty((h, w), np.float32)
+    du = np.zeros((h, w), np.float32)
+    dv = np.zeros((h, w), np.float32)
+    for _ in range(num_warps):
+        # linearise target(x + w + dw) around the current field
+        for y in range(h):
+            for x in range(w):
+                px = x + u[y, x]
+                py = y + v[y, x]
+                tx[y, x] = _bilinear(grad_x, px, py)
+                ty[y, x] = _bilinear(grad_y, px, py)
+                tz[y, x] = _bilinear(target, px, py) - reference[y, x]
+                du[y, x] = 0.0
+                dv[y, x] = 0.0
+        for _ in range(num_fixed_point):
+            # lagged robust weights Ψ'(s²) = 1 / (2 sqrt(s² + ε²)) and the fixed parts of the
+            # linear system of this fixed-point iteration
+            for y in range(h):
+                for x in range(w):
+                    gx = tx[y, x]
+                    gy = ty[y, x]
+                    gz = tz[y, x]
+                    r = gz + gx * du[y, x] + gy * dv[y, x]
+                    p = 0.5 / np.sqrt(r * r + epsilon * epsilon)
+                    n = (x > 0) + (x < w - 1) + (y > 0) + (y < h - 1)
+                    a12[y, x] = p * gx * gy
+                    b1[y, x] = p * gx * gz
+                    b2[y, x] = p * gy * gz
+                    inv_u[y, x] = 1.0 / (p * gx * gx + alpha * n)
+                    inv_v[y, x] = 1.0 / (p * gy * gy + alpha * n)
+            for _ in range(num_sor):
+                for y in range(h):
+                    for x in range(w):
+                        su = 0.0
+                        sv = 0.0
+                        uc = u[y, x]
+                        vc = v[y, x]
+                        if x > 0:
+                            su += u[y, x - 1] + du[y, x - 1] - uc
+                            sv += v[y, x - 1] + dv[y, x - 1] - vc
+                        if x < w - 1:
+                            su += u[y, x + 1] + du[y, x + 1] - uc
+                            sv += v[y, x + 1] + dv[y, x + 1] - vc
+                        if y > 0:
+                            su += u[y - 1, x] + du[y - 1, x] - uc
+                            sv += v[y - 1, x] + dv[y - 1, x] - vc
+                        if y < h - 1:
+                            su += u[y + 1, x] + du[y + 1, x] - uc
+                            sv += v[y + 1, x] + dv[y + 1, x] - vc
+                        new_du = (alpha * su - a12[y, x] * dv[y, x] - b1[y, x]) * inv_u[y, x]
+                        du[y, x] = (1.0 - omega) * du[y, x] + omega * new_du
+                        new_dv = (alpha * sv - a12[y, x] * du[y, x] - b2[y, x]) * inv_v[y, x]
+                        dv[y, x] = (1.0 - omega) * dv[y, x] + omega * new_dv
+        for y in range(h):
+            for x in range(w):
+                u[y, x] += du[y, x]
+                v[y, x] += dv[y, x]
+
+
+def regularised_displacement_field(
+    reference_distance: np.ndarray,
+    target_distance: np.ndarray,
+    *,
+    smoothness_weight: float = 10.0,
+    epsilon: float = 0.001,
+    num_levels: int = 8,
+    finest_level: int = 2,
+    num_warps: int = 2,
+    num_fixed_point: int = 2,
+    num_sor: int = 10,
+    sor_omega: float = 1.8,
+    distance_clip: float = 20.0,
+) -> np.ndarray:
+    """Dense displacement between two distance images, the regularised matching of Eq. (15).
+
+    Minimises ∫ Ψ((target(x + w) − reference(x))²) dx + α ∫ |∇u|² + |∇v|² dx with
+    Ψ(s²) = sqrt(s² + ε²), coarse to fine (factor 2 per level) with warping, a lagged-Ψ'
+    fixed point and SOR sweeps at each level.
+
+    Parameters
+    ----------
+    reference_distance : (h, w) float
+        Distance image whose pixels get a displacement (here Φ0 of the projected model), pixels.
+    target_distance : (h, w) float
+        Distance image matched to (here the segmentation Φ), pixels.
+    smoothness_weight : float
+        α, 10 in the paper's Fig. 4.
+    epsilon : float
+        ε of Ψ, 0.001 as in the flow (Eq. 6).
+    num_levels : int
+        Pyramid levels, finest included, factor 2 per level; levels smaller than 8 pixels
+        are not built. The coarse levels carry the tangential part of the displacement along
+        the contour (which the data term alone cannot fix, an aperture problem), so the
+        pyramid should reach a few pixels.
+    finest_level : int
+        Finest level solved (0 = full resolution, 1 = half, 2 = quarter); the field is
+        upsampled from it. The distance images and the field are smooth, so coarser levels
+        lose little (measured in ``benchmarks/bench_region.py``).
+    num_warps, num_fixed_point, num_sor : int
+        Warps per level, lagged-Ψ' fixed-point iterations per warp, SOR sweeps per fixed point.
+    sor_omega : float
+        SOR relaxation factor in (0, 2).
+    distance_clip : float
+        Both distance images are clipped to ±`distance_clip` pixels: far from the contours
+        only the smoothness term acts.
+
+    Returns
+    -------
+    (h, w, 2) float32
+        Displacement ``(u, v)``: pixel x of the reference matches x + (u, v) in the target.
+
+    Notes
+    -----
+    Eq. (15) displaces Φ onto Φ0; here the field lives on the model's side (Φ0) so that it can be
+    read at the model's contour pixels, which carry the 3D points. The energy is the same with
+    the roles of the two images swapped.
+    """
+    reference = check_array(reference_distance, (None, None), "reference_distance", np.float32)
+    target = check_array(target_distance, reference.shape, "target_distance", np.float32)
+    if smoothness_weight <= 0:
+        raise ConfigError(f"expected smoothness_weight > 0, got {smoothness_weight}")
+    if not 0 < sor_omega < 2:
+        raise ConfigError(f"expected sor_omega in (0, 2), got {sor_omega}")
+    if num_levels < 1 or not 0 <= finest_level < num_levels:
+        raise ConfigError(
+            f"expected num_levels >= 1 and 0 <= finest_level < num_levels, got {num_levels}, "
+            f"{finest_level}"
+        )
+    h, w = reference.shape
+    reference = np.clip(reference, -distance_clip, distance_clip)
+    target = np.clip(target, -distance_clip, distance_clip)
+    pyramid = [(reference, target)]
+    for _ in range(1, num_levels):
+        r, t = pyramid[-1]
+        if min(r.shape) < 16:
+            break
+        size = ((r.shape[1] + 1) // 2, (r.shape[0] + 1) // 2)
+        # distances are in pixels of their level
+        pyramid.append(
+            (
+                0.5 * cv2.resize(r, size, interpolation=cv2.INTER_AREA),
+                0.5 * cv2.resize(t, size, interpolation=cv2.INTER_AREA),
+            )
+        )
+    finest = min(finest_level, len(pyramid) - 1)
+    u = np.zeros(pyramid[-1][0].shape, np.float32)
+    v = np.zeros_like(u)
+    for level in range(len(pyramid) - 1, finest - 1, -1):
+        r, t = pyramid[level]
+        if u.shape != r.shape:
+            scale_x = r.shape[1] / u.shape[1]
+            scale_y = r.shape[0] / u.shape[0]
+            u = cv2.resize(u, (r.shape[1], r.shape[0]), interpolation=cv2.INTER_LINEAR) * scale_x
+            v = cv2.resize(v, (r.shape[1], r.shape[0]), interpolation=cv2.INTER_LINEAR) * scale_y
+        u = np.ascontiguousarray(u, np.float32)
+        v = np.ascontiguousarray(v, np.float32)
+        _solve_level(
+            np.ascontiguousarray(r),
+            np.ascontiguousarray(t),
+            u,
+            v,
+            np.float32(smoothness_weight),
+            np.float32(epsilon),
+            num_warps,
+            num_fixed_point,
+            num_sor,
+            np.float32(sor_omega),
+        )
+    if u.shape != (h, w):
+        scale_x = w / u.shape[1]
+        scale_y = h / u.shape[0]
+        u = cv2.resize(u, (w, h), interpolation=cv2.INTER_LINEAR) * scale_x
+        v = cv2.resize(v, (w, h), interpolation=cv2.INTER_LINEAR) * scale_y
+    return np.stack([u, v], axis=-1).astype(np.float32)
+
+
+def regularised_targets(
+    source_pixels: np.ndarray,
+    reference_distance: np.ndarray,
+    target_distance: np.ndarray,
+    **solver_options,
+) -> np.ndarray:
+    """Targets of source pixels under the regularised matching of Eq. (15).
+
+    Parameters
+    ----------
+    source_pixels : (N, 2) int
+        ``(x, y)`` positions in the arrays.
+    reference_distance, target_distance : (h, w) float
+        See :func:`regularised_displacement_field`.
+    **solver_options
+        Passed to :func:`regularised_displacement_field`.
+
+    Returns
+    -------
+    (N, 2) float
+        ``(x, y)`` source position plus displacement.
+    """
+    field = regularised_displacement_field(reference_distance, target_distance, **solver_options)
+    source = np.asarray(source_pixels, dtype=np.int64).reshape(-1, 2)
+    return source + field[source[:, 1], source[:, 0]].astype(np.float64)
+
+
+def contour_correspondences(
+    mask: np.ndarray,
+    sdf: np.ndarray,
+    points_model: np.ndarray,
+    segment_ids: np.ndarray,
+    phi: np.ndarray,
+    camera_index: int,
+    roi: tuple[int, int, int, int],
+    config: RegionConfig,
+) -> Correspondences:
+    """Contour correspondences between the projected model and the segmentation, Section IV-B.
+
+    Parameters
+    ----------
+    mask : (h, w) bool
+        Projected silhouette of the model in the region of interest.
+    sdf : (h, w) float
+        Its signed distance Φ0 in pixels, > 0 inside.
+    points_model : (h, w, 3) float
+        Rest-frame model surface point seen at each pixel.
+    segment_ids : (h, w) int
+        Segment seen at each pixel, −1 outside.
+    phi : (h, w) float
+        Segmentation level set Φ (> 0 inside), signed distance in pixels.
+    camera_index : int
+        Camera of the render.
+    roi : (4,) int
+        ``(x0, y0, x1, y1)`` of the arrays in the full image, end exclusive.
+    config : RegionConfig
+        Uses ``matching`` ("closest" or "regularised"), ``max_match_distance`` and the
+        ``matching_*`` solver settings.
+
+    Returns
+    -------
+    Correspondences
+        Cue ``"contour"``: for every silhouette contour pixel (inner boundary: inside pixels
+        next to the outside, which carry a surface point) its match on the contour of Φ, in
+        full-image pixel coordinates, weight 1; matches longer than ``max_match_distance``
+        dropped. ``info`` holds the displacement lengths of the kept matches.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    if mask.ndim != 2:
+        raise ShapeError(f"expected shape (h, w) for `mask`, got {mask.shape}")
+    h, w = mask.shape
+    sdf = check_array(sdf, (h, w), "sdf", np.float32)
+    phi = check_array(phi, (h, w), "phi", np.float32)
+    points_model = check_array(points_model, (h, w, 3), "points_model", np.float64, finite=False)
+    segment_ids = check_array(segment_ids, (h, w), "segment_ids", np.int64)
+    x0, y0 = _check_roi(roi, (h, w))
+    source_contour = inner_contour(mask) & (segment_ids >= 0)
+    ys, xs = np.nonzero(source_contour)
+    valid = np.all(np.isfinite(points_model[ys, xs]), axis=1)
+    ys, xs = ys[valid], xs[valid]
+    target_contour = inner_contour(phi > 0)
+    if ys.size == 0 or not target_contour.any():
+        return Correspondences.empty(camera_index, cue="contour")
+    source = np.stack([xs, ys], axis=1)
+    if config.matching == "closest":
+        targets = closest_point_targets(source, target_contour)
+    else:
+        targets = regularised_targets(
+            source,
+            sdf,
+            phi,
+            smoothness_weight=config.matching_smoothness,
+            epsilon=config.matching_epsilon,
+            num_levels=config.matching_levels,
+            finest_level=config.matching_finest_level,
+            num_warps=config.matching_warps,
+            num_sor=config.matching_sor_iter,
+            distance_clip=config.max_match_distance + 2.0,
+        )
+    length = np.linalg.norm(targets - source, axis=1)
+    keep = length <= config.max_match_distance
+    pixels = targets[keep] + np.array([x0, y0], dtype=np.float64)
+    return Correspondences(
+        camera_index,
+        pixels,
+        points_model[ys[keep], xs[keep]],
+        segment_ids[ys[keep], xs[keep]],
+        np.ones(int(keep.sum())),
+        cue="contour",
+        info={
+            "source_pixels": source[keep] + np.array([x0, y0]),
+            "lengths": length[keep],
+            "num_dropped": int((~keep).sum()),
+        },
+    )
+
+
+def _check_roi(roi, shape) -> tuple[int, int]:
+    try:
+        x0, y0, x1, y1 = (int(value) for value in roi)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"expected four integers (x0, y0, x1, y1) for `roi`, got {roi!r}") from exc
+    if (y1 - y0, x1 - x0) != tuple(shape):
+        raise ShapeError(
+            f"expected `roi` of size {shape[1]}x{shape[0]} (w x h) matching the arrays, got "
+            f"{x1 - x0}x{y1 - y0} for `roi`"
+        )
+    return x0, y0

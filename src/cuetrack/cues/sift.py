@@ -1,0 +1,935 @@
+"""SIFT matches between successive frames, moved onto model vertices (Section III-D, Fig. 3).
+
+Pipeline of :func:`match_sift` (frame ``t`` → ``t+1``, one camera):
+
+1. SIFT keypoints and descriptors (OpenCV) of frame ``t`` only inside the unoccluded object
+   region, computed on a crop around it; keypoints of frame ``t+1`` inside the same region
+   enlarged by the expected motion.
+2. Nearest-neighbour distance-ratio matching, ratio 0.6 (paper).
+3. Conflicting matches deleted: when several keypoints of ``t`` match the same keypoint of
+   ``t+1``, all of them are dropped.
+4. Static-background rejection: when the mean displacement is above a threshold, matches that
+   did not move are dropped.
+5. Gross outliers: matches whose displacement exceeds the mean displacement by a multiple are
+   dropped (the paper's reference [15]).
+6. Geometric check. The paper estimates a preliminary pose from the 2D-3D correspondences and
+   drops matches that do not reproject; :func:`filter_by_reprojection` is that hook (the tracker
+   passes the predicted positions). Without a pose, a RANSAC homography (default), affine map
+   or fundamental matrix between the two frames plays that role, so the cue works standalone.
+
+:func:`sift_correspondences` then gives every match ``p → p'`` to the closest projected visible
+vertex ``q`` and returns the 2D-3D correspondence ``(q + p' − p, X_q)`` (Fig. 3).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cuetrack.correspondences import Correspondences
+from cuetrack.cues.occlusion import to_grey
+from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
+
+GEOMETRIC_MODELS = ("homography", "affine", "fundamental", "none")
+_MIN_MATCHES = {"homography": 6, "affine": 5, "fundamental": 10, "none": 0}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SiftConfig:
+    """Parameters of the SIFT cue (Section III-D).
+
+    Parameters
+    ----------
+    ratio : float
+        Nearest-neighbour distance-ratio threshold; a match is kept when
+        ``d_1 < ratio * d_2``. Paper: 0.6.
+    max_displacement_factor : float
+        A match is dropped when its displacement exceeds ``max_displacement_factor`` times the
+        mean displacement ("exceeds the average by a multiple", the paper gives no value).
+        Default 2.0: for a pure rotation of a disc the largest true displacement is 1.5 times
+        the mean, so 2.0 keeps every true match of a rigid in-plane motion.
+    min_displacement_limit_px : float
+        Lower bound of that limit, so that nearly static objects keep their sub-pixel jitter.
+    static_threshold_px : float
+        When the mean displacement is above this value, static matches are dropped (paper:
+        "a threshold", no value given). Default 3 px.
+    static_tolerance_px : float
+        Matches moving less than this count as static. Default 0.75 px.
+    geometric_model : {"homography", "affine", "fundamental", "none"}
+        Pose-free geometric check run inside :func:`match_sift`. ``"homography"`` (default)
+        suits rigid objects that are small or far compared with their depth extent;
+        ``"fundamental"`` is exact for any rigid object but only checks the epipolar line;
+        articulated objects should use ``"none"`` here and the pose-based check of
+        :func:`filter_by_reprojection` instead.
+    reprojection_threshold_px : float
+        Largest residual of the geometric or reprojection check. Default 3 px.
+    max_vertex_distance_px : float
+        A match is transferred to the closest projected visible vertex only when that vertex
+        is at most this far from the keypoint (Fig. 3). Default 5 px.
+    max_keypoints : int
+        Strongest keypoints kept in frame ``t`` (``0``: all); frame ``t+1`` keeps twice as many.
+    roi_margin_px : int
+        Expected inter-frame motion: the search region in frame ``t+1`` is the object's region in
+        frame ``t`` enlarged by this many pixels on each side. Default 40.
+    context_margin_px : int
+        Extra image border around each region given to SIFT, so that keypoints near the region's
+        edge get full descriptor support. Default 8.
+    contrast_threshold, edge_threshold, sigma : float
+        OpenCV SIFT detector parameters (Lowe's defaults 0.04, 10, 1.6).
+    num_octave_layers : int
+        OpenCV SIFT layers per octave (3).
+    ransac_max_iter : int
+        RANSAC iterations of the pose-free geometric check.
+    """
+
+    ratio: float = 0.6
+    max_displacement_factor: float = 2.0
+    min_displacement_limit_px: float = 3.0
+    static_threshold_px: float = 3.0
+    static_tolerance_px: float = 0.75
+    geometric_model: str = "homography"
+    reprojection_threshold_px: float = 3.0
+    max_vertex_distance_px: float = 5.0
+    max_keypoints: int = 1000
+    roi_margin_px: int = 40
+    context_margin_px: int = 8
+    contrast_threshold: float = 0.04
+    edge_threshold: float = 10.0
+    sigma: float = 1.6
+    num_octave_layers: int = 3
+    ransac_max_iter: int = 2000
+
+    def __post_init__(self):
+        if not 0.0 < self.ratio <= 1.0:
+            raise ConfigError(f"expected 0 < ratio <= 1 for `ratio`, got {self.ratio}")
+        if self.max_displacement_factor <= 1.0:
+            raise ConfigError(
+                "expected a value > 1 for `max_displacement_factor`, "
+                f"got {self.max_displacement_factor}"
+            )
+        for name in (
+            "min_displacement_limit_px",
+            "static_threshold_px",
+            "static_tolerance_px",
+            "max_vertex_distance_px",
+        ):
+            if getattr(self, name) < 0:
+                raise ConfigError(
+                    f"expected a non-negative value for `{name}`, got {getattr(self, name)}"
+                )
+        if self.reprojection_threshold_px <= 0:
+            raise ConfigError(
+                "expected a positive value for `reprojection_threshold_px`, "
+                f"got {self.reprojection_threshold_px}"
+            )
+        if self.geometric_model not in GEOMETRIC_MODELS:
+            raise ConfigError(
+                f"expected one of {GEOMETRIC_MODELS} for `geometric_model`, got {self.geometric_model!r}"
+            )
+        for name in ("max_keypoints", "roi_margin_px", "context_margin_px"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, np.integer)) or value < 0:
+                raise ConfigError(f"expected a non-negative integer for `{name}`, got {value!r}")
+        if self.num_octave_layers < 1 or self.sigma <= 0 or self.contrast_threshold < 0:
+            raise ConfigError(
+                "expected num_octave_layers >= 1, sigma > 0, contrast_threshold >= 0 for the SIFT "
+                f"detector, got {self.num_octave_layers}, {self.sigma}, {self.contrast_threshold}"
+            )
+        if self.ransac_max_iter < 1:
+            raise ConfigError(
+                f"expected a positive value for `ransac_max_iter`, got {self.ransac_max_iter}"
+            )
+
+
+@dataclass(frozen=True)
+class SiftFeatures:
+    """SIFT keypoints of one frame.
+
+    Attributes
+    ----------
+    points : (N, 2) float
+        Keypoint positions ``(x, y)`` in full-image pixels.
+    descriptors : (N, 128) float32
+    responses : (N,) float
+        Detector responses (used to keep the strongest keypoints).
+    roi : tuple of int
+        ``(x0, y0, x1, y1)`` (exclusive end): region whose keypoints are all present.
+    """
+
+    points: np.ndarray
+    descriptors: np.ndarray
+    responses: np.ndarray
+    roi: tuple
+
+    def __len__(self) -> int:
+        return self.points.shape[0]
+
+    def subset(self, index) -> SiftFeatures:
+        return replace(
+            self,
+            points=self.points[index],
+            descriptors=self.descriptors[index],
+            responses=self.responses[index],
+        )
+
+
+class SiftFeatureCache:
+    """Keypoints of frame ``t+1`` kept for reuse as frame ``t`` of the next pair.
+
+    Keys are any hashable, e.g. ``(frame_index, camera_index)``. Holds at most
+    ``max_entries`` entries (oldest dropped first).
+    """
+
+    def __init__(self, max_entries: int = 8):
+        if max_entries < 1:
+            raise ConfigError(f"expected a positive value for `max_entries`, got {max_entries}")
+        self.max_entries = int(max_entries)
+        self._entries: OrderedDict = OrderedDict()
+
+    def get(self, key: Hashable) -> SiftFeatures | None:
+        return self._entries.get(key)
+
+    def put(self, key: Hashable, features: SiftFeatures) -> None:
+        self._entries[key] = features
+        self._entries.move_to_end(key)
+        while len(self._entries) > self.max_entries:
+            self._entries.popitem(last=False)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def __contains__(self, key) -> bool:
+        return key in self._entries
+
+
+@dataclass(frozen=True)
+class SiftMatches:
+    """Matched keypoints between frames ``t`` and ``t+1``.
+
+    Attributes
+    ----------
+    points_t : (M, 2) float
+        Keypoint positions ``p`` in frame ``t`` (full-image pixels).
+    points_t1 : (M, 2) float
+        Matched positions ``p'`` in frame ``t+1``.
+    distance_ratios : (M,) float
+        ``d_1 / d_2`` of the ratio test.
+    stats : dict
+        Match counts after each filter (``keypoints_t``, ``keypoints_t1``, ``ratio``,
+        ``unique``, ``static``, ``displacement``, ``geometric``, ``reprojection``) and
+        timings in milliseconds (``time_*_ms``).
+    """
+
+    points_t: np.ndarray
+    points_t1: np.ndarray
+    distance_ratios: np.ndarray
+    stats: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        points_t = check_array(self.points_t, (None, 2), "points_t")
+        n = points_t.shape[0]
+        object.__setattr__(self, "points_t", points_t)
+        object.__setattr__(self, "points_t1", check_array(self.points_t1, (n, 2), "points_t1"))
+        object.__setattr__(
+            self, "distance_ratios", check_array(self.distance_ratios, (n,), "distance_ratios")
+        )
+
+    def __len__(self) -> int:
+        return self.points_t.shape[0]
+
+    @property
+    def displacements(self) -> np.ndarray:
+        """(M, 2) float: ``p' − p``."""
+        return self.points_t1 - self.points_t
+
+    def subset(self, index, stage: str | None = None) -> SiftMatches:
+        """A copy keeping the selected rows; ``stage`` records the new count in ``stats``."""
+        stats = dict(self.stats)
+        result = SiftMatches(
+            self.points_t[index], self.points_t1[index], self.distance_ratios[index], stats
+        )
+        if stage is not None:
+            stats[stage] = len(result)
+        return result
+
+    @staticmethod
+    def empty(stats: dict | None = None) -> SiftMatches:
+        return SiftMatches(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), dict(stats or {}))
+
+
+# --------------------------------------------------------------------------------------------
+# Regions of interest
+
+
+def _check_roi(roi, width: int, height: int, name: str) -> tuple:
+    values = np.asarray(roi).ravel()
+    if values.shape != (4,):
+        raise ShapeError(f"expected (x0, y0, x1, y1) for `{name}`, got {roi!r}")
+    x0, y0, x1, y1 = (round(float(v)) for v in values)
+    x0, y0 = max(x0, 0), max(y0, 0)
+    x1, y1 = min(x1, width), min(y1, height)
+    if x1 <= x0 or y1 <= y0:
+        raise InputError(
+            f"expected a non-empty region inside the {width}x{height} image for `{name}`, got {roi!r}"
+        )
+    return x0, y0, x1, y1
+
+
+def _grow_roi(roi: tuple, margin: int, width: int, height: int) -> tuple:
+    x0, y0, x1, y1 = roi
+    return (
+        max(x0 - margin, 0),
+        max(y0 - margin, 0),
+        min(x1 + margin, width),
+        min(y1 + margin, height),
+    )
+
+
+def _roi_contains(outer: tuple, inner: tuple) -> bool:
+    return (
+        outer[0] <= inner[0]
+        and outer[1] <= inner[1]
+        and outer[2] >= inner[2]
+        and outer[3] >= inner[3]
+    )
+
+
+def mask_bounding_box(mask: np.ndarray) -> tuple | None:
+    """Bounding box ``(x0, y0, x1, y1)`` (exclusive end) of a boolean mask, ``None`` if empty."""
+    rows = np.flatnonzero(mask.any(axis=1))
+    if rows.size == 0:
+        return None
+    cols = np.flatnonzero(mask.any(axis=0))
+    return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
+
+
+def _full_mask_region(mask, roi, height, width, name) -> tuple[np.ndarray, tuple]:
+    """Mask restricted to its region: returns (region mask (h, w) bool, roi)."""
+    mask = np.asarray(mask)
+    if mask.ndim != 2:
+        raise ShapeError(f"expected a 2D mask for `{name}`, got shape {mask.shape}")
+    mask = mask.astype(bool, copy=False)
+    if mask.shape == (height, width):
+        if roi is None:
+            roi = mask_bounding_box(mask)
+            if roi is None:
+                return np.zeros((0, 0), bool), None
+        else:
+            roi = _check_roi(roi, width, height, "roi_t")
+        x0, y0, x1, y1 = roi
+        return mask[y0:y1, x0:x1], roi
+    if roi is None:
+        raise ShapeError(
+            f"expected shape {(height, width)} for `{name}` (or the ROI's shape with `roi_t`), "
+            f"got {mask.shape}"
+        )
+    values = np.asarray(roi).ravel()
+    x0, y0, x1, y1 = (round(float(v)) for v in values)
+    if mask.shape != (y1 - y0, x1 - x0):
+        raise ShapeError(
+            f"expected shape {(y1 - y0, x1 - x0)} (the ROI's) for `{name}`, got {mask.shape}"
+        )
+    clipped = _check_roi(roi, width, height, "roi_t")
+    cx0, cy0, cx1, cy1 = clipped
+    return mask[cy0 - y0 : cy1 - y0, cx0 - x0 : cx1 - x0], clipped
+
+
+# --------------------------------------------------------------------------------------------
+# Detection and matching
+
+
+def _as_uint8(image, name: str) -> np.ndarray:
+    grey = to_grey(image, name)
+    if grey.dtype == np.uint8:
+        return grey
+    return np.clip(np.rint(grey), 0, 255).astype(np.uint8)
+
+
+def _detector(config: SiftConfig):
+    return cv2.SIFT_create(
+        nfeatures=0,
+        nOctaveLayers=int(config.num_octave_layers),
+        contrastThreshold=float(config.contrast_threshold),
+        edgeThreshold=float(config.edge_threshold),
+        sigma=float(config.sigma),
+    )
+
+
+def detect_sift(
+    image_grey: np.ndarray,
+    roi: tuple,
+    config: SiftConfig,
+    region_mask: np.ndarray | None = None,
+    max_keypoints: int = 0,
+    detector=None,
+) -> SiftFeatures:
+    """SIFT keypoints and descriptors inside ``roi`` (and ``region_mask``) of a grey image.
+
+    Parameters
+    ----------
+    image_grey : (H, W) uint8
+    roi : (x0, y0, x1, y1)
+        Exclusive end, inside the image. SIFT sees the ROI enlarged by
+        ``config.context_margin_px``; keypoints outside ``roi`` are dropped.
+    config : SiftConfig
+    region_mask : (y1 - y0, x1 - x0) bool, optional
+        Keypoints are kept only where it is true.
+    max_keypoints : int
+        Keep the strongest ones (``0``: all).
+
+    Returns
+    -------
+    SiftFeatures
+    """
+    height, width = image_grey.shape
+    x0, y0, x1, y1 = roi
+    cx0, cy0, cx1, cy1 = _grow_roi(roi, config.context_margin_px, width, height)
+    crop = np.ascontiguousarray(image_grey[cy0:cy1, cx0:cx1])
+    detection_mask = np.zeros(crop.shape, np.uint8)
+    if region_mask is None:
+        detection_mask[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0] = 255
+    else:
+        detection_mask[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0] = (
+            region_mask.astype(np.uint8) * 255
+        )
+    detector = detector if detector is not None else _detector(config)
+    keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
+    if not keypoints:
+        return SiftFeatures(np.zeros((0, 2)), np.zeros((0, 128), np.float32), np.zeros(0), roi)
+    points = cv2.KeyPoint_convert(keypoints).astype(np.float64) + (cx0, cy0)
+    responses = np.fromiter((k.response for k in keypoints), np.float64, len(keypoints))
+    features = SiftFeatures(points, np.asarray(descriptors, np.float32), responses, roi)
+    if max_keypoints and len(features) > max_keypoints:
+        features = features.subset(np.sort(np.argsort(-responses, kind="stable")[:max_keypoints]))
+    return features
+
+
+def _restrict_features(
+    features: SiftFeatures, roi: tuple, region_mask: np.ndarray, max_keypoints: int
+) -> SiftFeatures:
+    """Keypoints of cached features that fall inside ``roi`` where ``region_mask`` is true."""
+    x0, y0, x1, y1 = roi
+    ij = np.rint(features.points).astype(np.int64)
+    inside = (ij[:, 0] >= x0) & (ij[:, 0] < x1) & (ij[:, 1] >= y0) & (ij[:, 1] < y1)
+    keep = np.flatnonzero(inside)
+    keep = keep[region_mask[ij[keep, 1] - y0, ij[keep, 0] - x0]]
+    result = replace(features.subset(keep), roi=roi)
+    if max_keypoints and len(result) > max_keypoints:
+        result = result.subset(
+            np.sort(np.argsort(-result.responses, kind="stable")[:max_keypoints])
+        )
+    return result
+
+
+def ratio_test_matches(descriptors_t: np.ndarray, descriptors_t1: np.ndarray, ratio: float = 0.6):
+    """Nearest-neighbour distance-ratio matching (Lowe), brute force in L2.
+
+    Parameters
+    ----------
+    descriptors_t : (N, D) float
+    descriptors_t1 : (K, D) float
+    ratio : float
+        Keep ``i`` when ``d_1 < ratio * d_2`` (paper: 0.6).
+
+    Returns
+    -------
+    index_t : (M,) int
+    index_t1 : (M,) int
+        Nearest neighbour in ``descriptors_t1`` of each kept ``index_t``.
+    distance_ratios : (M,) float
+    """
+    a = np.asarray(descriptors_t, np.float32)
+    b = np.asarray(descriptors_t1, np.float32)
+    if a.shape[0] == 0 or b.shape[0] < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    squared = (a * a).sum(1)[:, None] + (b * b).sum(1)[None, :] - 2.0 * (a @ b.T)
+    np.maximum(squared, 0.0, out=squared)
+    rows = np.arange(a.shape[0])
+    nearest = np.argmin(squared, axis=1)
+    first = squared[rows, nearest].astype(np.float64)
+    squared[rows, nearest] = np.inf
+    second = squared[rows, np.argmin(squared, axis=1)].astype(np.float64)
+    pair = np.sqrt(np.stack([first, second], 1))
+    two = nearest[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.where(pair[:, 1] > 0, pair[:, 0] / pair[:, 1], 1.0)
+    keep = np.flatnonzero(ratios < ratio)
+    return keep.astype(np.int64), two[keep, 0].astype(np.int64), ratios[keep]
+
+
+def conflict_free(index_t1: np.ndarray, num_targets: int) -> np.ndarray:
+    """Boolean mask of matches whose target is matched by no other keypoint.
+
+    Conflicting matches (several keypoints of frame ``t`` on one keypoint of ``t+1``) are all
+    deleted (Section III-D).
+
+    Parameters
+    ----------
+    index_t1 : (M,) int
+        Target of each match.
+    num_targets : int
+
+    Returns
+    -------
+    (M,) bool
+    """
+    index_t1 = np.asarray(index_t1, np.int64)
+    if index_t1.size == 0:
+        return np.zeros(0, bool)
+    counts = np.bincount(index_t1, minlength=num_targets)
+    return counts[index_t1] == 1
+
+
+def filter_by_motion(matches: SiftMatches, config: SiftConfig) -> SiftMatches:
+    """Static-background and gross-displacement filters of Section III-D.
+
+    Steps: when the mean displacement is above ``static_threshold_px``, matches moving less
+    than ``static_tolerance_px`` are dropped; then matches whose displacement exceeds
+    ``max_displacement_factor`` times the mean displacement of the remaining ones (at least
+    ``min_displacement_limit_px``) are dropped.
+
+    Notes
+    -----
+    The paper names the displacement filter first. The static one runs first here: a large
+    static background pulls the mean down so far that the multiple-of-the-mean test would
+    otherwise drop the true, moving matches.
+    """
+    stats = dict(matches.stats)
+    if len(matches) == 0:
+        stats.update(static=0, displacement=0)
+        return SiftMatches.empty(stats)
+    lengths = np.linalg.norm(matches.displacements, axis=1)
+    keep = np.ones(len(matches), bool)
+    mean_all = float(lengths.mean())
+    stats["mean_displacement_px"] = mean_all
+    if mean_all > config.static_threshold_px:
+        keep &= lengths >= config.static_tolerance_px
+    stats["static"] = int(keep.sum())
+    if keep.any():
+        limit = max(
+            config.max_displacement_factor * float(lengths[keep].mean()),
+            config.min_displacement_limit_px,
+        )
+        keep &= lengths <= limit
+    stats["displacement"] = int(keep.sum())
+    return replace(matches.subset(keep), stats=stats)
+
+
+def geometric_residuals(
+    matches: SiftMatches, model: str, threshold_px: float, max_iter: int = 2000
+) -> np.ndarray | None:
+    """Residuals (pixels) of a RANSAC-fitted two-view model, ``None`` when too few matches.
+
+    ``"homography"``/``"affine"``: transfer error ``|H p − p'|``; ``"fundamental"``: Sampson
+    distance to the epipolar geometry.
+    """
+    if model == "none":
+        return np.zeros(len(matches))
+    if len(matches) < _MIN_MATCHES[model]:
+        return None
+    src = matches.points_t.astype(np.float64)
+    dst = matches.points_t1.astype(np.float64)
+    if model == "homography":
+        matrix, _ = cv2.findHomography(
+            src, dst, cv2.RANSAC, threshold_px, maxIters=int(max_iter), confidence=0.999
+        )
+        if matrix is None:
+            return None
+        projected = cv2.perspectiveTransform(src[None], matrix)[0]
+        return np.linalg.norm(projected - dst, axis=1)
+    if model == "affine":
+        matrix, _ = cv2.estimateAffine2D(
+            src,
+            dst,
+            method=cv2.RANSAC,
+            ransacReprojThreshold=threshold_px,
+            maxIters=int(max_iter),
+            confidence=0.999,
+        )
+        if matrix is None:
+            return None
+        return np.linalg.norm(src @ matrix[:, :2].T + matrix[:, 2] - dst, axis=1)
+    matrix, _ = cv2.findFundamentalMat(src, dst, cv2.FM_RANSAC, threshold_px, 0.999, int(max_iter))
+    if matrix is None or matrix.shape != (3, 3):
+        return None
+    ones = np.ones((len(src), 1))
+    x0 = np.hstack([src, ones])
+    x1 = np.hstack([dst, ones])
+    fx0 = x0 @ matrix.T
+    ftx1 = x1 @ matrix
+    numerator = np.einsum("ij,ij->i", x1, fx0) ** 2
+    denominator = fx0[:, 0] ** 2 + fx0[:, 1] ** 2 + ftx1[:, 0] ** 2 + ftx1[:, 1] ** 2
+    return np.sqrt(numerator / np.maximum(denominator, 1e-12))
+
+
+def filter_by_reprojection(
+    matches: SiftMatches,
+    predicted_points_t1: np.ndarray | Callable[[np.ndarray], np.ndarray] | None = None,
+    *,
+    threshold_px: float = 3.0,
+    geometric_model: str = "homography",
+    max_iter: int = 2000,
+) -> SiftMatches:
+    """Drop matches that disagree with a preliminary motion estimate (Section III-D).
+
+    Parameters
+    ----------
+    matches : SiftMatches
+    predicted_points_t1 : (M, 2) float, callable or None
+        Where each ``points_t`` should be in frame ``t+1`` under a preliminary pose (the
+        paper's check: solve a pose from the SIFT correspondences, project back). A callable
+        gets ``points_t`` (M, 2) and returns (M, 2). ``None``: fit ``geometric_model`` by
+        RANSAC between the two frames instead.
+    threshold_px : float
+        Largest residual kept, pixels.
+    geometric_model : {"homography", "affine", "fundamental", "none"}
+        Pose-free fallback (see :class:`SiftConfig`).
+
+    Returns
+    -------
+    SiftMatches
+        The inliers; ``stats["reprojection"]`` (pose-based) or ``stats["geometric"]``
+        (pose-free) holds the count, ``stats["geometric_check"]`` what was done.
+    """
+    if threshold_px <= 0:
+        raise ConfigError(f"expected a positive value for `threshold_px`, got {threshold_px}")
+    stats = dict(matches.stats)
+    if predicted_points_t1 is not None:
+        predicted = (
+            predicted_points_t1(matches.points_t)
+            if callable(predicted_points_t1)
+            else predicted_points_t1
+        )
+        predicted = check_array(predicted, (len(matches), 2), "predicted_points_t1")
+        residuals = np.linalg.norm(matches.points_t1 - predicted, axis=1)
+        keep = residuals <= threshold_px
+        stats["geometric_check"] = "pose"
+        stats["reprojection"] = int(keep.sum())
+        return replace(matches.subset(keep), stats=stats)
+    if geometric_model not in GEOMETRIC_MODELS:
+        raise ConfigError(
+            f"expected one of {GEOMETRIC_MODELS} for `geometric_model`, got {geometric_model!r}"
+        )
+    residuals = geometric_residuals(matches, geometric_model, threshold_px, max_iter)
+    if residuals is None:
+        stats["geometric_check"] = "skipped"
+        stats["geometric"] = len(matches)
+        return replace(matches, stats=stats)
+    keep = residuals <= threshold_px
+    stats["geometric_check"] = geometric_model
+    stats["geometric"] = int(keep.sum())
+    return replace(matches.subset(keep), stats=stats)
+
+
+def match_sift(
+    image_t: np.ndarray,
+    image_t1: np.ndarray,
+    mask_t: np.ndarray,
+    roi_t: tuple | None = None,
+    roi_t1: tuple | None = None,
+    config: SiftConfig | None = None,
+    *,
+    occluded_t: np.ndarray | None = None,
+    cache: SiftFeatureCache | None = None,
+    key_t: Hashable | None = None,
+    key_t1: Hashable | None = None,
+) -> SiftMatches:
+    """SIFT matches of the unoccluded object region from frame ``t`` to ``t+1`` (Section III-D).
+
+    Parameters
+    ----------
+    image_t, image_t1 : (H, W) or (H, W, 3) array
+        Grey values 0–255 (colour is converted to grey, RGB order).
+    mask_t : (H, W) or (y1 - y0, x1 - x0) bool
+        Object silhouette in frame ``t``, full image or the ROI ``roi_t``. Keypoints of frame
+        ``t`` are taken only inside it.
+    roi_t : (x0, y0, x1, y1), optional
+        Region of the object in frame ``t`` (exclusive end); default the mask's bounding box.
+    roi_t1 : (x0, y0, x1, y1), optional
+        Search region in frame ``t+1``; default ``roi_t`` enlarged by ``config.roi_margin_px``.
+    config : SiftConfig, optional
+    occluded_t : bool array, optional
+        Occlusion map r of frame ``t`` (true = occluded), same geometry as ``mask_t``;
+        occluded pixels are removed from the mask (Section III-C).
+    cache : SiftFeatureCache, optional
+        With ``key_t``/``key_t1``: features of frame ``t+1`` are stored under ``key_t1`` and
+        reused when a later call passes the same key as ``key_t``.
+
+    Returns
+    -------
+    SiftMatches
+        After ratio test, conflict removal, static and displacement filters and the pose-free
+        geometric check of ``config.geometric_model``.
+    """
+    config = config if config is not None else SiftConfig()
+    start = time.perf_counter()
+    grey_t = _as_uint8(image_t, "image_t")
+    grey_t1 = _as_uint8(image_t1, "image_t1")
+    if grey_t.shape != grey_t1.shape:
+        raise ShapeError(
+            f"expected `image_t1` of shape {grey_t.shape} like `image_t`, got {grey_t1.shape}"
+        )
+    height, width = grey_t.shape
+    roi_input = roi_t
+    region_mask, roi_t = _full_mask_region(mask_t, roi_t, height, width, "mask_t")
+    if occluded_t is not None and roi_t is not None:
+        occluded_region, _ = _full_mask_region(
+            occluded_t, roi_input if roi_input is not None else roi_t, height, width, "occluded_t"
+        )
+        if occluded_region.shape != region_mask.shape:
+            raise ShapeError(
+                f"expected `occluded_t` with the geometry of `mask_t`, got {np.asarray(occluded_t).shape}"
+            )
+        region_mask = region_mask & ~occluded_region
+    stats: dict = {}
+    if roi_t is None or not region_mask.any():
+        stats.update(
+            keypoints_t=0, keypoints_t1=0, ratio=0, unique=0, static=0, displacement=0, geometric=0
+        )
+        stats["time_total_ms"] = (time.perf_counter() - start) * 1e3
+        return SiftMatches.empty(stats)
+    roi_t1 = (
+        _check_roi(roi_t1, width, height, "roi_t1")
+        if roi_t1 is not None
+        else _grow_roi(roi_t, config.roi_margin_px, width, height)
+    )
+    detector = _detector(config)
+
+    # Frame t: unoccluded object region only (cached features of the previous pair if possible).
+    tick = time.perf_counter()
+    cached = cache.get(key_t) if (cache is not None and key_t is not None) else None
+    if cached is not None and _roi_contains(cached.roi, roi_t):
+        features_t = _restrict_features(cached, roi_t, region_mask, config.max_keypoints)
+        stats["cache_hit"] = True
+    else:
+        features_t = detect_sift(grey_t, roi_t, config, region_mask, config.max_keypoints, detector)
+        stats["cache_hit"] = False
+    stats["time_detect_t_ms"] = (time.perf_counter() - tick) * 1e3
+
+    # Frame t+1: the whole search region.
+    tick = time.perf_counter()
+    features_t1 = detect_sift(grey_t1, roi_t1, config, None, 2 * config.max_keypoints, detector)
+    if cache is not None and key_t1 is not None:
+        cache.put(key_t1, features_t1)
+    stats["time_detect_t1_ms"] = (time.perf_counter() - tick) * 1e3
+    stats["keypoints_t"] = len(features_t)
+    stats["keypoints_t1"] = len(features_t1)
+
+    # Distance-ratio matching, then conflicting matches deleted.
+    tick = time.perf_counter()
+    index_t, index_t1, ratios = ratio_test_matches(
+        features_t.descriptors, features_t1.descriptors, config.ratio
+    )
+    stats["ratio"] = int(index_t.size)
+    matches = SiftMatches(features_t.points[index_t], features_t1.points[index_t1], ratios, stats)
+    if len(matches) > 1:
+        # Keypoints detected with several orientations give the same match more than once:
+        # keep one per (p, p') pair, and identify targets by their position.
+        rounded_t = np.rint(matches.points_t * 100).astype(np.int64)
+        rounded_t1 = np.rint(matches.points_t1 * 100).astype(np.int64)
+        _, first = np.unique(np.hstack([rounded_t, rounded_t1]), axis=0, return_index=True)
+        first = np.sort(first)
+        matches = matches.subset(first)
+        _, target_ids = np.unique(rounded_t1[first], axis=0, return_inverse=True)
+        target_ids = target_ids.ravel()
+        # Conflicting matches (several keypoints on one target) are all deleted.
+        matches = matches.subset(conflict_free(target_ids, int(target_ids.max()) + 1))
+    stats["unique"] = len(matches)
+    stats["time_match_ms"] = (time.perf_counter() - tick) * 1e3
+
+    tick = time.perf_counter()
+    matches = filter_by_motion(replace(matches, stats=stats), config)
+    matches = filter_by_reprojection(
+        matches,
+        None,
+        threshold_px=config.reprojection_threshold_px,
+        geometric_model=config.geometric_model,
+        max_iter=config.ransac_max_iter,
+    )
+    stats = dict(matches.stats)
+    stats["time_filter_ms"] = (time.perf_counter() - tick) * 1e3
+    stats["time_total_ms"] = (time.perf_counter() - start) * 1e3
+    return replace(matches, stats=stats)
+
+
+# --------------------------------------------------------------------------------------------
+# Transfer to model vertices (Fig. 3)
+
+
+def sift_correspondences(
+    matches: SiftMatches,
+    vertices_pixels: np.ndarray,
+    visible_vertices: np.ndarray,
+    points_model: np.ndarray,
+    segment_ids: np.ndarray | None = None,
+    camera_index: int = 0,
+    config: SiftConfig | None = None,
+) -> Correspondences:
+    """2D-3D correspondences from SIFT matches, Fig. 3: ``(q + p' − p, X_q)``.
+
+    Each match ``p → p'`` is given to the closest projected visible vertex ``q`` of frame
+    ``t``; matches farther than ``config.max_vertex_distance_px`` from every visible vertex are
+    dropped.
+
+    Parameters
+    ----------
+    matches : SiftMatches
+    vertices_pixels : (V, 2) float
+        Projections of the model vertices in frame ``t`` (pose of frame ``t``).
+    visible_vertices : (V,) bool
+        Visible (and unoccluded) vertices.
+    points_model : (V, 3) float
+        Rest-pose model coordinates of the vertices.
+    segment_ids : (V,) int, optional
+        Segment of each vertex (default 0).
+    camera_index : int
+    config : SiftConfig, optional
+
+    Returns
+    -------
+    Correspondences
+        Cue ``"sift"``, weight 1 each (fusion sets 0.002·n_C, Section V). ``info`` holds
+        ``vertex_indices`` (N,), ``match_indices`` (N,) into ``matches`` and
+        ``vertex_distances_px`` (N,).
+    """
+    config = config if config is not None else SiftConfig()
+    vertices_pixels = check_array(vertices_pixels, (None, 2), "vertices_pixels", finite=False)
+    num_vertices = vertices_pixels.shape[0]
+    visible = np.asarray(visible_vertices)
+    if visible.shape != (num_vertices,):
+        raise ShapeError(
+            f"expected shape ({num_vertices},) for `visible_vertices`, got {visible.shape}"
+        )
+    visible = visible.astype(bool) & np.all(np.isfinite(vertices_pixels), axis=1)
+    points_model = check_array(points_model, (num_vertices, 3), "points_model")
+    if segment_ids is None:
+        segment_ids = np.zeros(num_vertices, np.int64)
+    segment_ids = check_array(segment_ids, (num_vertices,), "segment_ids", dtype=np.int64)
+    empty = Correspondences.empty(camera_index, "sift")
+    candidates = np.flatnonzero(visible)
+    if len(matches) == 0 or candidates.size == 0:
+        return replace(
+            empty,
+            info={
+                "vertex_indices": np.zeros(0, np.int64),
+                "match_indices": np.zeros(0, np.int64),
+                "vertex_distances_px": np.zeros(0),
+            },
+        )
+    tree = cKDTree(vertices_pixels[candidates])
+    distances, nearest = tree.query(
+        matches.points_t, k=1, distance_upper_bound=config.max_vertex_distance_px
+    )
+    keep = np.flatnonzero(np.isfinite(distances))
+    vertex_indices = candidates[nearest[keep]]
+    # Fig. 3: the keypoint's 2D translation p' − p is given to the closest vertex q.
+    pixels = vertices_pixels[vertex_indices] + matches.displacements[keep]
+    return Correspondences(
+        camera_index,
+        pixels,
+        points_model[vertex_indices],
+        segment_ids[vertex_indices],
+        np.ones(keep.size),
+        "sift",
+        info={
+            "vertex_indices": vertex_indices,
+            "match_indices": keep,
+            "vertex_distances_px": distances[keep],
+        },
+    )
+
+
+def reject_reprojection_outliers(
+    correspondences: Correspondences, projected_pixels: np.ndarray, threshold_px: float = 3.0
+) -> Correspondences:
+    """Keep correspondences whose model point, projected at a preliminary pose, lands within
+    ``threshold_px`` of the correspondence pixel (the paper's final SIFT outlier check).
+
+    Parameters
+    ----------
+    correspondences : Correspondences
+    projected_pixels : (N, 2) float
+        ``π(X_q)`` at the preliminary pose, in the same camera.
+    threshold_px : float
+    """
+    if threshold_px <= 0:
+        raise ConfigError(f"expected a positive value for `threshold_px`, got {threshold_px}")
+    projected = check_array(
+        projected_pixels, (len(correspondences), 2), "projected_pixels", finite=False
+    )
+    residuals = np.linalg.norm(correspondences.pixels - projected, axis=1)
+    keep = residuals <= threshold_px
+    info = {
+        key: (
+            value[keep]
+            if isinstance(value, np.ndarray) and value.shape[:1] == keep.shape
+            else value
+        )
+        for key, value in correspondences.info.items()
+    }
+    return replace(correspondences.subset(keep), info=info)
+
+
+class SiftCue:
+    """Thin holder of a :class:`SiftConfig` and a feature cache (Section III-D).
+
+    ``cue.match(...)`` calls :func:`match_sift` with the cache; ``cue.correspondences(...)``
+    calls :func:`sift_correspondences`.
+    """
+
+    def __init__(self, config: SiftConfig | None = None, cache: SiftFeatureCache | None = None):
+        self.config = config if config is not None else SiftConfig()
+        self.cache = cache if cache is not None else SiftFeatureCache()
+
+    def match(
+        self,
+        image_t,
+        image_t1,
+        mask_t,
+        roi_t=None,
+        roi_t1=None,
+        *,
+        occluded_t=None,
+        key_t=None,
+        key_t1=None,
+    ) -> SiftMatches:
+        return match_sift(
+            image_t,
+            image_t1,
+            mask_t,
+            roi_t,
+            roi_t1,
+            self.config,
+            occluded_t=occluded_t,
+            cache=self.cache,
+            key_t=key_t,
+            key_t1=key_t1,
+        )
+
+    def correspondences(
+        self,
+        matches,
+        vertices_pixels,
+        visible_vertices,
+        points_model,
+        segment_ids=None,
+        camera_index=0,
+    ) -> Correspondences:
+        return sift_correspondences(
+            matches,
+            vertices_pixels,
+            visible_vertices,
+            points_model,
+            segment_ids,
+            camera_index,
+            self.config,
+        )

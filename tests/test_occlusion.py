@@ -1,0 +1,275 @@
+"""Tests of the occlusion detector (Section III-C, Eqs. 9-10)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+from scipy.ndimage import gaussian_filter
+
+from cuetrack.cues.occlusion import (
+    AppearanceModel,
+    OcclusionConfig,
+    extract_patches,
+    histogram_distance,
+    occlusion_map,
+    patch_histograms,
+    to_grey,
+)
+from cuetrack.errors import ConfigError, InputError, ShapeError
+
+SIZE = 160
+HALF = 56
+SHIFT = np.array([2.3, -1.6])
+OCCLUDER = (40, 62, 100, 112)  # x0, y0, x1, y1 in frame 1
+
+
+def _texture(rng, height, width):
+    texture = np.zeros((height, width))
+    for sigma in (1.0, 2.5, 6.0):
+        texture += gaussian_filter(rng.standard_normal((height, width)), sigma) * sigma
+    texture = (texture - texture.min()) / np.ptp(texture)
+    return (texture * 230 + 12).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    """A textured square object (vertex grid, 4 px spacing) over a textured background, moved
+    by a sub-pixel translation between frames 0 and 1; frame 1 with an occluder pasted."""
+    rng = np.random.default_rng(5)
+    background = _texture(rng, SIZE, SIZE)
+    texture = _texture(rng, SIZE, SIZE)
+    square = np.zeros((SIZE, SIZE), np.float32)
+    square[SIZE // 2 - HALF : SIZE // 2 + HALF, SIZE // 2 - HALF : SIZE // 2 + HALF] = 1
+
+    def frame(shift, noise):
+        move = np.float32([[1, 0, shift[0]], [0, 1, shift[1]]])
+        coverage = cv2.warpAffine(square, move, (SIZE, SIZE))
+        image = coverage * cv2.warpAffine(texture, move, (SIZE, SIZE)) + (1 - coverage) * background
+        return (image + rng.normal(0, noise, image.shape)).astype(np.float32), coverage > 0.5
+
+    ys, xs = np.mgrid[
+        SIZE // 2 - HALF + 2 : SIZE // 2 + HALF : 4, SIZE // 2 - HALF + 2 : SIZE // 2 + HALF : 4
+    ]
+    vertices = np.stack([xs.ravel(), ys.ravel()], 1).astype(float)
+    image_0, mask_0 = frame((0.0, 0.0), 2.0)
+    image_1, mask_1 = frame(SHIFT, 2.0)
+    occluded_image = image_1.copy()
+    x0, y0, x1, y1 = OCCLUDER
+    # a dark, weakly textured occluder (a hand, a stick)
+    occluded_image[y0:y1, x0:x1] = 25 + 0.3 * _texture(rng, y1 - y0, x1 - x0)
+    truth = np.zeros((SIZE, SIZE), bool)
+    truth[y0:y1, x0:x1] = True
+    return {
+        "image_0": image_0,
+        "mask_0": mask_0,
+        "image_1": image_1,
+        "mask_1": mask_1,
+        "vertices": vertices,
+        "occluded_image": occluded_image,
+        "truth": truth & mask_1,
+    }
+
+
+def _vertex_truth(pixels, margin):
+    x0, y0, x1, y1 = OCCLUDER
+    inside = (
+        (pixels[:, 0] >= x0 + margin)
+        & (pixels[:, 0] < x1 - margin)
+        & (pixels[:, 1] >= y0 + margin)
+        & (pixels[:, 1] < y1 - margin)
+    )
+    near = (
+        (pixels[:, 0] >= x0 - margin)
+        & (pixels[:, 0] < x1 + margin)
+        & (pixels[:, 1] >= y0 - margin)
+        & (pixels[:, 1] < y1 + margin)
+    )
+    return inside, ~near
+
+
+def _model(scene, **kwargs):
+    vertices = scene["vertices"]
+    model = AppearanceModel(len(vertices), 2, config=OcclusionConfig(**kwargs))
+    model.initialise(
+        0, scene["image_0"], vertices, np.ones(len(vertices), bool), mask=scene["mask_0"]
+    )
+    return model
+
+
+def test_histogram_distance_bounds():
+    a = np.array([[0.5, 0.5, 0.0, 0.0], [0.25, 0.25, 0.25, 0.25]])
+    b = np.array([[0.0, 0.0, 0.5, 0.5], [0.25, 0.25, 0.25, 0.25]])
+    np.testing.assert_allclose(histogram_distance(a, b), [1.0, 0.0])
+    values = np.array([[0.0, 255.0, 128.0, 8.0]])
+    hard, totals = patch_histograms(values, None, 16, soft_binning=False)
+    np.testing.assert_allclose(hard[0, [0, 8, 15]], [0.5, 0.25, 0.25])
+    assert totals[0] == 4
+    soft, _ = patch_histograms(values, None, 16, soft_binning=True)
+    np.testing.assert_allclose(soft.sum(), 1.0)
+    # 128 lies on the edge between bins 7 and 8: split evenly
+    np.testing.assert_allclose(soft[0, [7, 8]], [0.125, 0.125])
+
+
+def test_extract_patches_bilinear():
+    image = np.add.outer(np.arange(20.0) * 10, np.arange(30.0))  # value = 10 y + x
+    patches = extract_patches(image, np.array([[5.5, 7.25]]), 3)
+    expected = [10 * (7.25 + dy) + 5.5 + dx for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+    np.testing.assert_allclose(patches[0], expected, rtol=1e-6)
+    border = extract_patches(np.ones((4, 4)), np.array([[0.0, 0.0]]), 3, constant_border=True)
+    assert border[0].sum() == 4  # only the 2 x 2 samples inside the image
+
+
+def test_occluder_detected(scene):
+    model = _model(scene)
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    occluded, distances = model.detect(
+        0, scene["occluded_image"], vertices_1, visible, mask=scene["mask_1"]
+    )
+    inside, outside = _vertex_truth(vertices_1, margin=model.patch_size // 2)
+    assert inside.sum() > 50
+    recall = occluded[inside].mean()
+    precision = (occluded & inside).sum() / max((occluded & (inside | outside)).sum(), 1)
+    assert recall >= 0.95
+    assert precision >= 0.95
+    assert np.all(distances[~np.isnan(distances)] <= 1.0)
+    # dense map for the flow cue, in an ROI
+    roi = (20, 20, 140, 140)
+    dense = occlusion_map(vertices_1, visible, occluded, scene["mask_1"][20:140, 20:140], roi)
+    assert dense.shape == (120, 120)
+    truth = scene["truth"][20:140, 20:140]
+    intersection = (dense & truth).sum()
+    union = (dense | truth).sum()
+    assert intersection / union > 0.8
+    assert not dense[~scene["mask_1"][20:140, 20:140]].any()
+    # the same map from a full-image mask
+    np.testing.assert_array_equal(
+        occlusion_map(vertices_1, visible, occluded, scene["mask_1"], roi), dense
+    )
+
+
+def test_clean_frame_has_no_occlusion(scene):
+    model = _model(scene)
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    occluded, distances = model.detect(
+        0, scene["image_1"], vertices_1, visible, mask=scene["mask_1"]
+    )
+    assert np.isfinite(distances).mean() > 0.95
+    assert occluded.mean() < 0.01
+    dense = occlusion_map(vertices_1, visible, occluded, scene["mask_1"])
+    assert dense.mean() < 0.01
+
+
+def test_silhouette_mask_ignores_background_near_contour(scene):
+    # A moving object over a changing background: patches of the vertices on the contour see
+    # new background, which is no occlusion.
+    low, high = SIZE // 2 - HALF, SIZE // 2 + HALF - 1
+    edge = np.arange(low, high + 1, 4.0)
+    contour = np.concatenate(
+        [np.stack([edge, np.full_like(edge, value)], 1) for value in (low, high)]
+        + [np.stack([np.full_like(edge, value), edge], 1) for value in (low, high)]
+    )
+    vertices_0 = np.vstack([scene["vertices"], contour])
+    vertices_1 = vertices_0 + SHIFT
+    visible = np.ones(len(vertices_0), bool)
+    image_1 = scene["image_1"].copy()
+    image_1[~scene["mask_1"]] = 0.0
+    config = OcclusionConfig(threshold=0.35)
+    model = AppearanceModel(len(vertices_0), 1, config=config)
+    model.initialise(0, scene["image_0"], vertices_0, visible, mask=scene["mask_0"])
+    with_mask = model.detect(0, image_1, vertices_1, visible, mask=scene["mask_1"])[0]
+    model = AppearanceModel(len(vertices_0), 1, config=config)
+    model.initialise(0, scene["image_0"], vertices_0, visible)
+    without_mask = model.detect(0, image_1, vertices_1, visible)[0]
+    assert with_mask.mean() < 0.01
+    assert without_mask[-len(contour) :].mean() > 0.5
+
+
+def test_update_skips_occluded_vertices(scene):
+    model = _model(scene, update_rate=0.25)
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    visible[:5] = False
+    before = model.patches.copy()
+    weights_before = model.patch_weights.copy()
+    occluded, _ = model.detect(
+        0, scene["occluded_image"], vertices_1, visible, mask=scene["mask_1"]
+    )
+    assert occluded.sum() > 50
+    model.update(0, scene["occluded_image"], vertices_1, visible & ~occluded, mask=scene["mask_1"])
+    kept = occluded | ~visible
+    np.testing.assert_array_equal(model.patches[0, kept], before[0, kept])
+    np.testing.assert_array_equal(model.patch_weights[0, kept], weights_before[0, kept])
+    updated = ~kept
+    current = extract_patches(scene["occluded_image"], vertices_1[updated], model.patch_size)
+    np.testing.assert_allclose(
+        model.patches[0, updated], 0.75 * before[0, updated] + 0.25 * current, rtol=1e-5, atol=1e-3
+    )
+    # camera 1 was never initialised: untouched, and nothing is detected there
+    assert not model.valid[1].any() and not model.patches[1].any()
+    occluded_1, distances_1 = model.detect(1, scene["occluded_image"], vertices_1, visible)
+    assert not occluded_1.any() and np.isnan(distances_1).all()
+    # a first update takes the current patch as it is
+    model.update(1, scene["image_1"], vertices_1, visible)
+    np.testing.assert_allclose(
+        model.patches[1, visible],
+        extract_patches(scene["image_1"], vertices_1[visible], model.patch_size),
+    )
+
+
+def test_cameras_are_independent(scene):
+    model = _model(scene)
+    vertices = scene["vertices"]
+    visible = np.ones(len(vertices), bool)
+    model.initialise(1, scene["occluded_image"], vertices + SHIFT, visible)
+    occluded_0, _ = model.detect(
+        0, scene["image_1"], vertices + SHIFT, visible, mask=scene["mask_1"]
+    )
+    occluded_1, _ = model.detect(1, scene["image_1"], vertices + SHIFT, visible)
+    assert occluded_0.mean() < 0.01
+    assert occluded_1.sum() > 50  # camera 1 remembers the occluder as the object's appearance
+
+
+def test_colour_and_invisible_vertices(scene):
+    model = _model(scene)
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    visible[::2] = False
+    vertices_1 = vertices_1.copy()
+    vertices_1[1] = (-50.0, 10.0)  # outside the image
+    colour = np.repeat(scene["occluded_image"][..., None], 3, axis=2)
+    occluded, distances = model.detect(0, colour, vertices_1, visible, mask=scene["mask_1"])
+    assert np.isnan(distances[~visible]).all() and not occluded[~visible].any()
+    assert np.isnan(distances[1])
+    grey = model.detect(0, scene["occluded_image"], vertices_1, visible, mask=scene["mask_1"])[1]
+    np.testing.assert_allclose(distances, grey, atol=0.02)
+    np.testing.assert_allclose(to_grey(np.full((2, 2, 3), 100, np.uint8)), 100)
+
+
+def test_bad_input(scene):
+    with pytest.raises(ConfigError, match="threshold"):
+        OcclusionConfig(threshold=1.5)
+    with pytest.raises(ConfigError, match="patch_size"):
+        OcclusionConfig(patch_size=8)
+    with pytest.raises(ConfigError, match="update_rate"):
+        OcclusionConfig(update_rate=0.0)
+    model = AppearanceModel(10, 1, patch_size=5)
+    assert model.patch_size == 5
+    with pytest.raises(ShapeError, match="vertices_pixels"):
+        model.detect(0, scene["image_0"], np.zeros((9, 2)), np.ones(10, bool))
+    with pytest.raises(ShapeError, match="visible"):
+        model.detect(0, scene["image_0"], np.zeros((10, 2)), np.ones(9, bool))
+    with pytest.raises(InputError, match="camera_index"):
+        model.detect(3, scene["image_0"], np.zeros((10, 2)), np.ones(10, bool))
+    with pytest.raises(ShapeError, match="image"):
+        model.detect(0, np.zeros((4, 4, 2)), np.zeros((10, 2)), np.ones(10, bool))
+    with pytest.raises(ShapeError, match="mask"):
+        occlusion_map(
+            np.zeros((10, 2)),
+            np.ones(10, bool),
+            np.ones(10, bool),
+            np.ones((5, 5), bool),
+            (0, 0, 8, 8),
+        )

@@ -1,0 +1,418 @@
+"""Tests of the region cue (Section IV): densities (Eq. 12), level set (Eq. 13), matching (Eqs. 14-15)."""
+
+import dataclasses
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from cuetrack.cues.region import (
+    RegionConfig,
+    RegionCue,
+    RegionDensities,
+    RegionRenderArrays,
+    estimate_densities,
+    evolve_level_set,
+    image_features,
+    signed_distance,
+)
+from cuetrack.cues.shape_match import (
+    closest_point_targets,
+    contour_correspondences,
+    inner_contour,
+    regularised_displacement_field,
+)
+from cuetrack.errors import ConfigError, InputError, ShapeError
+
+SIZE = 160
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(7)
+
+
+def _square(center, half, size=SIZE):
+    yy, xx = np.mgrid[:size, :size]
+    return (np.abs(xx - center[0]) <= half) & (np.abs(yy - center[1]) <= half)
+
+
+def _disc(center, radius, size=SIZE):
+    yy, xx = np.mgrid[:size, :size]
+    return (xx - center[0]) ** 2 + (yy - center[1]) ** 2 <= radius**2
+
+
+def _textured_scene(rng, mask, noise=10.0):
+    """Reddish finely textured object over a bluish smoother background, RGB 0-255."""
+    size = mask.shape[0]
+
+    def texture(sigma, amplitude):
+        field = cv2.GaussianBlur(rng.normal(size=(size, size)).astype(np.float32), (0, 0), sigma)
+        return (field / field.std() * amplitude)[..., None]
+
+    background = np.array([90.0, 110.0, 130.0]) + texture(3.0, 20.0)
+    foreground = np.array([150.0, 100.0, 90.0]) + texture(1.0, 20.0)
+    image = np.where(mask[..., None], foreground, background)
+    image = image + rng.normal(0.0, noise, image.shape)
+    return np.clip(image, 0, 255).astype(np.float32)
+
+
+def _render(mask, roi):
+    """Render arrays of a silhouette: fake model points (x, y, 0) on segment 2."""
+    x0, y0, x1, y1 = roi
+    local = mask[y0:y1, x0:x1]
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    points = np.dstack([xx, yy, np.zeros_like(xx)]).astype(np.float64)
+    segments = np.where(local, 2, -1)
+    return RegionRenderArrays(local, signed_distance(local), points, segments, roi)
+
+
+def _iou(a, b):
+    return np.count_nonzero(a & b) / np.count_nonzero(a | b)
+
+
+# --------------------------------------------------------------------------- segmentation
+
+
+def test_segmentation_moves_toward_true_silhouette(rng):
+    true = _square((80, 80), 35)
+    image = _textured_scene(rng, true)
+    model = np.roll(true, (-4, 5), axis=(0, 1))  # projected model shifted by (5, -4)
+    roi = (10, 10, 150, 150)
+    render = _render(model, roi)
+    cue = RegionCue(RegionConfig())
+    true_local = true[10:150, 10:150]
+    before = _iou(render.mask, true_local)
+    for _ in range(3):  # repeated refinement steps at a fixed pose
+        correspondences, diagnostics = cue.step(0, image, render)
+    after = _iou(cue.segmentation(0)[0] > 0, true_local)
+    assert after > before + 0.04, (before, after)
+    assert diagnostics["agreement"] < 0.97  # the image disagrees with the shifted prior
+    # correspondences point toward the object: on the left and right edges dx < 0
+    source = correspondences.info["source_pixels"]
+    dx = correspondences.pixels[:, 0] - source[:, 0]
+    side = np.abs(source[:, 1] - 76) < 25  # rows of the vertical edges away from corners
+    assert np.median(dx[side]) < -1.5
+    assert np.all(correspondences.weights == 1.0)
+    assert correspondences.cue == "contour"
+
+
+@pytest.mark.parametrize("kind", ["constant", "noise"])
+def test_featureless_image_keeps_the_shape_prior(rng, kind):
+    model = _disc((80, 80), 40)
+    if kind == "constant":
+        image = np.full((SIZE, SIZE, 3), 120.0, np.float32)
+    else:  # object and background with identical statistics
+        image = np.clip(rng.normal(120.0, 30.0, (SIZE, SIZE, 3)), 0, 255).astype(np.float32)
+    roi = (10, 10, 150, 150)
+    render = _render(model, roi)
+    cue = RegionCue()
+    for _ in range(2):
+        correspondences, diagnostics = cue.step(0, image, render)
+    phi, roi_phi = cue.segmentation(0)
+    assert roi_phi == roi
+    assert _iou(phi > 0, render.mask) > (0.99 if kind == "constant" else 0.97)
+    assert diagnostics["agreement"] == pytest.approx(_iou(phi > 0, render.mask))
+    lengths = np.linalg.norm(correspondences.pixels - correspondences.info["source_pixels"], axis=1)
+    assert np.median(lengths) <= 1.0
+    if kind == "constant":
+        assert diagnostics["mean_abs_log_ratio"] == pytest.approx(0.0, abs=1e-4)
+
+
+def test_evolution_without_iterations_returns_start(rng):
+    true = _square((80, 80), 30)
+    image = _textured_scene(rng, true)
+    roi = (0, 0, SIZE, SIZE)
+    config = RegionConfig(num_iter=0)
+    features = image_features(image, roi, config)
+    phi0 = signed_distance(np.roll(true, 4, axis=1))
+    densities = estimate_densities(features, phi0, config, roi=roi)
+    np.testing.assert_array_equal(evolve_level_set(features, phi0, densities, config), phi0)
+
+
+# --------------------------------------------------------------------------- densities (Eq. 12)
+
+
+def _brute_force_moments(features, weights, sigma):
+    radius = int(np.ceil(3 * sigma))
+    kernel_1d = cv2.getGaussianKernel(2 * radius + 1, sigma)[:, 0]
+    kernel = np.outer(kernel_1d, kernel_1d)
+    pad = ((radius, radius), (radius, radius))
+    w_pad = np.pad(weights, pad, mode="reflect")  # numpy's reflect is OpenCV's REFLECT_101
+    h, w, c = features.shape
+    mean = np.zeros((h, w, c))
+    var = np.zeros((h, w, c))
+    for k in range(c):
+        s_pad = np.pad(features[..., k], pad, mode="reflect")
+        for y in range(h):
+            for x in range(w):
+                window = kernel * w_pad[y : y + 2 * radius + 1, x : x + 2 * radius + 1]
+                values = s_pad[y : y + 2 * radius + 1, x : x + 2 * radius + 1]
+                total = window.sum()
+                mean[y, x, k] = (window * values).sum() / total
+                var[y, x, k] = (window * (values - mean[y, x, k]) ** 2).sum() / total
+    return mean, var
+
+
+def test_densities_equal_brute_force_weighted_moments(rng):
+    h, w, c = 24, 28, 2
+    features = rng.uniform(0, 255, (h, w, c)).astype(np.float32)
+    phi = np.where(rng.random((h, w)) < 0.4, 1.0, -1.0).astype(np.float32)
+    config = RegionConfig(
+        window_sigma=2.0, statistics_downsample=1, density_prior_weight=0.0, variance_floor=1e-6
+    )
+    densities = estimate_densities(features, phi, config)
+    inside = (phi > 0).astype(np.float64)
+    for weights, mean, var in (
+        (inside, densities.mean_inside, densities.variance_inside),
+        (1.0 - inside, densities.mean_outside, densities.variance_outside),
+    ):
+        mean_ref, var_ref = _brute_force_moments(features.astype(np.float64), weights, 2.0)
+        np.testing.assert_allclose(mean, mean_ref, rtol=1e-4, atol=1e-2)
+        np.testing.assert_allclose(var, var_ref, rtol=1e-3, atol=0.5)
+
+
+def test_log_ratio_sign_and_downsampled_statistics(rng):
+    true = _disc((80, 80), 40)
+    image = _textured_scene(rng, true)
+    roi = (0, 0, SIZE, SIZE)
+    phi = signed_distance(true)
+    ratios = {}
+    for factor in (1, 4):
+        config = RegionConfig(statistics_downsample=factor)
+        features = image_features(image, roi, config)
+        densities = estimate_densities(features, phi, config, roi=roi)
+        ratios[factor] = densities.log_likelihood_ratio(features, roi)
+    # object pixels favour p1, background pixels p2
+    assert np.mean(ratios[1][true] > 0) > 0.95 and np.mean(ratios[1][~true] < 0) > 0.95
+    band = np.abs(phi) < 10
+    agree = np.mean(np.sign(ratios[1][band]) == np.sign(ratios[4][band]))
+    assert agree > 0.95
+    assert np.corrcoef(ratios[1][band], ratios[4][band])[0, 1] > 0.9
+
+
+@pytest.mark.parametrize("factor", [1, 4])
+def test_densities_are_read_on_any_region_of_interest(rng, factor):
+    true = _disc((80, 80), 40)
+    image = _textured_scene(rng, true)
+    config = RegionConfig(statistics_downsample=factor)
+    full = (0, 0, SIZE, SIZE)
+    features = image_features(image, full, config)
+    densities = estimate_densities(features, signed_distance(true), config, roi=full)
+    sub = (30, 22, 120, 140)
+    ratio_full = densities.log_likelihood_ratio(features, full)
+    ratio_sub = densities.log_likelihood_ratio(image_features(image, sub, config), sub)
+    np.testing.assert_allclose(
+        ratio_sub[3:-3, 3:-3], ratio_full[25:137, 33:117], rtol=1e-4, atol=1e-3
+    )
+    mean_in = densities.sample(sub)[0]
+    assert mean_in.shape == (118, 90, densities.num_channels)
+
+
+# --------------------------------------------------------------------------- matching (Eqs. 14-15)
+
+
+def test_closest_point_labels_match_brute_force(rng):
+    target = rng.random((40, 50)) < 0.02
+    source = np.stack([rng.integers(0, 50, 30), rng.integers(0, 40, 30)], axis=1)
+    targets = closest_point_targets(source, target)
+    ys, xs = np.nonzero(target)
+    all_targets = np.stack([xs, ys], axis=1)
+    best = np.min(np.linalg.norm(source[:, None, :] - all_targets[None], axis=2), axis=1)
+    np.testing.assert_allclose(np.linalg.norm(targets - source, axis=1), best, atol=1e-6)
+    assert np.all(target[targets[:, 1].astype(int), targets[:, 0].astype(int)])
+
+
+def _match(model, segmented, matching, roi=(10, 10, 150, 150), **overrides):
+    render = _render(model, roi)
+    x0, y0, x1, y1 = roi
+    phi = signed_distance(segmented[y0:y1, x0:x1])
+    config = RegionConfig(matching=matching, **overrides)
+    correspondences = contour_correspondences(
+        render.mask, render.sdf, render.points_model, render.segment_ids, phi, 3, roi, config
+    )
+    return correspondences, correspondences.pixels - correspondences.info["source_pixels"]
+
+
+def test_closest_point_recovers_normal_shift_of_square():
+    model = _square((78, 82), 30)
+    segmented = np.roll(model, (-2, 3), axis=(0, 1))  # shift (3, -2)
+    correspondences, displacement = _match(model, segmented, "closest")
+    source = correspondences.info["source_pixels"]
+    vertical = (np.abs(source[:, 0] - 78) == 30) & (np.abs(source[:, 1] - 82) < 24)
+    horizontal = (np.abs(source[:, 1] - 82) == 30) & (np.abs(source[:, 0] - 78) < 24)
+    assert vertical.sum() > 60 and horizontal.sum() > 60
+    assert np.median(displacement[vertical, 0]) == pytest.approx(3.0)
+    assert np.median(displacement[horizontal, 1]) == pytest.approx(-2.0)
+    # closest point only sees the normal component
+    assert np.median(np.abs(displacement[vertical, 1])) == pytest.approx(0.0)
+
+
+def test_regularised_matching_recovers_full_shift_better_than_closest():
+    model = _disc((80, 80), 45)
+    segmented = _disc((83, 78), 45)  # shift (3, -2)
+    shift = np.array([3.0, -2.0])
+    errors = {}
+    for matching in ("closest", "regularised"):
+        _, displacement = _match(model, segmented, matching)
+        errors[matching] = np.linalg.norm(displacement - shift, axis=1)
+        np.testing.assert_allclose(np.median(displacement[:, 0]) > 1.0, True)
+    assert np.median(errors["regularised"]) < 0.3
+    assert np.mean(errors["regularised"]) < 0.5 * np.mean(errors["closest"])
+
+
+def test_regularised_field_of_translated_distance_images():
+    model = _square((40, 40), 18, size=80)
+    reference = signed_distance(model)
+    target = signed_distance(np.roll(model, (1, -2), axis=(0, 1)))  # shift (-2, 1)
+    field = regularised_displacement_field(reference, target, finest_level=0)
+    contour = inner_contour(model)
+    np.testing.assert_allclose(np.median(field[contour], axis=0), [-2.0, 1.0], atol=0.15)
+
+
+def test_correspondences_carry_model_points_and_drop_long_matches():
+    model = _square((78, 82), 30)
+    segmented = np.roll(model, 3, axis=1)
+    roi = (10, 10, 150, 150)
+    correspondences, _displacement = _match(model, segmented, "closest", roi=roi)
+    source = correspondences.info["source_pixels"]
+    # fake model points are the full-image source pixel, segment 2
+    np.testing.assert_allclose(correspondences.points_model[:, :2], source)
+    assert np.all(correspondences.segment_ids == 2)
+    assert correspondences.camera_index == 3
+    assert np.all(model[source[:, 1], source[:, 0]])
+    assert not np.all(
+        model[source[:, 1] - 1, source[:, 0]]
+        & model[source[:, 1] + 1, source[:, 0]]
+        & model[source[:, 1], source[:, 0] - 1]
+        & model[source[:, 1], source[:, 0] + 1]
+    )
+    assert np.all(
+        segmented[
+            correspondences.pixels[:, 1].astype(int), correspondences.pixels[:, 0].astype(int)
+        ]
+    )
+    short, _ = _match(model, segmented, "closest", roi=roi, max_match_distance=2.5)
+    # the vertical edges moved by 3 px and are dropped, the horizontal ones are kept
+    assert short.info["num_dropped"] >= 100
+    assert len(short) + short.info["num_dropped"] == len(correspondences)
+    assert np.all(short.info["lengths"] <= 2.5)
+
+
+def test_silhouette_cut_by_region_of_interest_gives_no_contour_there():
+    model = _square((78, 82), 30)
+    roi = (60, 10, 150, 150)  # cuts the square at x = 60
+    correspondences, _ = _match(model, model, "closest", roi=roi)
+    source = correspondences.info["source_pixels"]
+    on_cut = source[:, 0] == 60
+    assert np.all(np.abs(source[on_cut, 1] - 82) == 30)  # only the corners of the horizontal edges
+    assert len(correspondences) > 100
+
+
+# --------------------------------------------------------------------------- the cue
+
+
+def test_cue_keeps_densities_per_camera(rng):
+    true = _square((80, 80), 35)
+    image = _textured_scene(rng, true)
+    cue = RegionCue()
+    render = _render(np.roll(true, 3, axis=1), (10, 10, 150, 150))
+    assert cue.densities(1) is None
+    _, diagnostics = cue.step(1, image, render)
+    densities = cue.densities(1)
+    assert isinstance(densities, RegionDensities)
+    assert densities.grid_origin == (10 + 1.5, 10 + 1.5)
+    assert set(diagnostics["timings"]) >= {"features", "densities", "level_set", "matching"}
+    assert not diagnostics["previous_frame_densities"]
+    json.dumps(diagnostics)  # JSON-friendly
+    # the next frame (another roi) first evolves with the stored densities
+    cue.new_frame()
+    render2 = _render(np.roll(true, 2, axis=1), (5, 12, 155, 152))
+    render2 = dataclasses.replace(render2, sdf=None)  # computed from the mask
+    _, diagnostics2 = cue.step(1, image, render2)
+    assert diagnostics2["previous_frame_densities"]
+    assert diagnostics2["timings"]["level_set_previous"] > 0
+    assert cue.densities(1) is not densities
+    _, diagnostics3 = cue.step(1, image, render2)  # same frame
+    assert not diagnostics3["previous_frame_densities"]
+    # an empty silhouette gives nothing and keeps the densities
+    empty = dataclasses.replace(render2, mask=np.zeros_like(render2.mask))
+    correspondences, diagnostics4 = cue.step(1, image, empty)
+    assert len(correspondences) == 0 and diagnostics4["agreement"] is None
+    assert cue.densities(1) is not None
+    cue.reset()
+    assert cue.densities(1) is None and cue.segmentation(1) is None
+
+
+def test_grey_images_and_channel_counts(rng):
+    image = rng.uniform(0, 255, (50, 60)).astype(np.float32)
+    roi = (5, 6, 45, 50)
+    assert image_features(image, roi, RegionConfig()).shape == (44, 40, 4)
+    assert image_features(image, roi, RegionConfig(texture=False)).shape == (44, 40, 1)
+    colour = np.dstack([image] * 3)
+    assert image_features(colour, roi, RegionConfig(color_space="lab")).shape == (44, 40, 6)
+    assert image_features(colour, roi, RegionConfig(color_space="grey", texture=False)).shape == (
+        44,
+        40,
+        1,
+    )
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("window_sigma", 0.0),
+        ("shape_weight", -1.0),
+        ("num_iter", 1.5),
+        ("matching", "nearest"),
+        ("color_space", "hsv"),
+        ("statistics_downsample", 0),
+        ("matching_finest_level", 9),
+    ],
+)
+def test_config_rejects_bad_values(field, value):
+    with pytest.raises(ConfigError, match=field):
+        RegionConfig(**{field: value})
+
+
+def test_bad_inputs_raise(rng):
+    image = rng.uniform(0, 255, (50, 60, 3))
+    config = RegionConfig()
+    with pytest.raises(InputError, match="roi"):
+        image_features(image, (0, 0, 70, 10), config)
+    with pytest.raises(ShapeError, match="image"):
+        image_features(np.zeros((5, 5, 2)), (0, 0, 5, 5), config)
+    mask = _square((30, 25), 10, size=50)
+    with pytest.raises(ShapeError, match="roi"):
+        contour_correspondences(
+            mask,
+            signed_distance(mask),
+            np.zeros((50, 50, 3)),
+            np.zeros((50, 50), int),
+            signed_distance(mask),
+            0,
+            (0, 0, 40, 50),
+            config,
+        )
+    with pytest.raises(ShapeError, match="phi"):
+        contour_correspondences(
+            mask,
+            signed_distance(mask),
+            np.zeros((50, 50, 3)),
+            np.zeros((50, 50), int),
+            np.zeros((10, 10)),
+            0,
+            (0, 0, 50, 50),
+            config,
+        )
+    with pytest.raises(InputError, match="render"):
+        RegionCue().step(0, image, {"mask": mask})
+    with pytest.raises(ConfigError, match="config"):
+        RegionCue(config={"num_iter": 3})
+    features = image_features(image, (0, 0, 60, 50), config)
+    with pytest.raises(ShapeError, match="features"):
+        estimate_densities(features[..., 0], np.zeros((50, 60)), config)
