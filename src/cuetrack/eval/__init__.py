@@ -1,0 +1,27 @@
+"""Evaluation against ground truth: per-frame pose errors, failure frame, RBOT success, reports."""
+
+from cuetrack.eval.metrics import (
+    Evaluation,
+    PoseErrors,
+    evaluate,
+    evaluate_run,
+    failure_frame,
+    pose_errors,
+    rbot_success,
+    silhouette_iou,
+)
+from cuetrack.eval.report import markdown_summary, plot_errors, write_report
+
+__all__ = [
+    "Evaluation",
+    "PoseErrors",
+    "evaluate",
+    "evaluate_run",
+    "failure_frame",
+    "markdown_summary",
+    "plot_errors",
+    "pose_errors",
+    "rbot_success",
+    "silhouette_iou",
+    "write_report",
+]

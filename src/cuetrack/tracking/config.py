@@ -39,6 +39,14 @@ class TrackerConfig:
         Margin around the projected model for every region of interest.
     region_grey : bool
         Feed grey instead of colour images to the region cue.
+    min_sift_for_flow_guess : int
+        With at least this many SIFT matches, their pose seeds the optical flow (the projected
+        model motion is the flow's initial value). Not in the paper; it extends the flow's reach
+        to motions beyond its coarse-to-fine capture range.
+    outlier_threshold_px : float
+        Motion correspondences whose reprojection error after the prediction exceeds
+        max(this, median + 3 robust sigmas) are dropped and the pose re-solved (the paper does this
+        for SIFT; here it applies to flow too).
     lost_agreement_threshold : float
         The lost-track detector fires when the agreement between the segmented region and the
         projected silhouette (IoU, averaged over cameras) falls below this.
@@ -50,6 +58,8 @@ class TrackerConfig:
     refinement_tol: float = 5e-4
     roi_margin_px: int = 24
     region_grey: bool = False
+    min_sift_for_flow_guess: int = 8
+    outlier_threshold_px: float = 3.0
     lost_agreement_threshold: float = 0.5
     region: RegionConfig = field(default_factory=RegionConfig)
     flow: FlowConfig = field(default_factory=FlowConfig)

@@ -183,28 +183,36 @@ class Tracker:
         grey = [to_grey(im) for im in images]
         previous_pose = self.pose
 
-        # Steps 2-3: motion cues between t and t+1.
+        # Steps 2-4: motion cues between t and t+1, then the prediction.
+        # SIFT runs first: where it yields a pose, that pose seeds the flow (initial flow =
+        # the model's projected motion), which lets the variational flow handle motions
+        # beyond its coarse-to-fine reach.
         flow_corrs: list[Correspondences] = []
         sift_corrs: list[Correspondences] = []
-        t0 = time.perf_counter()
-        if "flow" in cfg.cues:
-            flow_corrs = self._flow_correspondences(grey)
-        timings["flow"] = 1e3 * (time.perf_counter() - t0)
+        pose = previous_pose
         t0 = time.perf_counter()
         if "sift" in cfg.cues:
             sift_corrs = self._sift_correspondences(images, grey)
         timings["sift"] = 1e3 * (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        guess = None
+        if sum(len(c) for c in sift_corrs) >= cfg.min_sift_for_flow_guess:
+            guess, sift_corrs = self._robust_solve([], [], sift_corrs, pose)
+        timings["sift_pose"] = 1e3 * (time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        if "flow" in cfg.cues:
+            flow_corrs = self._flow_correspondences(grey, guess.pose if guess is not None else None)
+        timings["flow"] = 1e3 * (time.perf_counter() - t0)
 
-        # Step 4: prediction from the motion cues.
-        pose = previous_pose
         t0 = time.perf_counter()
         prediction = None
         if flow_corrs or sift_corrs:
-            fused = fuse([], flow_corrs, sift_corrs, cfg.fusion)
-            if fused:
-                prediction = self.solver.solve(self.model, self.cameras, fused, pose)
-                if prediction.pose_estimated:
-                    pose = prediction.pose
+            start = guess.pose if guess is not None else pose
+            prediction, kept = self._robust_solve([], flow_corrs, sift_corrs, start)
+            if prediction is not None and prediction.pose_estimated:
+                pose = prediction.pose
+                flow_corrs = [c for c in kept if c.cue == "flow"]
+                sift_corrs = [c for c in kept if c.cue == "sift"]
         timings["prediction"] = 1e3 * (time.perf_counter() - t0)
         diagnostics["prediction"] = _solver_summary(prediction)
 
@@ -300,7 +308,7 @@ class Tracker:
     def _vertex_arrays(self):
         return self.model.vertices, self.model.vertex_segments
 
-    def _flow_correspondences(self, grey) -> list[Correspondences]:
+    def _flow_correspondences(self, grey, guess: Pose | None = None) -> list[Correspondences]:
         from cuetrack.cues.flow import compute_flow, flow_correspondences
 
         points, segments = self._vertex_arrays()
@@ -308,14 +316,14 @@ class Tracker:
         for c, render in enumerate(self._renders):
             if not render.mask.any():
                 continue
+            initial_flow = None if guess is None else self._model_flow(render, guess)
             occluded = self._occluded_vertices[c]
             weights = None
             if occluded.any():
                 weights = render.paste(self._occlusion_weights(render, occluded), fill=1.0)
             result = compute_flow(
                 self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False), weights=weights,
-                roi=render.roi,
-                config=self.config.flow,
+                roi=render.roi, config=self.config.flow, initial_flow=initial_flow,
             )
             out.append(
                 flow_correspondences(
@@ -323,6 +331,47 @@ class Tracker:
                 )
             )
         return [c for c in out if len(c)]
+
+    def _model_flow(self, render: TrackingRender, pose: Pose) -> np.ndarray:
+        """(h, w, 2) flow of the render's surface points from its pose to ``pose`` (ROI-sized)."""
+        flow = np.zeros(render.mask.shape + (2,), np.float32)
+        ys, xs = np.nonzero(render.mask)
+        moved = self.model.tree.posed_points(pose, render.points_model[ys, xs], render.segment_ids[ys, xs])
+        camera = render.camera
+        flow[ys, xs] = camera.project(moved) - np.stack([xs + render.roi[0], ys + render.roi[1]], axis=1)
+        return flow
+
+    def _robust_solve(self, contour, flow, sift, start: Pose):
+        """Solve (Section V weights), drop correspondences whose reprojection error is an outlier
+        (> max(``outlier_threshold_px``, 3 robust sigmas)), solve again from the first result.
+
+        Returns (SolverResult or None, the kept correspondences).
+        """
+        fused = fuse(contour, flow, sift, self.config.fusion)
+        if not fused:
+            return None, []
+        result = self.solver.solve(self.model, self.cameras, fused, start)
+        if not result.pose_estimated:
+            return result, fused
+        errors = [self._reprojection_errors(c, result.pose) for c in fused]
+        all_errors = np.concatenate(errors)
+        median = float(np.median(all_errors))
+        mad = float(np.median(np.abs(all_errors - median))) * 1.4826
+        threshold = max(self.config.outlier_threshold_px, median + 3.0 * mad)
+        kept = [c.subset(e <= threshold) for c, e in zip(fused, errors)]
+        kept = [c for c in kept if len(c)]
+        if sum(len(c) for c in kept) == sum(len(c) for c in fused) or not kept:
+            return result, fused
+        again = self.solver.solve(self.model, self.cameras, kept, result.pose)
+        return (again if again.pose_estimated else result), kept
+
+    def _reprojection_errors(self, corr: Correspondences, pose: Pose) -> np.ndarray:
+        camera = self.cameras[corr.camera_index]
+        points = self.model.tree.posed_points(pose, corr.points_model, corr.segment_ids)
+        z = camera.world_to_camera(points)[:, 2]
+        errors = np.linalg.norm(camera.project(points) - corr.pixels, axis=1)
+        errors[~(z > 0)] = np.inf
+        return errors
 
     def _occlusion_weights(self, render: TrackingRender, occluded: np.ndarray) -> np.ndarray:
         """r(x) (Eq. 7) in the render's ROI from per-vertex occlusion decisions."""

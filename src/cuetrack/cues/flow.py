@@ -1,0 +1,840 @@
+"""Optical-flow cue: variational flow inside the object region and its confidence.
+
+Paper Section III-A/B. The flow w = (u, v) between frames t and t+1 minimises Eq. (6),
+
+    E(u, v) = ∫_Ω1 r(x) Ψ(|I1(x+w) − I0(x)|²) dx + γ ∫_Ω1 r(x) Ψ(|∇I1(x+w) − ∇I0(x)|²) dx
+              + α ∫_Ω1 Ψ2(|∇u|² + |∇v|²) dx,
+
+with Ψ(s²) = sqrt(s² + ε²), γ = 5, ε = 0.001, and either Ψ2 = Ψ, α = 50 (articulated
+setting) or Ψ2(s²) = s², α = 800 (rigid setting); r(x) ∈ [0, 1] is the occlusion weight of
+Eq. (7) and Ω1 the object region (a mask). The minimiser follows Brox et al. (ECCV 2004):
+coarse-to-fine warping, an outer fixed point (warping / linearisation) and an inner fixed
+point (lagged Ψ'), each linear system solved by red-black block SOR in compiled code
+(:mod:`cuetrack.cues.flow_kernels`). Everything is computed in a region of interest around
+the mask (the second image is read in that region plus a search margin), never the whole
+frame.
+
+The confidence of Eq. (8) is c(x) = β / (1 + e(x)), e(x) the local integrand of Eq. (6) at
+the solution; :func:`flow_correspondences` turns visible, unoccluded vertices x into 2D-3D
+correspondences (x + w(x), X) weighted by c(x).
+
+:func:`reference_flow` wraps OpenCV's DIS flow (and DIS followed by OpenCV's variational
+refinement) on the same region of interest, for benchmarks.
+
+Choices (measured on ``benchmarks/bench_flow.py``, 256 x 240 object regions):
+
+- Grey values on the 0–255 scale, no rescaling; Ψ'(s²) = 1 / (2 sqrt(s² + ε²)) is the exact
+  derivative, so the discrete equations are those of Eq. (6) as written. With this scaling
+  the paper's α are near the best trade-off: for the quadratic setting α = 200 / 800 / 3200
+  gave mean EPE 0.09 / 0.18 / 0.47 px on a textured rotating object but 2.8 / 0.25 / 0.19 px
+  with an undetected occluder (r ≡ 1); robust α = 25 / 50 / 100 gave 0.10 / 0.14 / 0.22 px
+  and 0.52 / 0.29 / 0.17 px with r from the occluder mask. We keep the paper's values.
+- Grey value and gradient terms have separate penalisers, as Eq. (6) is printed.
+- Pyramid factor 0.5 down to a region of at least 8 pixels (20 px motion needs ~5 levels),
+  3 warps per level, 2 inner iterations, 6 red-black SOR sweeps with ω = 1.95: mean EPE
+  0.175 / 0.346 / 0.094 px (textured / 20 px motion / occluder) against 0.147 / 0.249 /
+  0.087 px fully converged (10 warps, 30 sweeps), at an eighth of the cost (~55 ms for a
+  253 x 235 region on one core). With 10 sweeps, ω = 1.6 / 1.8 / 1.95 gave 0.25 / 0.21 /
+  0.165 px on the textured case: with few sweeps a large ω propagates best.
+- Domain: smoothness acts only between pairs of mask pixels, so the flow inside the mask is
+  the minimiser of Eq. (6) restricted to Ω1; outside the mask the ROI holds a harmonic
+  extension (for initialising finer levels and bilinear sampling near the border). The
+  alternative, the whole ROI with zero data term outside the mask, was measured worse
+  (mean EPE 0.19–0.23 px instead of 0.175 px, worse with a wider ROI).
+- Known behaviour of Eq. (6) on Ω1: the natural boundary condition ∂w/∂n = 0 of the
+  smoothness term bends non-translational motion near ∂Ω1; the mean EPE within 3 px of the
+  boundary is ~0.6 px for a 3° rotation (0.05 px in the interior), decaying over ~25 px.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from time import perf_counter
+
+import cv2
+import numpy as np
+
+from cuetrack.correspondences import Correspondences
+from cuetrack.cues import flow_kernels
+from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
+
+__all__ = [
+    "REFERENCE_METHODS",
+    "FlowConfig",
+    "FlowResult",
+    "compute_flow",
+    "flow_correspondences",
+    "reference_flow",
+    "to_grey",
+]
+
+# 5-point central difference, applied as a correlation.
+_DERIVATIVE_KERNEL = np.array([1.0, -8.0, 0.0, 8.0, -1.0], dtype=np.float32) / 12.0
+_IDENTITY_KERNEL = np.array([1.0], dtype=np.float32)
+
+
+@dataclass(frozen=True, kw_only=True)
+class FlowConfig:
+    """Parameters of the variational flow of Eq. (6) and its confidence, Eq. (8).
+
+    Attributes
+    ----------
+    gradient_weight : float
+        γ of Eq. (6), weight of the gradient constancy term. Paper: 5.
+    robust_smoothness : bool
+        Ψ2 = Ψ (robust, articulated setting) if True; Ψ2(s²) = s² (quadratic, rigid setting)
+        if False. Default False (rigid).
+    smoothness_weight : float or None
+        α of Eq. (6). None picks the paper's value: 50 (robust) or 800 (quadratic).
+    epsilon : float
+        ε of Ψ(s²) = sqrt(s² + ε²). Paper: 0.001.
+    confidence_scale : float or None
+        β of Eq. (8). None picks the paper's value: 3 (robust) or 12 (quadratic).
+    scale_factor : float
+        Downsampling factor between pyramid levels, in (0, 1). Default 0.5 (Brox et al. use
+        0.95 with one warp per level; 0.5 with a few warps per level is cheaper here).
+    min_level_size : int
+        Coarsest level: the region of interest's shorter side stays at least this many
+        pixels. Default 8.
+    max_levels : int
+        At most this many pyramid levels (1 = no pyramid). Default 8.
+    num_warps : int
+        Outer fixed-point iterations (warps) per level. Default 3.
+    num_inner : int
+        Inner fixed-point iterations (lagged Ψ') per warp. Default 2.
+    num_sor : int
+        Red-black SOR sweeps per inner iteration. Default 6.
+    sor_omega : float
+        SOR relaxation factor ω in (0, 2). Default 1.95.
+    presmoothing_sigma : float
+        Standard deviation (pixels) of the Gaussian pre-smoothing of both images; 0 for none.
+        Default 0.8.
+    interpolation : {"bicubic", "bilinear"}
+        Interpolation of the backward warp of the second image and its derivatives. Default
+        "bicubic" (Catmull-Rom); bilinear doubles the error of a sub-pixel translation.
+    warp_second_derivatives : bool
+        Warp precomputed second derivatives of I1 (more accurate at the ROI border, slower) if
+        True; otherwise differentiate the warped first derivatives (default).
+    roi_margin : int
+        Pixels added around the mask's bounding box to make the region of interest. Default 4.
+    search_margin : int
+        Pixels around the region of interest (plus the largest initial flow) in which the
+        second image is read; motions leaving it count as out of frame (data term off).
+        Default 32.
+
+    Notes
+    -----
+    Grey values are expected on the 0–255 scale, for which the paper's constants are set.
+    The data terms use separate penalisers for grey value and gradient, as Eq. (6) is
+    written in the paper (Brox et al. 2004 put both under one Ψ).
+    """
+
+    gradient_weight: float = 5.0
+    robust_smoothness: bool = False
+    smoothness_weight: float | None = None
+    epsilon: float = 0.001
+    confidence_scale: float | None = None
+    scale_factor: float = 0.5
+    min_level_size: int = 8
+    max_levels: int = 8
+    num_warps: int = 3
+    num_inner: int = 2
+    num_sor: int = 6
+    sor_omega: float = 1.95
+    presmoothing_sigma: float = 0.8
+    interpolation: str = "bicubic"
+    warp_second_derivatives: bool = False
+    roi_margin: int = 4
+    search_margin: int = 32
+
+    def __post_init__(self):
+        if self.smoothness_weight is None:
+            object.__setattr__(self, "smoothness_weight", 50.0 if self.robust_smoothness else 800.0)
+        if self.confidence_scale is None:
+            object.__setattr__(self, "confidence_scale", 3.0 if self.robust_smoothness else 12.0)
+        positive = {
+            "smoothness_weight": self.smoothness_weight,
+            "epsilon": self.epsilon,
+            "confidence_scale": self.confidence_scale,
+        }
+        for name, value in positive.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"expected a finite value > 0 for `{name}`, got {value!r}")
+        if not (
+            isinstance(self.gradient_weight, (int, float))
+            and math.isfinite(self.gradient_weight)
+            and self.gradient_weight >= 0
+        ):
+            raise ConfigError(
+                f"expected a finite value >= 0 for `gradient_weight`, got {self.gradient_weight!r}"
+            )
+        if not (0.0 < self.scale_factor < 1.0):
+            raise ConfigError(
+                f"expected a value in (0, 1) for `scale_factor`, got {self.scale_factor!r}"
+            )
+        if not (0.0 < self.sor_omega < 2.0):
+            raise ConfigError(f"expected a value in (0, 2) for `sor_omega`, got {self.sor_omega!r}")
+        if not (math.isfinite(self.presmoothing_sigma) and self.presmoothing_sigma >= 0):
+            raise ConfigError(
+                f"expected a value >= 0 for `presmoothing_sigma`, got {self.presmoothing_sigma!r}"
+            )
+        counts = {
+            "min_level_size": (self.min_level_size, 2),
+            "max_levels": (self.max_levels, 1),
+            "num_warps": (self.num_warps, 1),
+            "num_inner": (self.num_inner, 1),
+            "num_sor": (self.num_sor, 1),
+            "roi_margin": (self.roi_margin, 0),
+            "search_margin": (self.search_margin, 0),
+        }
+        for name, (value, lowest) in counts.items():
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, np.integer))
+                or value < lowest
+            ):
+                raise ConfigError(f"expected an integer >= {lowest} for `{name}`, got {value!r}")
+        if not isinstance(self.warp_second_derivatives, (bool, np.bool_)):
+            raise ConfigError(
+                f"expected a bool for `warp_second_derivatives`, got {self.warp_second_derivatives!r}"
+            )
+        if not isinstance(self.robust_smoothness, (bool, np.bool_)):
+            raise ConfigError(
+                f"expected a bool for `robust_smoothness`, got {self.robust_smoothness!r}"
+            )
+        if self.interpolation not in ("bicubic", "bilinear"):
+            raise ConfigError(
+                f"expected 'bicubic' or 'bilinear' for `interpolation`, got {self.interpolation!r}"
+            )
+
+
+@dataclass(frozen=True)
+class FlowResult:
+    """Flow on a region of interest with its energy density and confidence.
+
+    All arrays cover the region of interest ``roi`` only, not the whole frame: ROI pixel
+    ``(row, col)`` is frame pixel ``(y0 + row, x0 + col)``.
+
+    Attributes
+    ----------
+    flow : (h, w, 2) float
+        Displacement from frame t to t+1 in pixels, ``[..., 0] = u`` (x). Inside ``mask`` the
+        minimiser of Eq. (6); outside it a smooth (harmonic) extension, not a measurement.
+    roi : tuple of int
+        ``(x0, y0, x1, y1)``, end exclusive, frame pixels.
+    mask : (h, w) bool
+        The integration domain Ω1 inside the region of interest.
+    energy_density : (h, w) float
+        e(x) of Eq. (8); NaN outside ``mask``, +inf where x + w(x) leaves the frame.
+    confidence : (h, w) float
+        c(x) = β / (1 + e(x)); 0 outside ``mask`` and where x + w(x) leaves the frame.
+    image_shape : tuple of int
+        ``(H, W)`` of the frames.
+    timings : dict
+        Seconds spent in ``"preprocess"``, ``"solve"``, ``"energy"`` and ``"total"``.
+    num_levels : int
+        Pyramid levels used.
+    """
+
+    flow: np.ndarray
+    roi: tuple
+    mask: np.ndarray
+    energy_density: np.ndarray
+    confidence: np.ndarray
+    image_shape: tuple
+    timings: dict = field(default_factory=dict)
+    num_levels: int = 1
+
+    def full_flow(self, fill: float = np.nan) -> np.ndarray:
+        """The flow as a full-frame ``(H, W, 2)`` array, ``fill`` outside the mask."""
+        out = np.full(tuple(self.image_shape) + (2,), fill, dtype=np.float64)
+        x0, y0, x1, y1 = self.roi
+        region = out[y0:y1, x0:x1]
+        region[self.mask] = self.flow[self.mask]
+        return out
+
+    def full_confidence(self) -> np.ndarray:
+        """c(x) as a full-frame ``(H, W)`` array, 0 outside the mask."""
+        out = np.zeros(tuple(self.image_shape), dtype=np.float64)
+        x0, y0, x1, y1 = self.roi
+        out[y0:y1, x0:x1] = self.confidence
+        return out
+
+
+def to_grey(image, name: str = "image") -> np.ndarray:
+    """Grey values as float32 on the input's scale (0–255 expected).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) array, C in 1, 3, 4
+        uint8 or float; colour channels in RGB order, weights 0.299, 0.587, 0.114.
+
+    Returns
+    -------
+    (H, W) float32
+    """
+    array = np.asarray(image)
+    if array.dtype.kind not in "uif" or array.dtype == bool:
+        raise ShapeError(f"expected a numeric image for `{name}`, got dtype {array.dtype}")
+    if array.ndim == 3 and array.shape[2] == 1:
+        array = array[..., 0]
+    if array.ndim == 3 and array.shape[2] in (3, 4):
+        colour = array[..., :3].astype(np.float32)
+        grey = 0.299 * colour[..., 0] + 0.587 * colour[..., 1] + 0.114 * colour[..., 2]
+    elif array.ndim == 2:
+        grey = array.astype(np.float32)
+    else:
+        raise ShapeError(f"expected shape (H, W) or (H, W, 1|3|4) for `{name}`, got {array.shape}")
+    if not np.all(np.isfinite(grey)):
+        raise InputError(f"expected finite values for `{name}`, got NaN or inf")
+    return np.ascontiguousarray(grey, dtype=np.float32)
+
+
+def _check_roi(roi, shape) -> tuple:
+    height, width = shape
+    try:
+        x0, y0, x1, y1 = (round(float(value)) for value in roi)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"expected (x0, y0, x1, y1) for `roi`, got {roi!r}") from exc
+    if not (0 <= x0 < x1 <= width and 0 <= y0 < y1 <= height):
+        raise InputError(
+            f"expected 0 <= x0 < x1 <= {width} and 0 <= y0 < y1 <= {height} for `roi`, got {(x0, y0, x1, y1)}"
+        )
+    return x0, y0, x1, y1
+
+
+def _region_of_interest(mask, margin, shape) -> tuple:
+    rows = np.flatnonzero(mask.any(axis=1))
+    cols = np.flatnonzero(mask.any(axis=0))
+    height, width = shape
+    return (
+        max(int(cols[0]) - margin, 0),
+        max(int(rows[0]) - margin, 0),
+        min(int(cols[-1]) + 1 + margin, width),
+        min(int(rows[-1]) + 1 + margin, height),
+    )
+
+
+def _derivatives(image):
+    """First and second derivatives (5-point stencils), edge-replicated borders."""
+    border = cv2.BORDER_REPLICATE
+    dx = cv2.sepFilter2D(image, cv2.CV_32F, _DERIVATIVE_KERNEL, _IDENTITY_KERNEL, borderType=border)
+    dy = cv2.sepFilter2D(image, cv2.CV_32F, _IDENTITY_KERNEL, _DERIVATIVE_KERNEL, borderType=border)
+    dxx = cv2.sepFilter2D(dx, cv2.CV_32F, _DERIVATIVE_KERNEL, _IDENTITY_KERNEL, borderType=border)
+    dxy = cv2.sepFilter2D(dx, cv2.CV_32F, _IDENTITY_KERNEL, _DERIVATIVE_KERNEL, borderType=border)
+    dyy = cv2.sepFilter2D(dy, cv2.CV_32F, _IDENTITY_KERNEL, _DERIVATIVE_KERNEL, borderType=border)
+    return dx, dy, dxx, dxy, dyy
+
+
+@dataclass
+class _Level:
+    """One pyramid level: search-grid images and the ROI sub-grid."""
+
+    scale_x: float
+    scale_y: float
+    offset_x: int
+    offset_y: int
+    width: int
+    height: int
+    channels1: np.ndarray  # (H1, W1, 3 or 6) float32
+    image0: np.ndarray  # (h, w) float32
+    image0_x: np.ndarray
+    image0_y: np.ndarray
+    mask: np.ndarray  # (h, w) bool
+    data_weight: np.ndarray  # (h, w) float64
+
+
+def _level_positions(level: _Level, roi_offset_x: float, roi_offset_y: float):
+    """Full-resolution ROI coordinates of this level's ROI pixel centres, (h, w) each."""
+    cols = (level.offset_x + np.arange(level.width) + 0.5) / level.scale_x - 0.5 - roi_offset_x
+    rows = (level.offset_y + np.arange(level.height) + 0.5) / level.scale_y - 0.5 - roi_offset_y
+    map_x, map_y = np.meshgrid(cols.astype(np.float32), rows.astype(np.float32))
+    return map_x, map_y
+
+
+def _resample_flow(flow_u, flow_v, map_x, map_y, scale_x, scale_y):
+    """Bilinear resampling of a flow field at (map_x, map_y), rescaled to the new level."""
+    u = cv2.remap(
+        flow_u.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    v = cv2.remap(
+        flow_v.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
+    return u.astype(np.float64) * scale_x, v.astype(np.float64) * scale_y
+
+
+def _build_pyramid(grey0, grey1, mask_search, weight_search, roi_in_search, roi_size, config):
+    """Levels from fine (index 0) to coarse, each with images on the search grid."""
+    search_height, search_width = grey0.shape
+    roi_x, roi_y = roi_in_search
+    roi_width, roi_height = roi_size
+    level_sizes = [(search_width, search_height)]
+    while len(level_sizes) < config.max_levels:
+        width, height = level_sizes[-1]
+        new_width = max(round(width * config.scale_factor), 1)
+        new_height = max(round(height * config.scale_factor), 1)
+        scale = min(new_width / search_width * roi_width, new_height / search_height * roi_height)
+        if scale < config.min_level_size:
+            break
+        level_sizes.append((new_width, new_height))
+    aliasing_sigma = 0.6 * math.sqrt(1.0 / config.scale_factor**2 - 1.0)
+    levels = []
+    image0, image1 = grey0, grey1
+    for index, (width, height) in enumerate(level_sizes):
+        if index > 0:
+            image0 = cv2.resize(
+                cv2.GaussianBlur(image0, (0, 0), aliasing_sigma, borderType=cv2.BORDER_REPLICATE),
+                (width, height),
+                interpolation=cv2.INTER_LINEAR,
+            )
+            image1 = cv2.resize(
+                cv2.GaussianBlur(image1, (0, 0), aliasing_sigma, borderType=cv2.BORDER_REPLICATE),
+                (width, height),
+                interpolation=cv2.INTER_LINEAR,
+            )
+        scale_x = width / search_width
+        scale_y = height / search_height
+        first_x = (roi_x + 0.5) * scale_x - 0.5
+        last_x = (roi_x + roi_width - 0.5) * scale_x - 0.5
+        first_y = (roi_y + 0.5) * scale_y - 0.5
+        last_y = (roi_y + roi_height - 0.5) * scale_y - 0.5
+        offset_x = max(math.floor(first_x + 1e-9), 0)
+        offset_y = max(math.floor(first_y + 1e-9), 0)
+        end_x = min(math.ceil(last_x - 1e-9), width - 1)
+        end_y = min(math.ceil(last_y - 1e-9), height - 1)
+        sub = (slice(offset_y, end_y + 1), slice(offset_x, end_x + 1))
+        if index == 0:
+            mask = mask_search[sub].copy()
+            data_weight = weight_search[sub].astype(np.float64)
+        else:
+            area = cv2.resize(
+                mask_search.astype(np.float32), (width, height), interpolation=cv2.INTER_AREA
+            )
+            mask = area[sub] >= 0.5
+            data_weight = cv2.resize(weight_search, (width, height), interpolation=cv2.INTER_AREA)[
+                sub
+            ]
+            data_weight = data_weight.astype(np.float64)
+        dx0, dy0, _, _, _ = _derivatives(image0)
+        dx1, dy1, dxx1, dxy1, dyy1 = _derivatives(image1)
+        if config.warp_second_derivatives:
+            channels1 = np.ascontiguousarray(
+                np.stack([image1, dx1, dy1, dxx1, dxy1, dyy1], axis=-1)
+            )
+        else:
+            channels1 = np.ascontiguousarray(np.stack([image1, dx1, dy1], axis=-1))
+        levels.append(
+            _Level(
+                scale_x=scale_x,
+                scale_y=scale_y,
+                offset_x=offset_x,
+                offset_y=offset_y,
+                width=end_x + 1 - offset_x,
+                height=end_y + 1 - offset_y,
+                channels1=channels1,
+                image0=np.ascontiguousarray(image0[sub]),
+                image0_x=np.ascontiguousarray(dx0[sub]),
+                image0_y=np.ascontiguousarray(dy0[sub]),
+                mask=np.ascontiguousarray(mask),
+                data_weight=np.ascontiguousarray(data_weight),
+            )
+        )
+    return levels
+
+
+def _check_images(image0, image1):
+    grey0 = np.asarray(image0)
+    grey1 = np.asarray(image1)
+    if grey0.shape != grey1.shape:
+        raise ShapeError(
+            f"expected `image1` of the shape of `image0` {grey0.shape}, got {grey1.shape}"
+        )
+    if grey0.ndim not in (2, 3):
+        raise ShapeError(f"expected shape (H, W) or (H, W, C) for `image0`, got {grey0.shape}")
+    return grey0.shape[:2]
+
+
+def compute_flow(
+    image0,
+    image1,
+    mask=None,
+    weights=None,
+    roi=None,
+    config: FlowConfig = FlowConfig(),
+    initial_flow=None,
+) -> FlowResult:
+    """Variational optical flow from ``image0`` to ``image1`` inside the object region, Eq. (6).
+
+    Parameters
+    ----------
+    image0, image1 : (H, W) or (H, W, C) array
+        Frames t and t+1, uint8 or float on the 0–255 scale; colour is converted to grey.
+    mask : (H, W) bool, optional
+        Object region Ω1 in frame t; the energy is integrated only there. Default: all of
+        ``roi`` (or of the frame if ``roi`` is None too).
+    weights : (H, W) float in [0, 1], optional
+        r(x) of Eq. (7), weight of the data term (0 at occluded pixels). Default 1.
+    roi : (x0, y0, x1, y1), optional
+        Region of interest (end exclusive). Default: the mask's bounding box grown by
+        ``config.roi_margin``.
+    config : FlowConfig
+    initial_flow : (H, W, 2) or (h, w, 2) float, optional
+        Start value (e.g. the flow predicted from the previous pose), full frame or ROI-sized;
+        it initialises the coarsest level.
+
+    Returns
+    -------
+    FlowResult
+        Flow, energy density and confidence on the region of interest.
+
+    Notes
+    -----
+    Discretisation: smoothness couples only pairs of mask pixels, so inside the mask the flow
+    is the minimiser of Eq. (6) restricted to Ω1 (natural boundary conditions on ∂Ω1); ROI
+    pixels outside the mask get a harmonic extension that does not feed back. Where x + w(x)
+    leaves the frame (or the search window) the data term is switched off during the solve.
+    Pre-smoothing (``presmoothing_sigma``), anti-aliased pyramid (σ = 0.6 sqrt(1/f² − 1) per
+    step of factor f, masks by area coverage ≥ 0.5, r(x) by area average), 5-point derivative
+    stencils, Catmull-Rom warping of I1 and its first derivatives (second derivatives by
+    central differences of the warped ones unless ``warp_second_derivatives``).
+    """
+    time_start = perf_counter()
+    shape = _check_images(image0, image1)
+    height, width = shape
+    if mask is None:
+        mask_full = None
+    else:
+        mask_full = np.asarray(mask)
+        if mask_full.shape != shape:
+            raise ShapeError(f"expected shape {shape} for `mask`, got {mask_full.shape}")
+        mask_full = mask_full.astype(bool)
+    if roi is None:
+        if mask_full is None:
+            roi = (0, 0, width, height)
+        else:
+            if not mask_full.any():
+                raise InputError("expected at least one True pixel in `mask`, got an empty mask")
+            roi = _region_of_interest(mask_full, config.roi_margin, shape)
+    x0, y0, x1, y1 = _check_roi(roi, shape)
+    roi = (x0, y0, x1, y1)
+    roi_height, roi_width = y1 - y0, x1 - x0
+    if mask_full is None:
+        mask_roi = np.ones((roi_height, roi_width), dtype=bool)
+    else:
+        mask_roi = mask_full[y0:y1, x0:x1]
+        if not mask_roi.any():
+            raise InputError(f"expected `mask` pixels inside `roi` {roi}, got none")
+    if weights is None:
+        weight_roi = np.ones((roi_height, roi_width), dtype=np.float32)
+    else:
+        weight_full = check_array(weights, shape, "weights")
+        if np.any(weight_full < 0) or np.any(weight_full > 1):
+            raise InputError("expected values in [0, 1] for `weights`, got values outside")
+        weight_roi = weight_full[y0:y1, x0:x1].astype(np.float32)
+    flow_start = None
+    if initial_flow is not None:
+        initial = np.asarray(initial_flow, dtype=np.float64)
+        if initial.shape == (height, width, 2):
+            flow_start = initial[y0:y1, x0:x1]
+        elif initial.shape == (roi_height, roi_width, 2):
+            flow_start = initial
+        else:
+            raise ShapeError(
+                f"expected shape {(height, width, 2)} or {(roi_height, roi_width, 2)} for `initial_flow`, "
+                f"got {initial.shape}"
+            )
+        if not np.all(np.isfinite(flow_start)):
+            raise InputError("expected finite values for `initial_flow`, got NaN or inf")
+        flow_start = np.ascontiguousarray(flow_start)
+
+    # Search window: the ROI plus the motion margin, clipped to the frame.
+    margin = config.search_margin
+    if flow_start is not None and mask_roi.any():
+        margin += math.ceil(np.abs(flow_start[mask_roi]).max())
+    sx0, sy0 = max(x0 - margin, 0), max(y0 - margin, 0)
+    sx1, sy1 = min(x1 + margin, width), min(y1 + margin, height)
+    grey0 = to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")
+    grey1 = to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")
+    if config.presmoothing_sigma > 0:
+        sigma = config.presmoothing_sigma
+        grey0 = cv2.GaussianBlur(grey0, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        grey1 = cv2.GaussianBlur(grey1, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    mask_search = np.zeros(grey0.shape, dtype=bool)
+    mask_search[y0 - sy0 : y1 - sy0, x0 - sx0 : x1 - sx0] = mask_roi
+    # r = 1 around the ROI so that coarse levels average only the given weights near its border.
+    weight_search = np.ones(grey0.shape, dtype=np.float32)
+    weight_search[y0 - sy0 : y1 - sy0, x0 - sx0 : x1 - sx0] = weight_roi
+    roi_in_search = (x0 - sx0, y0 - sy0)
+    levels = _build_pyramid(
+        grey0, grey1, mask_search, weight_search, roi_in_search, (roi_width, roi_height), config
+    )
+    time_prepared = perf_counter()
+
+    bicubic = config.interpolation == "bicubic"
+    robust = bool(config.robust_smoothness)
+    u = v = None
+    previous = None
+    for level in reversed(levels):
+        map_x, map_y = _level_positions(level, *roi_in_search)
+        if previous is None:
+            if flow_start is None:
+                u = np.zeros((level.height, level.width))
+                v = np.zeros((level.height, level.width))
+            else:
+                u, v = _resample_flow(
+                    flow_start[..., 0],
+                    flow_start[..., 1],
+                    map_x,
+                    map_y,
+                    level.scale_x,
+                    level.scale_y,
+                )
+        else:
+            # Positions of this level's pixels in the coarser level's ROI grid.
+            coarse_x = (map_x + roi_in_search[0] + 0.5) * previous.scale_x - 0.5 - previous.offset_x
+            coarse_y = (map_y + roi_in_search[1] + 0.5) * previous.scale_y - 0.5 - previous.offset_y
+            u, v = _resample_flow(
+                u,
+                v,
+                coarse_x,
+                coarse_y,
+                level.scale_x / previous.scale_x,
+                level.scale_y / previous.scale_y,
+            )
+        u = np.ascontiguousarray(u)
+        v = np.ascontiguousarray(v)
+        warped = np.empty((level.height, level.width, 6))
+        valid = np.empty((level.height, level.width), dtype=np.bool_)
+        flow_u = np.zeros((level.height + 2, level.width + 2))
+        flow_v = np.zeros((level.height + 2, level.width + 2))
+        coef = np.empty((level.height, level.width, 9), dtype=np.float32)
+        psi_s = np.ones((level.height + 2, level.width + 2))
+        if level.mask.any():
+            for _ in range(config.num_warps):
+                flow_kernels.warp_channels(
+                    level.channels1, u, v, level.offset_x, level.offset_y, bicubic, warped, valid
+                )
+                if level.channels1.shape[2] == 3:
+                    flow_kernels.warped_second_derivatives(warped)
+                flow_u[1:-1, 1:-1] = u
+                flow_v[1:-1, 1:-1] = v
+                flow_kernels.solve_warp(
+                    warped,
+                    level.image0_x,
+                    level.image0_y,
+                    level.image0,
+                    level.data_weight * valid,
+                    level.mask,
+                    u,
+                    v,
+                    flow_u,
+                    flow_v,
+                    float(config.gradient_weight),
+                    float(config.smoothness_weight),
+                    float(config.epsilon),
+                    robust,
+                    int(config.num_inner),
+                    int(config.num_sor),
+                    float(config.sor_omega),
+                    coef,
+                    psi_s,
+                )
+                u = flow_u[1:-1, 1:-1].copy()
+                v = flow_v[1:-1, 1:-1].copy()
+        previous = level
+    time_solved = perf_counter()
+
+    finest = levels[0]
+    flow_kernels.warp_channels(
+        finest.channels1, u, v, finest.offset_x, finest.offset_y, bicubic, warped, valid
+    )
+    energy = np.empty((finest.height, finest.width))
+    flow_kernels.energy_density(
+        warped,
+        valid,
+        finest.image0_x,
+        finest.image0_y,
+        finest.image0,
+        finest.mask,
+        u,
+        v,
+        float(config.gradient_weight),
+        float(config.smoothness_weight),
+        float(config.epsilon),
+        robust,
+        energy,
+    )
+    # Eq. (8): c = β / (1 + e); 0 outside the mask (e = NaN) and out of frame (e = inf).
+    with np.errstate(invalid="ignore"):
+        confidence = np.where(np.isfinite(energy), config.confidence_scale / (1.0 + energy), 0.0)
+    time_end = perf_counter()
+    return FlowResult(
+        flow=np.stack([u, v], axis=-1),
+        roi=roi,
+        mask=finest.mask.copy(),
+        energy_density=energy,
+        confidence=confidence,
+        image_shape=shape,
+        timings={
+            "preprocess": time_prepared - time_start,
+            "solve": time_solved - time_prepared,
+            "energy": time_end - time_solved,
+            "total": time_end - time_start,
+        },
+        num_levels=len(levels),
+    )
+
+
+def _bilinear(field_array, points):
+    """Bilinear samples of an (h, w, ...) array at (N, 2) (x, y) points inside it."""
+    height, width = field_array.shape[:2]
+    x = np.clip(points[:, 0], 0.0, width - 1.0)
+    y = np.clip(points[:, 1], 0.0, height - 1.0)
+    ix = np.minimum(np.floor(x).astype(np.int64), max(width - 2, 0))
+    iy = np.minimum(np.floor(y).astype(np.int64), max(height - 2, 0))
+    fx = x - ix
+    fy = y - iy
+    ix1 = np.minimum(ix + 1, width - 1)
+    iy1 = np.minimum(iy + 1, height - 1)
+    if field_array.ndim == 3:
+        fx = fx[:, None]
+        fy = fy[:, None]
+    top = (1 - fx) * field_array[iy, ix] + fx * field_array[iy, ix1]
+    bottom = (1 - fx) * field_array[iy1, ix] + fx * field_array[iy1, ix1]
+    return (1 - fy) * top + fy * bottom
+
+
+def flow_correspondences(
+    flow_result: FlowResult,
+    vertices_pixels,
+    visible,
+    points_model,
+    segment_ids,
+    camera_index: int,
+    occluded=None,
+) -> Correspondences:
+    """2D-3D correspondences from the flow, Section III-A/B.
+
+    Every visible, unoccluded vertex projected at x gives the correspondence
+    (x + w(x), X), w sampled bilinearly at x, weighted by the confidence c(x) of Eq. (8)
+    (nearest pixel). Fusion (Section V) rescales the weights later.
+
+    Parameters
+    ----------
+    flow_result : FlowResult
+    vertices_pixels : (V, 2) float
+        Projections x of the model vertices in frame t, ``(x, y)`` frame pixels.
+    visible : (V,) bool
+        Vertex visible in this camera at frame t.
+    points_model : (V, 3) float
+        Vertices X in the rest-pose model frame, metres.
+    segment_ids : (V,) int or int
+        Segment of each vertex.
+    camera_index : int
+    occluded : (V,) bool, optional
+        Vertex occluded (r = 0 there, Eq. 7); such vertices are dropped.
+
+    Returns
+    -------
+    Correspondences
+        cue ``"flow"``; ``info["vertex_index"]`` holds the indices of the kept vertices. Vertices
+        outside the region of interest, outside the mask, or with zero confidence are dropped.
+    """
+    pixels = check_array(vertices_pixels, (None, 2), "vertices_pixels")
+    count = pixels.shape[0]
+    visible = np.asarray(visible)
+    if visible.shape != (count,):
+        raise ShapeError(f"expected shape ({count},) for `visible`, got {visible.shape}")
+    keep = visible.astype(bool).copy()
+    points = check_array(points_model, (count, 3), "points_model")
+    segments = np.asarray(segment_ids)
+    if segments.ndim == 0:
+        segments = np.full(count, int(segments), dtype=np.int64)
+    segments = check_array(segments, (count,), "segment_ids", dtype=np.int64)
+    if occluded is not None:
+        occluded = np.asarray(occluded)
+        if occluded.shape != (count,):
+            raise ShapeError(f"expected shape ({count},) for `occluded`, got {occluded.shape}")
+        keep &= ~occluded.astype(bool)
+    x0, y0, _x1, _y1 = flow_result.roi
+    local = pixels - np.array([x0, y0], dtype=np.float64)
+    height, width = flow_result.mask.shape
+    nearest_col = np.round(local[:, 0]).astype(np.int64)
+    nearest_row = np.round(local[:, 1]).astype(np.int64)
+    keep &= (
+        (local[:, 0] >= 0)
+        & (local[:, 0] <= width - 1)
+        & (local[:, 1] >= 0)
+        & (local[:, 1] <= height - 1)
+    )
+    index = np.flatnonzero(keep)
+    rows = nearest_row[index]
+    cols = nearest_col[index]
+    inside = flow_result.mask[rows, cols]
+    index, rows, cols = index[inside], rows[inside], cols[inside]
+    confidence = flow_result.confidence[rows, cols]
+    positive = confidence > 0
+    index, confidence = index[positive], confidence[positive]
+    displacement = _bilinear(flow_result.flow, local[index])
+    return Correspondences(
+        camera_index,
+        pixels[index] + displacement,
+        points[index],
+        segments[index],
+        confidence,
+        cue="flow",
+        info={"vertex_index": index},
+    )
+
+
+REFERENCE_METHODS = ("dis_ultrafast", "dis_fast", "dis_medium", "dis_variational")
+_DIS_PRESETS = {
+    "dis_ultrafast": cv2.DISOPTICAL_FLOW_PRESET_ULTRAFAST,
+    "dis_fast": cv2.DISOPTICAL_FLOW_PRESET_FAST,
+    "dis_medium": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+    "dis_variational": cv2.DISOPTICAL_FLOW_PRESET_MEDIUM,
+}
+
+
+def reference_flow(
+    image0, image1, method: str = "dis_medium", roi=None, search_margin: int = 32
+) -> np.ndarray:
+    """OpenCV reference flow on a region of interest (benchmarks only).
+
+    Parameters
+    ----------
+    image0, image1 : (H, W) or (H, W, C) array
+        Frames on the 0–255 scale.
+    method : {"dis_ultrafast", "dis_fast", "dis_medium", "dis_variational"}
+        DIS with that preset; ``"dis_variational"`` is DIS (medium) followed by
+        ``cv2.VariationalRefinement`` with its default parameters.
+    roi : (x0, y0, x1, y1), optional
+        Region of interest; default the whole frame.
+    search_margin : int
+        The flow is computed on the ROI grown by this margin (clipped to the frame).
+
+    Returns
+    -------
+    (h, w, 2) float
+        Flow on the region of interest.
+    """
+    if method not in REFERENCE_METHODS:
+        raise ConfigError(f"expected one of {REFERENCE_METHODS} for `method`, got {method!r}")
+    shape = _check_images(image0, image1)
+    height, width = shape
+    x0, y0, x1, y1 = _check_roi((0, 0, width, height) if roi is None else roi, shape)
+    sx0, sy0 = max(x0 - search_margin, 0), max(y0 - search_margin, 0)
+    sx1, sy1 = min(x1 + search_margin, width), min(y1 + search_margin, height)
+    grey0 = np.clip(
+        np.round(to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")), 0, 255
+    ).astype(np.uint8)
+    grey1 = np.clip(
+        np.round(to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")), 0, 255
+    ).astype(np.uint8)
+    dis = cv2.DISOpticalFlow_create(_DIS_PRESETS[method])
+    flow = dis.calc(grey0, grey1, None)
+    if method == "dis_variational":
+        refinement = cv2.VariationalRefinement_create()
+        flow = refinement.calc(grey0, grey1, flow)
+    return flow[y0 - sy0 : y1 - sy0, x0 - sx0 : x1 - sx0].astype(np.float64)

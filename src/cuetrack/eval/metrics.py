@@ -1,0 +1,469 @@
+"""Pose-tracking errors against ground truth (paper Section VI; RBOT protocol).
+
+Per frame:
+
+- rotation error: angle of R_gt^T R_est, degrees (the global/root rotation);
+- translation error: distance between the estimated and true object origins, mm (invariant
+  to the choice of world frame, so it equals RBOT's object->camera translation error);
+- vertex error: mean distance between the model's vertices posed at the estimated and the true
+  pose (joints included), mm — the "average deviation of all mesh points" of the paper's Fig. 6;
+- silhouette IoU per camera: the tracking renderer's silhouettes at the estimated and the true
+  pose (NaN where both are empty);
+- joint-angle errors per joint (articulated models), degrees, wrapped to [0, 180] — the paper's
+  Table II reports the mean ± std of the knee and elbow errors.
+
+Failure frame (a documented criterion, used like the paper's Table I "frame where tracking
+failed"): the first evaluated frame where the estimate is missing, or the rotation error
+exceeds 10°, or the vertex error exceeds 10 % of the model diameter, or (when silhouettes are
+compared) the IoU averaged over the cameras that see the object drops below 0.5.
+
+RBOT success (Tjaden et al.): rotation error < 5° and translation error < 5 cm; the success
+rate is the fraction of frames after the first (initialisation) frame that succeed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cuetrack.errors import FileFormatError, InputError
+from cuetrack.geometry.chain import Pose
+
+FAILURE_ROTATION_DEG = 10.0
+FAILURE_VERTEX_FRACTION = 0.10
+FAILURE_IOU = 0.5
+RBOT_ROTATION_DEG = 5.0
+RBOT_TRANSLATION_MM = 50.0
+
+
+@dataclass
+class PoseErrors:
+    """Per-frame errors (see the module docstring).
+
+    Attributes
+    ----------
+    frames : (N,) int
+    rotation_deg, translation_mm, vertex_mm : (N,) float
+        NaN where the estimate is missing.
+    iou : (N, C) float or None
+        Silhouette IoU per camera; None when not computed.
+    joint_deg : (N, J) float or None
+        Absolute joint-angle errors; None for rigid models.
+    joint_names : list of str
+    missing : (N,) bool
+        No estimate for the frame.
+    diameter_mm : float
+        Model diameter (the scale of the vertex-error criterion).
+    """
+
+    frames: np.ndarray
+    rotation_deg: np.ndarray
+    translation_mm: np.ndarray
+    vertex_mm: np.ndarray
+    iou: np.ndarray | None
+    joint_deg: np.ndarray | None
+    joint_names: list = field(default_factory=list)
+    missing: np.ndarray | None = None
+    diameter_mm: float = float("nan")
+
+    @property
+    def mean_iou(self) -> np.ndarray | None:
+        """(N,) IoU averaged over the cameras that see the object (NaN if none)."""
+        if self.iou is None:
+            return None
+        with np.errstate(all="ignore"):
+            valid = np.isfinite(self.iou)
+            total = np.where(valid, self.iou, 0.0).sum(1)
+            count = valid.sum(1)
+            return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def _as_pose_map(poses, joint_names) -> dict[int, Pose]:
+    """dict frame -> Pose from a dict (Pose or 4x4 values), a list of PoseRecord or a pose file."""
+    from cuetrack.io.sequence import PoseRecord, read_poses_jsonl
+
+    if isinstance(poses, (str, Path)):
+        poses = read_poses_jsonl(poses)
+    out = {}
+    if isinstance(poses, dict):
+        items = poses.items()
+    else:
+        items = []
+        for item in poses:
+            if not isinstance(item, PoseRecord):
+                raise InputError(
+                    f"expected PoseRecord items in the pose list, got {type(item).__name__}"
+                )
+            items.append((item.frame, item))
+    for frame, value in items:
+        if isinstance(value, Pose):
+            out[int(frame)] = value
+        elif isinstance(value, PoseRecord):
+            out[int(frame)] = value.to_pose(joint_names)
+        else:
+            out[int(frame)] = Pose(np.asarray(value, dtype=np.float64), np.zeros(len(joint_names)))
+    return out
+
+
+def rotation_error_deg(rotation_estimated, rotation_true) -> float:
+    """Angle of R_true^T R_est in degrees."""
+    c = (np.trace(np.asarray(rotation_true).T @ np.asarray(rotation_estimated)) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def silhouette_iou(model, pose_estimated: Pose, pose_true: Pose, camera) -> float:
+    """IoU of the tracking renderer's silhouettes at two poses in one camera (NaN if both empty)."""
+    from cuetrack.render.tracking import render_tracking
+
+    a = render_tracking(model, pose_estimated, camera, roi="auto", compute_sdf=False)
+    b = render_tracking(model, pose_true, camera, roi="auto", compute_sdf=False)
+    x0, y0 = min(a.roi[0], b.roi[0]), min(a.roi[1], b.roi[1])
+    x1, y1 = max(a.roi[2], b.roi[2]), max(a.roi[3], b.roi[3])
+    if x1 <= x0 or y1 <= y0:
+        return float("nan")
+
+    def crop(render):
+        out = np.zeros((y1 - y0, x1 - x0), bool)
+        rx0, ry0, rx1, ry1 = render.roi
+        if rx1 > rx0 and ry1 > ry0:
+            out[ry0 - y0 : ry1 - y0, rx0 - x0 : rx1 - x0] = render.mask
+        return out
+
+    ma, mb = crop(a), crop(b)
+    union = np.count_nonzero(ma | mb)
+    if union == 0:
+        return float("nan")
+    return float(np.count_nonzero(ma & mb) / union)
+
+
+def pose_errors(
+    estimated,
+    ground_truth,
+    model,
+    cameras=None,
+    *,
+    frames=None,
+    compute_iou: bool = True,
+    iou_every: int = 1,
+) -> PoseErrors:
+    """Per-frame errors of ``estimated`` against ``ground_truth``.
+
+    Parameters
+    ----------
+    estimated, ground_truth : dict frame -> Pose (or 4x4), list of PoseRecord, or a pose file path
+    model : Model
+    cameras : list of Camera or None
+        For the silhouette IoU (skipped when None).
+    frames : iterable of int or None
+        Frames to evaluate; default all ground-truth frames.
+    compute_iou : bool
+    iou_every : int
+        Compute the IoU on every k-th evaluated frame only (NaN elsewhere), for speed.
+
+    Returns
+    -------
+    PoseErrors
+    """
+    names = model.tree.joint_names
+    gt = _as_pose_map(ground_truth, names)
+    est = _as_pose_map(estimated, names)
+    frames = np.array(
+        sorted(gt) if frames is None else sorted(int(f) for f in frames), dtype=np.int64
+    )
+    unknown = [int(f) for f in frames if int(f) not in gt]
+    if unknown:
+        raise InputError(
+            f"expected ground truth for every evaluated frame, got none for frames {unknown[:5]}"
+        )
+    n = frames.size
+    rotation = np.full(n, np.nan)
+    translation = np.full(n, np.nan)
+    vertex = np.full(n, np.nan)
+    missing = np.zeros(n, bool)
+    num_joints = len(names)
+    joints = np.full((n, num_joints), np.nan) if num_joints else None
+    use_iou = compute_iou and cameras is not None and len(cameras) > 0
+    iou = np.full((n, len(cameras)), np.nan) if use_iou else None
+    for i, frame in enumerate(frames):
+        true = gt[int(frame)]
+        guess = est.get(int(frame))
+        if guess is None:
+            missing[i] = True
+            continue
+        rotation[i] = rotation_error_deg(guess.object2world[:3, :3], true.object2world[:3, :3])
+        translation[i] = 1e3 * float(
+            np.linalg.norm(guess.object2world[:3, 3] - true.object2world[:3, 3])
+        )
+        vertex[i] = 1e3 * float(
+            np.linalg.norm(model.posed_vertices(guess) - model.posed_vertices(true), axis=1).mean()
+        )
+        if joints is not None:
+            delta = np.asarray(guess.joint_angles) - np.asarray(true.joint_angles)
+            joints[i] = np.degrees(np.abs((delta + np.pi) % (2 * np.pi) - np.pi))
+        if use_iou and i % max(1, int(iou_every)) == 0:
+            for c, camera in enumerate(cameras):
+                iou[i, c] = silhouette_iou(model, guess, true, camera)
+    return PoseErrors(
+        frames,
+        rotation,
+        translation,
+        vertex,
+        iou,
+        joints,
+        list(names),
+        missing,
+        1e3 * float(model.diameter),
+    )
+
+
+def failure_frame(
+    errors: PoseErrors,
+    *,
+    rotation_deg: float = FAILURE_ROTATION_DEG,
+    vertex_fraction: float = FAILURE_VERTEX_FRACTION,
+    iou: float = FAILURE_IOU,
+):
+    """The first failed frame and the reason (see the module docstring), or ``(None, None)``."""
+    mean_iou = errors.mean_iou
+    for i, frame in enumerate(errors.frames):
+        if errors.missing is not None and errors.missing[i]:
+            return int(frame), "no estimate"
+        if errors.rotation_deg[i] > rotation_deg:
+            return int(
+                frame
+            ), f"rotation error {errors.rotation_deg[i]:.1f} deg > {rotation_deg:g} deg"
+        limit = vertex_fraction * errors.diameter_mm
+        if errors.vertex_mm[i] > limit:
+            return (
+                int(frame),
+                f"vertex error {errors.vertex_mm[i]:.1f} mm > {limit:.1f} mm ({vertex_fraction:.0%} of diameter)",
+            )
+        if mean_iou is not None and np.isfinite(mean_iou[i]) and mean_iou[i] < iou:
+            return int(frame), f"silhouette IoU {mean_iou[i]:.2f} < {iou:g}"
+    return None, None
+
+
+def rbot_success(
+    errors: PoseErrors,
+    *,
+    rotation_deg: float = RBOT_ROTATION_DEG,
+    translation_mm: float = RBOT_TRANSLATION_MM,
+) -> np.ndarray:
+    """(N,) bool: RBOT's per-frame success, rotation < 5° and translation < 5 cm."""
+    with np.errstate(invalid="ignore"):
+        return (errors.rotation_deg < rotation_deg) & (errors.translation_mm < translation_mm)
+
+
+def _stats(values) -> dict:
+    values = np.asarray(values, dtype=np.float64)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return {"mean": None, "median": None, "std": None, "max": None}
+    return {
+        "mean": float(values.mean()),
+        "median": float(np.median(values)),
+        "std": float(values.std()),
+        "max": float(values.max()),
+    }
+
+
+@dataclass
+class Evaluation:
+    """The evaluation of one run against one sequence.
+
+    Attributes
+    ----------
+    sequence, run : str
+        Names (or paths) of the sequence and the run.
+    errors : PoseErrors
+    failure_frame : int or None
+    failure_reason : str or None
+    success_rate : float
+        RBOT success rate over the frames after the first.
+    summary : dict
+        Statistics (mean, median, std, max) per metric, and per joint.
+    diagnostics : dict
+        Summary of the run's ``diagnostics.jsonl`` (when present).
+    criteria : dict
+        The thresholds used.
+    """
+
+    sequence: str
+    run: str
+    errors: PoseErrors
+    failure_frame: int | None
+    failure_reason: str | None
+    success_rate: float
+    summary: dict
+    diagnostics: dict = field(default_factory=dict)
+    criteria: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        e = self.errors
+        return {
+            "sequence": self.sequence,
+            "run": self.run,
+            "failure_frame": self.failure_frame,
+            "failure_reason": self.failure_reason,
+            "rbot_success_rate": self.success_rate,
+            "summary": self.summary,
+            "diagnostics": self.diagnostics,
+            "criteria": self.criteria,
+            "num_frames": int(e.frames.size),
+            "num_missing": int(e.missing.sum()) if e.missing is not None else 0,
+        }
+
+
+def evaluate(
+    estimated,
+    ground_truth,
+    model,
+    cameras=None,
+    *,
+    sequence: str = "",
+    run: str = "",
+    compute_iou: bool = True,
+    iou_every: int = 1,
+    frames=None,
+    diagnostics=None,
+) -> Evaluation:
+    """:func:`pose_errors` plus failure frame, RBOT success rate and summary statistics."""
+    errors = pose_errors(
+        estimated,
+        ground_truth,
+        model,
+        cameras,
+        frames=frames,
+        compute_iou=compute_iou,
+        iou_every=iou_every,
+    )
+    frame, reason = failure_frame(errors)
+    success = rbot_success(errors)
+    later = errors.frames > errors.frames.min() if errors.frames.size else np.zeros(0, bool)
+    rate = (
+        float(success[later].mean())
+        if later.any()
+        else float(success.mean())
+        if success.size
+        else float("nan")
+    )
+    summary = {
+        "rotation_deg": _stats(errors.rotation_deg),
+        "translation_mm": _stats(errors.translation_mm),
+        "vertex_mm": _stats(errors.vertex_mm),
+    }
+    if errors.iou is not None:
+        summary["iou"] = _stats(errors.mean_iou)
+    if errors.joint_deg is not None:
+        summary["joints_deg"] = {
+            name: _stats(errors.joint_deg[:, j]) for j, name in enumerate(errors.joint_names)
+        }
+        summary["all_joints_deg"] = _stats(errors.joint_deg.ravel())
+    criteria = {
+        "failure": f"first frame with no estimate, rotation error > {FAILURE_ROTATION_DEG:g} deg, vertex error > "
+        f"{FAILURE_VERTEX_FRACTION:.0%} of the diameter ({FAILURE_VERTEX_FRACTION * errors.diameter_mm:.1f}"
+        f" mm), or mean silhouette IoU < {FAILURE_IOU:g}",
+        "rbot_success": f"rotation error < {RBOT_ROTATION_DEG:g} deg and translation error < "
+        f"{RBOT_TRANSLATION_MM / 10:g} cm, over frames after the first",
+        "diameter_mm": errors.diameter_mm,
+    }
+    return Evaluation(
+        sequence, run, errors, frame, reason, rate, summary, diagnostics or {}, criteria
+    )
+
+
+def summarize_diagnostics(path) -> dict:
+    """Summary of a run's ``diagnostics.jsonl``: frames, lost-track count, mean timings (ms).
+
+    Recognised keys (all optional): ``status`` (``"lost"``, ``"bad_frame"``), ``lost`` /
+    ``lost_track`` (bool), ``timings_ms`` (dict, milliseconds per stage), ``timings`` (dict,
+    seconds), ``ms_per_frame`` (total, milliseconds).
+    """
+    path = Path(path)
+    if not path.exists():
+        return {}
+    lines = path.read_text().splitlines()
+    records = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            if number == len(lines):
+                break  # interrupted write
+            raise FileFormatError(path, f"invalid JSON on line {number}") from None
+    lost = sum(
+        1 for r in records if r.get("lost") or r.get("lost_track") or r.get("status") == "lost"
+    )
+    bad = sum(1 for r in records if r.get("status") == "bad_frame")
+    timings: dict[str, list] = {}
+    for r in records:
+        for key, scale in (("timings_ms", 1.0), ("timings", 1e3)):
+            stage_times = r.get(key)
+            if isinstance(stage_times, dict):
+                for stage, value in stage_times.items():
+                    if isinstance(value, (int, float)):
+                        timings.setdefault(stage, []).append(scale * float(value))
+        if isinstance(r.get("ms_per_frame"), (int, float)):
+            timings.setdefault("per_frame", []).append(float(r["ms_per_frame"]))
+    return {
+        "frames": len(records),
+        "lost_frames": lost,
+        "bad_frames": bad,
+        "mean_timings_ms": {k: float(np.mean(v)) for k, v in timings.items()},
+    }
+
+
+def evaluate_run(run_dir, seq_dir, *, compute_iou: bool = True, iou_every: int = 1) -> Evaluation:
+    """Evaluate a run folder (``poses.jsonl``, ``diagnostics.jsonl``) against a sequence folder.
+
+    Parameters
+    ----------
+    run_dir : path-like
+        Written by ``cuetrack track``.
+    seq_dir : path-like
+        The sequence folder with ``gt/poses.jsonl`` (or an RBOT object folder).
+    compute_iou, iou_every : see :func:`pose_errors`.
+
+    Returns
+    -------
+    Evaluation
+        Frames of the ground truth from the run's first frame on are evaluated; frames the run
+        did not reach count as missing.
+    """
+    from cuetrack.io.sequence import open_sequence, read_poses_jsonl
+
+    run_dir, seq_dir = Path(run_dir), Path(seq_dir)
+    poses_file = run_dir / "poses.jsonl"
+    if not poses_file.exists():
+        raise InputError(f"expected a run folder with poses.jsonl, got {run_dir}")
+    if (seq_dir / "sequence.json").exists():
+        sequence = open_sequence(seq_dir, validate=False)
+    else:
+        from cuetrack.io.rbot import open_rbot
+
+        sequence = open_rbot(seq_dir)
+    if not sequence.has_ground_truth:
+        raise InputError(f"expected ground truth (gt/poses.jsonl) in {seq_dir}, got none")
+    estimated = read_poses_jsonl(poses_file)
+    if not estimated:
+        raise InputError(f"expected at least one pose in {poses_file}, got none")
+    gt = sequence.gt_poses
+    first = min(r.frame for r in estimated)
+    frames = [f for f in sorted(gt) if f >= first]
+    return evaluate(
+        estimated,
+        gt,
+        sequence.model,
+        list(sequence.cameras),
+        sequence=sequence.name,
+        run=str(run_dir),
+        compute_iou=compute_iou,
+        iou_every=iou_every,
+        frames=frames,
+        diagnostics=summarize_diagnostics(run_dir / "diagnostics.jsonl"),
+    )

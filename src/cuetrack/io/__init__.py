@@ -1,0 +1,19 @@
+"""File formats: sequence folders and pose files (DESIGN §9), the RBOT layout, other inputs."""
+
+from cuetrack.io.sequence import (
+    PoseRecord,
+    PoseWriter,
+    Sequence,
+    open_sequence,
+    pose_record,
+    read_poses_jsonl,
+)
+
+__all__ = [
+    "PoseRecord",
+    "PoseWriter",
+    "Sequence",
+    "open_sequence",
+    "pose_record",
+    "read_poses_jsonl",
+]

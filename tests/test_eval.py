@@ -1,0 +1,226 @@
+"""Evaluation: pose errors, failure frame, RBOT success, run evaluation and reports."""
+
+import json
+
+import numpy as np
+import pytest
+
+from cuetrack.camera import Camera, look_at, save_cameras
+from cuetrack.errors import InputError
+from cuetrack.eval import (
+    evaluate,
+    evaluate_run,
+    failure_frame,
+    pose_errors,
+    rbot_success,
+    write_report,
+)
+from cuetrack.geometry.chain import Joint, KinematicTree, Pose
+from cuetrack.geometry.twist import exp_rotation
+from cuetrack.io.sequence import (
+    PoseWriter,
+    frame_name,
+    pose_record,
+    write_image,
+    write_sequence_json,
+)
+from cuetrack.model.mesh import Model, save_model
+from cuetrack.synth.objects import box_mesh
+
+SIZE = (0.1, 0.06, 0.08)
+
+
+@pytest.fixture
+def box():
+    vertices, faces, _ = box_mesh(SIZE, 2)
+    return Model(vertices, faces, name="box")
+
+
+@pytest.fixture
+def camera():
+    k = np.array([[200.0, 0, 79.5], [0, 200.0, 59.5], [0, 0, 1]])
+    return Camera("cam0", 160, 120, k, np.zeros(0), look_at((0.0, -0.5, 0.1), (0, 0, 0)))
+
+
+def _trajectory(n, rng):
+    out = {}
+    for i in range(n):
+        t = np.eye(4)
+        t[:3, :3] = exp_rotation(rng.normal(0, 0.3, 3))
+        t[:3, 3] = rng.normal(0, 0.02, 3)
+        out[i] = Pose(t)
+    return out
+
+
+def _perturb(pose: Pose, degrees: float, shift_m, axis=(0, 0, 1)) -> Pose:
+    t = pose.object2world.copy()
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    t[:3, :3] = exp_rotation(axis * np.radians(degrees)) @ t[:3, :3]
+    t[:3, 3] = t[:3, 3] + np.asarray(shift_m, float)
+    return Pose(t, pose.joint_angles)
+
+
+def test_zero_error_on_ground_truth(box, camera, rng):
+    gt = _trajectory(5, rng)
+    errors = pose_errors(gt, gt, box, [camera])
+    np.testing.assert_allclose(errors.rotation_deg, 0, atol=1e-5)
+    np.testing.assert_allclose(errors.translation_mm, 0, atol=1e-9)
+    np.testing.assert_allclose(errors.vertex_mm, 0, atol=1e-9)
+    np.testing.assert_allclose(errors.iou, 1.0)
+    assert failure_frame(errors) == (None, None)
+    assert rbot_success(errors).all()
+
+
+def test_known_perturbation(box, camera, rng):
+    gt = _trajectory(4, rng)
+    est = {f: _perturb(p, 3.0, (0.007, 0, 0)) for f, p in gt.items()}
+    errors = pose_errors(est, gt, box, [camera])
+    np.testing.assert_allclose(errors.rotation_deg, 3.0, atol=1e-9)
+    np.testing.assert_allclose(errors.translation_mm, 7.0, atol=1e-9)
+    assert np.all(errors.iou < 0.98) and np.all(errors.iou > 0.5)
+    # A pure shift moves every vertex by the same distance.
+    shifted = {f: _perturb(p, 0.0, (0, 0.004, -0.003)) for f, p in gt.items()}
+    errors = pose_errors(shifted, gt, box, None)
+    np.testing.assert_allclose(errors.vertex_mm, 5.0, atol=1e-9)
+    assert errors.iou is None
+    # A rotation about the origin: mean vertex distance = mean of 2 r sin(angle / 2).
+    rotated = {f: _perturb(p, 3.0, -p.object2world[:3, :3] @ np.zeros(3)) for f, p in gt.items()}
+    errors = pose_errors(rotated, gt, box)
+    for f, p in gt.items():
+        world = box.posed_vertices(p) - p.object2world[:3, 3]
+        axis_distance = np.linalg.norm(
+            world[:, :2], axis=1
+        )  # rotation about world z through the origin
+        expected = 1e3 * np.mean(2 * axis_distance * np.sin(np.radians(1.5)))
+        assert errors.vertex_mm[f] == pytest.approx(expected, rel=1e-9)
+
+
+def test_failure_frame_of_diverging_run(box, camera, rng):
+    gt = _trajectory(12, rng)
+    # Diverging from frame 7 on by 3 deg per frame: 3, 6, 9, 12 deg -> fails at frame 10 (> 10 deg);
+    # the vertex error stays below 10 % of the diameter (about 9 mm of 141 mm at 12 deg).
+    est = {f: _perturb(p, 0.0 if f < 7 else 3.0 * (f - 6), (0, 0, 0)) for f, p in gt.items()}
+    errors = pose_errors(est, gt, box)
+    assert errors.vertex_mm.max() < 0.1 * errors.diameter_mm
+    frame, reason = failure_frame(errors)
+    assert frame == 10 and reason.startswith("rotation error 12.0 deg")
+    # A jump at a known frame.
+    est = {f: _perturb(p, 0.0 if f < 5 else 25.0, (0, 0, 0)) for f, p in gt.items()}
+    frame, reason = failure_frame(pose_errors(est, gt, box))
+    assert frame == 5 and "rotation error 25.0 deg" in reason
+    # A 3 cm shift (> 10 % of the 141 mm diameter) from frame 3 on.
+    est = {f: _perturb(p, 0.0, (0.03 if f >= 3 else 0.0, 0, 0)) for f, p in gt.items()}
+    frame, reason = failure_frame(pose_errors(est, gt, box, [camera]))
+    assert frame == 3 and "vertex error" in reason
+    # The silhouette criterion, with a stricter threshold: a 7 mm shift keeps rotation and vertex
+    # errors below their limits but lowers the IoU below 0.95.
+    est = {f: _perturb(p, 0.0, (0.007 if f >= 2 else 0.0, 0, 0)) for f, p in gt.items()}
+    errors = pose_errors(est, gt, box, [camera])
+    assert failure_frame(errors) == (None, None)
+    frame, reason = failure_frame(errors, iou=0.95)
+    assert frame == 2 and reason.startswith("silhouette IoU")
+    # Missing frames fail.
+    est = {f: p for f, p in gt.items() if f != 4}
+    assert failure_frame(pose_errors(est, gt, box)) == (4, "no estimate")
+
+
+def test_rbot_success_rate(box, rng):
+    gt = _trajectory(11, rng)
+    # Frames 1..10 evaluated: 6 good, 2 rotated 6 deg, 2 shifted 6 cm.
+    est = {}
+    for f, p in gt.items():
+        if f in (3, 4):
+            est[f] = _perturb(p, 6.0, (0, 0, 0))
+        elif f in (7, 8):
+            est[f] = _perturb(p, 0.0, (0.06, 0, 0))
+        else:
+            est[f] = _perturb(p, 4.0, (0.03, 0.0, 0.0))
+    evaluation = evaluate(est, gt, box)
+    assert evaluation.success_rate == pytest.approx(0.6)
+
+
+def test_joint_angle_errors(rng):
+    vertices, faces, _ = box_mesh((0.1, 0.1, 0.1), 1)
+    tree = KinematicTree(
+        [
+            Joint("hinge", -1, np.array([0, 0, 1.0]), np.zeros(3)),
+            Joint("wrist", 0, np.array([1.0, 0, 0]), np.zeros(3)),
+        ]
+    )
+    labels = np.r_[np.zeros(8, int), np.ones(8, int), 2 * np.ones(8, int)]
+    model = Model(vertices, faces, tree, labels)
+    gt = {i: Pose(np.eye(4), [0.1 * i, -0.2]) for i in range(3)}
+    est = {
+        i: Pose(np.eye(4), [0.1 * i + np.radians(5), -0.2 + 2 * np.pi - np.radians(1)])
+        for i in range(3)
+    }
+    errors = pose_errors(est, gt, model)
+    np.testing.assert_allclose(errors.joint_deg[:, 0], 5.0, atol=1e-9)
+    np.testing.assert_allclose(errors.joint_deg[:, 1], 1.0, atol=1e-9)  # wrapped
+    np.testing.assert_allclose(errors.rotation_deg, 0.0, atol=1e-6)
+    assert errors.vertex_mm.min() > 0
+    evaluation = evaluate(est, gt, model)
+    assert evaluation.summary["joints_deg"]["hinge"]["mean"] == pytest.approx(5.0)
+
+
+def _write_sequence(folder, box, camera, gt):
+    folder.mkdir(parents=True)
+    save_model(folder / "model", box)
+    save_cameras(folder / "cameras.json", [camera])
+    with PoseWriter(folder / "gt" / "poses.jsonl") as writer:
+        for frame, pose in gt.items():
+            writer.write(frame, pose)
+            write_image(
+                folder / "images" / camera.name / frame_name(frame),
+                np.zeros((120, 160, 3), np.uint8),
+            )
+    write_sequence_json(
+        folder / "sequence.json",
+        name="boxseq",
+        num_frames=len(gt),
+        fps=30,
+        cameras=[camera],
+        initial_pose=pose_record(0, gt[0]),
+    )
+
+
+def test_evaluate_run_and_report(tmp_path, box, camera, rng):
+    gt = _trajectory(10, rng)
+    _write_sequence(tmp_path / "seq", box, camera, gt)
+    run = tmp_path / "run"
+    with PoseWriter(run / "poses.jsonl") as writer:
+        for frame, pose in gt.items():
+            if frame > 8:
+                break  # the run stopped early: frame 9 missing
+            writer.write(frame, _perturb(pose, 0.0 if frame < 6 else 15.0, (0, 0, 0)))
+    (run / "diagnostics.jsonl").write_text(
+        "\n".join(
+            json.dumps(
+                {
+                    "frame": f,
+                    "status": "lost" if f >= 6 else "ok",
+                    "timings_ms": {"flow": 500.0},
+                    "ms_per_frame": 1500.0,
+                }
+            )
+            for f in range(9)
+        )
+        + "\n"
+    )
+    evaluation = evaluate_run(run, tmp_path / "seq")
+    assert evaluation.failure_frame == 6
+    assert evaluation.errors.missing.tolist() == [False] * 9 + [True]
+    assert evaluation.diagnostics["lost_frames"] == 3
+    assert evaluation.diagnostics["mean_timings_ms"] == {"flow": 500.0, "per_frame": 1500.0}
+    paths = write_report(evaluation, run)
+    text = paths["markdown"].read_text()
+    assert "failed at frame: **6**" in text and "rotation error 15.0 deg" in text
+    assert paths["plot"].stat().st_size > 1000
+    lines = paths["csv"].read_text().splitlines()
+    assert (
+        lines[0].startswith("frame,rotation_deg,translation_mm,vertex_mm,iou_cam0")
+        and len(lines) == 11
+    )
+    assert '"failure_frame": 6' in paths["json"].read_text()
+    with pytest.raises(InputError, match="poses.jsonl"):
+        evaluate_run(tmp_path / "nothing", tmp_path / "seq")

@@ -1,0 +1,405 @@
+"""Tests of the optical-flow cue (Section III-A/B, Eqs. 6-8).
+
+Synthetic pairs: a smooth random texture (Gaussian-filtered noise, contrast ~60 grey values)
+moved by a known field; image1 is sampled exactly with cubic splines at the inverse motion.
+"""
+
+import cv2
+import numpy as np
+import pytest
+from scipy.ndimage import map_coordinates
+
+from cuetrack.correspondences import Correspondences
+from cuetrack.cues.flow import (
+    FlowConfig,
+    FlowResult,
+    compute_flow,
+    flow_correspondences,
+    reference_flow,
+    to_grey,
+)
+from cuetrack.errors import ConfigError, InputError, ShapeError
+
+SIZE = 112
+CONFIGS = {"quadratic": FlowConfig(), "robust": FlowConfig(robust_smoothness=True)}
+
+
+def smooth_texture(rng, shape, sigma=2.0, contrast=60.0):
+    noise = rng.standard_normal(shape).astype(np.float32)
+    texture = cv2.GaussianBlur(noise, (0, 0), sigma)
+    return (texture / texture.std() * contrast + 128.0).astype(np.float64)
+
+
+def multiscale_texture(rng, shape, contrast=60.0):
+    """Blurred noise at scales 2, 4, 8, 16 px (natural images have structure at every scale)."""
+    texture = np.zeros(shape, np.float32)
+    for sigma in (2.0, 4.0, 8.0, 16.0):
+        layer = cv2.GaussianBlur(rng.standard_normal(shape).astype(np.float32), (0, 0), sigma)
+        texture += layer / layer.std()
+    return (texture / texture.std() * contrast + 128.0).astype(np.float64)
+
+
+def moved(texture, backward):
+    """image1(y) = texture(backward(y))."""
+    ys, xs = np.mgrid[0 : texture.shape[0], 0 : texture.shape[1]].astype(np.float64)
+    source_x, source_y = backward(xs, ys)
+    return map_coordinates(texture, [source_y, source_x], order=3, mode="mirror")
+
+
+def disc(radius, centre=(SIZE / 2, SIZE / 2), size=SIZE):
+    ys, xs = np.mgrid[0:size, 0:size]
+    return (xs - centre[0]) ** 2 + (ys - centre[1]) ** 2 < radius**2
+
+
+def roi_error(result: FlowResult, flow_true):
+    x0, y0, x1, y1 = result.roi
+    return np.linalg.norm(result.flow - flow_true[y0:y1, x0:x1], axis=-1)
+
+
+@pytest.fixture
+def translation_pair(rng):
+    texture = smooth_texture(rng, (SIZE, SIZE))
+    shift = np.array([1.3, -0.7])
+    image1 = moved(texture, lambda x, y: (x - shift[0], y - shift[1]))
+    flow_true = np.broadcast_to(shift, (SIZE, SIZE, 2))
+    return texture, image1, flow_true
+
+
+@pytest.mark.parametrize("setting", ["quadratic", "robust"])
+def test_subpixel_translation(translation_pair, setting):
+    image0, image1, flow_true = translation_pair
+    mask = disc(40)
+    result = compute_flow(image0, image1, mask=mask, config=CONFIGS[setting])
+    error = roi_error(result, flow_true)[result.mask]
+    # Exact motion of a smooth texture: only interpolation error remains (measured ~0.01 px).
+    assert error.mean() < 0.05
+    assert np.percentile(error, 95) < 0.1
+    assert result.mask.sum() == mask.sum()
+
+
+@pytest.mark.parametrize("setting,tolerance", [("quadratic", 0.12), ("robust", 0.15)])
+def test_rotation(rng, setting, tolerance):
+    texture = smooth_texture(rng, (SIZE, SIZE))
+    angle = np.deg2rad(5.0)
+    centre = SIZE / 2
+    cos, sin = np.cos(angle), np.sin(angle)
+    image1 = moved(
+        texture,
+        lambda x, y: (
+            centre + cos * (x - centre) + sin * (y - centre),
+            centre - sin * (x - centre) + cos * (y - centre),
+        ),
+    )
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64)
+    flow_true = np.stack(
+        [
+            cos * (xs - centre) - sin * (ys - centre) + centre - xs,
+            sin * (xs - centre) + cos * (ys - centre) + centre - ys,
+        ],
+        axis=-1,
+    )
+    mask = disc(50)
+    assert np.linalg.norm(flow_true[mask], axis=-1).max() > 4.0
+    result = compute_flow(texture, image1, mask=mask, config=CONFIGS[setting])
+    error = roi_error(result, flow_true)[result.mask]
+    # Gradient constancy (γ = 5) is not rotation invariant: ∇I rotates by 5°, which biases
+    # the flow by a few hundredths of a pixel (measured 0.05 quadratic, 0.09 robust).
+    assert error.mean() < tolerance
+
+
+def patch_pair(rng):
+    """Texture moving (2, 1); a 24 px patch of another texture moving (-2, -1.5) pasted on top."""
+    background = smooth_texture(rng, (SIZE, SIZE))
+    patch_texture = smooth_texture(rng, (SIZE, SIZE), sigma=1.5)
+    motion = np.array([2.0, 1.0])
+    patch_motion = np.array([-2.0, -1.5])
+    image0 = background.copy()
+    image1 = moved(background, lambda x, y: (x - motion[0], y - motion[1]))
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64)
+    x0, y0, side = 44, 44, 24
+    patch0 = (xs >= x0) & (xs < x0 + side) & (ys >= y0) & (ys < y0 + side)
+    patch1 = (xs >= x0 + patch_motion[0]) & (xs < x0 + side + patch_motion[0])
+    patch1 &= (ys >= y0 + patch_motion[1]) & (ys < y0 + side + patch_motion[1])
+    image0[patch0] = patch_texture[patch0]
+    image1[patch1] = moved(patch_texture, lambda x, y: (x - patch_motion[0], y - patch_motion[1]))[
+        patch1
+    ]
+    # Pixels whose data is corrupted by the patch: occupied at t, or landing on it at t+1.
+    lands = (xs + motion[0] >= x0 + patch_motion[0]) & (
+        xs + motion[0] < x0 + side + patch_motion[0]
+    )
+    lands &= (ys + motion[1] >= y0 + patch_motion[1]) & (
+        ys + motion[1] < y0 + side + patch_motion[1]
+    )
+    occluded = patch0 | lands
+    core = (xs >= x0 + 6) & (xs < x0 + side - 6) & (ys >= y0 + 6) & (ys < y0 + side - 6)
+    return image0, image1, motion, patch_motion, occluded, core
+
+
+@pytest.mark.parametrize("setting", ["quadratic", "robust"])
+def test_zero_weight_fills_in_surrounding_motion(rng, setting):
+    image0, image1, motion, patch_motion, occluded, core = patch_pair(rng)
+    mask = disc(48)
+    weights = np.where(occluded, 0.0, 1.0)
+    result = compute_flow(image0, image1, mask=mask, weights=weights, config=CONFIGS[setting])
+    _x0, _y0, _x1, _y1 = result.roi
+    flow = result.full_flow()
+    # r = 0: only smoothness acts there, the flow is the fill-in of the surrounding motion.
+    assert np.linalg.norm(flow[core] - motion, axis=-1).mean() < 0.2
+    assert np.linalg.norm(flow[mask & ~occluded] - motion, axis=-1).mean() < 0.1
+    # r = 1: the flow follows the patch's own motion.
+    follow = compute_flow(image0, image1, mask=mask, config=FlowConfig(robust_smoothness=True))
+    assert np.linalg.norm(follow.full_flow()[core] - patch_motion, axis=-1).mean() < 0.3
+
+
+def test_confidence_low_where_flow_is_wrong(rng):
+    image0, image1, motion, _patch_motion, occluded, core = patch_pair(rng)
+    mask = disc(48)
+    # r = 0 on the patch: the filled-in flow contradicts the image data there.
+    result = compute_flow(image0, image1, mask=mask, weights=np.where(occluded, 0.0, 1.0))
+    confidence = result.full_confidence()
+    assert np.median(confidence[core]) < 0.3 * np.median(confidence[mask & ~occluded])
+    # r = 1 with the patch unknown (an undetected occluder): the flow is wrong around the
+    # patch border, and so is the confidence low there.
+    unknown = compute_flow(image0, image1, mask=mask, config=FlowConfig(robust_smoothness=True))
+    error = np.linalg.norm(unknown.full_flow(fill=0.0) - motion, axis=-1)
+    confidence = unknown.full_confidence()
+    wrong = mask & (error > 1.0) & ~core
+    right = mask & (error < 0.1)
+    assert wrong.sum() > 50
+    assert np.median(confidence[wrong]) < 0.5 * np.median(confidence[right])
+
+
+def test_confidence_is_eq8_of_energy(translation_pair):
+    image0, image1, _ = translation_pair
+    for config in CONFIGS.values():
+        result = compute_flow(image0, image1, mask=disc(40), config=config)
+        inside = result.mask
+        energy = result.energy_density[inside]
+        assert np.all(np.isfinite(energy)) and np.all(energy > 0)
+        np.testing.assert_allclose(
+            result.confidence[inside], config.confidence_scale / (1.0 + energy)
+        )
+        assert np.all(np.isnan(result.energy_density[~inside]))
+        assert np.all(result.confidence[~inside] == 0.0)
+    assert (
+        CONFIGS["quadratic"].confidence_scale == 12.0 and CONFIGS["robust"].confidence_scale == 3.0
+    )
+    assert (
+        CONFIGS["quadratic"].smoothness_weight == 800.0
+        and CONFIGS["robust"].smoothness_weight == 50.0
+    )
+
+
+def test_out_of_frame_motion_gets_zero_confidence(rng):
+    texture = smooth_texture(rng, (SIZE, SIZE))
+    image1 = moved(texture, lambda x, y: (x - 6.0, y))
+    mask = np.zeros((SIZE, SIZE), bool)
+    mask[20:90, 40:SIZE] = True
+    result = compute_flow(texture, image1, mask=mask)
+    x0, _y0, _x1, _y1 = result.roi
+    leaving = result.mask.copy()
+    leaving[:, : SIZE - 5 - x0] = False  # x + 6 > SIZE - 1 + 0.x: lands outside the frame
+    assert leaving.any()
+    assert np.all(result.confidence[leaving] == 0.0)
+    assert np.all(np.isinf(result.energy_density[leaving]))
+    # The rest is still measured, the flow at the leaving pixels filled in by smoothness.
+    error = np.linalg.norm(result.flow - [6.0, 0.0], axis=-1)
+    assert error[result.mask & ~leaving].mean() < 0.05
+    assert error[leaving].mean() < 0.2
+
+
+def test_initial_flow_enables_large_motion_without_pyramid(rng):
+    texture = smooth_texture(rng, (SIZE, SIZE), sigma=2.5)
+    shift = np.array([9.0, -7.0])
+    image1 = moved(texture, lambda x, y: (x - shift[0], y - shift[1]))
+    mask = disc(30)
+    config = FlowConfig(max_levels=1, num_warps=5)
+    without = compute_flow(texture, image1, mask=mask, config=config)
+    guess = np.broadcast_to(shift + [0.8, -0.6], (SIZE, SIZE, 2))
+    with_guess = compute_flow(texture, image1, mask=mask, config=config, initial_flow=guess)
+    assert np.linalg.norm(without.flow[without.mask] - shift, axis=-1).mean() > 2.0
+    assert np.linalg.norm(with_guess.flow[with_guess.mask] - shift, axis=-1).mean() < 0.05
+    # ROI-sized initial flow is accepted too.
+    x0, y0, x1, y1 = with_guess.roi
+    roi_guess = compute_flow(
+        texture, image1, mask=mask, config=config, initial_flow=guess[y0:y1, x0:x1]
+    )
+    np.testing.assert_allclose(roi_guess.flow, with_guess.flow)
+
+
+def test_pyramid_recovers_large_motion(rng):
+    frame = 160
+    texture = multiscale_texture(rng, (frame, frame))
+    shift = np.array([14.0, -11.0])
+    image1 = moved(texture, lambda x, y: (x - shift[0], y - shift[1]))
+    mask = disc(40, centre=(80, 80), size=frame)
+    result = compute_flow(texture, image1, mask=mask)
+    assert result.num_levels >= 3
+    assert np.linalg.norm(result.flow[result.mask] - shift, axis=-1).mean() < 0.05
+
+
+def test_result_is_roi_sized_and_maps_to_frame(translation_pair):
+    image0, image1, _flow_true = translation_pair
+    mask = disc(20, centre=(70, 50))
+    result = compute_flow(image0, image1, mask=mask)
+    x0, y0, x1, y1 = result.roi
+    rows, cols = np.nonzero(mask)
+    assert (x0, y0, x1, y1) == (cols.min() - 4, rows.min() - 4, cols.max() + 5, rows.max() + 5)
+    assert result.flow.shape == (y1 - y0, x1 - x0, 2)
+    assert (
+        result.energy_density.shape
+        == result.confidence.shape
+        == result.mask.shape
+        == (y1 - y0, x1 - x0)
+    )
+    full = result.full_flow()
+    assert full.shape == (SIZE, SIZE, 2)
+    np.testing.assert_array_equal(np.isfinite(full[..., 0]), mask)
+    assert set(result.timings) == {"preprocess", "solve", "energy", "total"}
+    # An explicit ROI without a mask integrates over the whole ROI.
+    boxed = compute_flow(image0, image1, roi=(30, 30, 80, 80))
+    assert boxed.mask.all() and boxed.flow.shape == (50, 50, 2)
+    assert np.linalg.norm(boxed.flow - [1.3, -0.7], axis=-1).mean() < 0.05
+
+
+def test_colour_and_uint8_input(translation_pair):
+    image0, image1, _ = translation_pair
+    grey0 = np.clip(np.round(image0), 0, 255).astype(np.uint8)
+    grey1 = np.clip(np.round(image1), 0, 255).astype(np.uint8)
+    colour0 = np.repeat(grey0[..., None], 3, axis=2)
+    colour1 = np.repeat(grey1[..., None], 3, axis=2)
+    mask = disc(30)
+    a = compute_flow(grey0, grey1, mask=mask)
+    b = compute_flow(colour0, colour1, mask=mask)
+    # Same grey values up to float rounding; the L1 data term (ε = 0.001) amplifies that a little.
+    np.testing.assert_allclose(a.flow, b.flow, atol=0.03)
+    assert np.linalg.norm(a.flow[a.mask] - [1.3, -0.7], axis=-1).mean() < 0.08
+    np.testing.assert_allclose(to_grey(colour0), grey0.astype(np.float32), atol=1e-3)
+    rgb = np.zeros((2, 2, 3), np.uint8)
+    rgb[0, 0] = (255, 0, 0)
+    rgb[0, 1] = (0, 255, 0)
+    rgb[1, 0] = (0, 0, 255)
+    np.testing.assert_allclose(
+        to_grey(rgb), [[0.299 * 255, 0.587 * 255], [0.114 * 255, 0.0]], rtol=1e-5
+    )
+
+
+def test_flow_correspondences_translation(translation_pair, rng):
+    image0, image1, _ = translation_pair
+    mask = disc(40)
+    result = compute_flow(image0, image1, mask=mask)
+    count = 60
+    angles = rng.uniform(0, 2 * np.pi, count)
+    radii = rng.uniform(0, 35, count)
+    pixels = np.stack(
+        [SIZE / 2 + radii * np.cos(angles), SIZE / 2 + radii * np.sin(angles)], axis=1
+    )
+    pixels[:5] = [
+        [2.0, 2.0],
+        [SIZE - 3.0, 5.0],
+        [-10.0, 40.0],
+        [5.0, SIZE + 20.0],
+        [8.0, 56.0],
+    ]  # off the mask
+    visible = np.ones(count, bool)
+    visible[5:10] = False
+    occluded = np.zeros(count, bool)
+    occluded[10:15] = True
+    points = rng.normal(size=(count, 3))
+    segments = np.arange(count) % 3
+    corr = flow_correspondences(
+        result, pixels, visible, points, segments, camera_index=2, occluded=occluded
+    )
+    assert isinstance(corr, Correspondences)
+    assert corr.cue == "flow" and corr.camera_index == 2
+    kept = corr.info["vertex_index"]
+    np.testing.assert_array_equal(kept, np.arange(15, count))
+    np.testing.assert_allclose(corr.pixels, pixels[kept] + [1.3, -0.7], atol=0.05)
+    np.testing.assert_array_equal(corr.points_model, points[kept])
+    np.testing.assert_array_equal(corr.segment_ids, segments[kept])
+    x0, y0, _, _ = result.roi
+    rows = np.round(pixels[kept, 1]).astype(int) - y0
+    cols = np.round(pixels[kept, 0]).astype(int) - x0
+    np.testing.assert_allclose(corr.weights, result.confidence[rows, cols])
+    assert np.all(corr.weights > 0)
+    # Without `occluded`, those vertices come back.
+    assert len(flow_correspondences(result, pixels, visible, points, 0, 0)) == count - 10
+
+
+def test_reference_flows(translation_pair):
+    image0, image1, _flow_true = translation_pair
+    roi = (20, 20, 92, 92)
+    for method in ("dis_ultrafast", "dis_medium", "dis_variational"):
+        flow = reference_flow(image0, image1, method=method, roi=roi)
+        assert flow.shape == (72, 72, 2)
+        assert np.linalg.norm(flow - [1.3, -0.7], axis=-1).mean() < 0.5
+    with pytest.raises(ConfigError, match="method"):
+        reference_flow(image0, image1, method="farneback")
+
+
+def test_config_validation():
+    with pytest.raises(ConfigError, match="smoothness_weight"):
+        FlowConfig(smoothness_weight=-1.0)
+    with pytest.raises(ConfigError, match="scale_factor"):
+        FlowConfig(scale_factor=1.0)
+    with pytest.raises(ConfigError, match="sor_omega"):
+        FlowConfig(sor_omega=2.0)
+    with pytest.raises(ConfigError, match="num_sor"):
+        FlowConfig(num_sor=0)
+    with pytest.raises(ConfigError, match="interpolation"):
+        FlowConfig(interpolation="nearest")
+    with pytest.raises(ConfigError, match="gradient_weight"):
+        FlowConfig(gradient_weight=float("nan"))
+    with pytest.raises(ConfigError, match="presmoothing_sigma"):
+        FlowConfig(presmoothing_sigma=-0.5)
+    with pytest.raises(TypeError):
+        FlowConfig(5.0)  # keyword-only
+    assert FlowConfig(robust_smoothness=True, smoothness_weight=20.0).smoothness_weight == 20.0
+
+
+def test_input_validation(translation_pair):
+    image0, image1, _ = translation_pair
+    mask = disc(30)
+    with pytest.raises(ShapeError, match="image1"):
+        compute_flow(image0, image1[:-1], mask=mask)
+    with pytest.raises(ShapeError, match="mask"):
+        compute_flow(image0, image1, mask=mask[:-1])
+    with pytest.raises(InputError, match="mask"):
+        compute_flow(image0, image1, mask=np.zeros_like(mask))
+    with pytest.raises(InputError, match="weights"):
+        compute_flow(image0, image1, mask=mask, weights=np.full(mask.shape, 1.5))
+    with pytest.raises(InputError, match="roi"):
+        compute_flow(image0, image1, roi=(10, 10, 5, 20))
+    with pytest.raises(ShapeError, match="initial_flow"):
+        compute_flow(image0, image1, mask=mask, initial_flow=np.zeros((5, 5, 2)))
+    with pytest.raises(ShapeError, match="image0"):
+        compute_flow(np.zeros((4, 4, 2, 2)), np.zeros((4, 4, 2, 2)))
+    result = compute_flow(image0, image1, mask=mask)
+    with pytest.raises(ShapeError, match="visible"):
+        flow_correspondences(result, np.zeros((4, 2)), np.ones(3, bool), np.zeros((4, 3)), 0, 0)
+    with pytest.raises(ShapeError, match="points_model"):
+        flow_correspondences(result, np.zeros((4, 2)), np.ones(4, bool), np.zeros((3, 3)), 0, 0)
+
+
+def test_smoothness_does_not_couple_across_mask_gaps(rng):
+    """Two mask parts 4 px apart moving differently: each keeps its own motion (Ω1-restricted)."""
+    texture = smooth_texture(rng, (SIZE, SIZE))
+    left_motion, right_motion = np.array([1.0, 0.0]), np.array([-1.0, 0.5])
+    left = moved(texture, lambda x, y: (x - left_motion[0], y - left_motion[1]))
+    right = moved(texture, lambda x, y: (x - right_motion[0], y - right_motion[1]))
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE]
+    image1 = np.where(xs < 52, left, right)
+    rows = (ys >= 12) & (ys < 100)
+    left_mask = rows & (xs >= 8) & (xs < 50)
+    right_mask = rows & (xs >= 54) & (xs < 104)
+    flow_true = np.where((xs < 52)[..., None], left_motion, right_motion)
+    result = compute_flow(texture, image1, mask=left_mask | right_mask)
+    error = np.linalg.norm(result.full_flow() - flow_true, axis=-1)
+    near_gap = (xs >= 44) & (xs < 60)
+    assert error[left_mask].mean() < 0.05 and error[right_mask].mean() < 0.05
+    assert error[(left_mask | right_mask) & near_gap].mean() < 0.05
+    # Integrating over the gap too (one region) smears the two motions into each other there.
+    joined = compute_flow(texture, image1, mask=rows & (xs >= 8) & (xs < 104))
+    joined_error = np.linalg.norm(joined.full_flow() - flow_true, axis=-1)
+    assert joined_error[(left_mask | right_mask) & near_gap].mean() > 0.15
