@@ -39,14 +39,43 @@ class TrackerConfig:
         Margin around the projected model for every region of interest.
     region_grey : bool
         Feed grey instead of colour images to the region cue.
+    flow_sampling : str
+        ``"pixels"``: flow correspondences at a grid of silhouette pixels with the surface point the
+        renderer gives each (independent of the mesh's tessellation); ``"vertices"``: at the visible
+        vertices, as in the paper.
+    flow_boundary_margin_px : float
+        Pixel samples keep at least this distance from the silhouette contour, where the flow mixes
+        object and background motion (measured: errors of 3-5 px within 5 px of the contour, 0.1-0.2 px
+        beyond 15 px, on ``teabox-fast``).
+    flow_max_points : int
+        About this many pixel samples per camera.
+    sift_transfer : str
+        ``"pixels"``: a match p -> p' takes the surface point at round(p) (Fig. 3 at pixel scale);
+        ``"vertices"``: the nearest projected visible vertex, as in the paper.
     min_sift_for_flow_guess : int
         With at least this many SIFT matches, their pose seeds the optical flow (the projected
         model motion is the flow's initial value). Not in the paper; it extends the flow's reach
         to motions beyond its coarse-to-fine capture range.
+    flow_levels_with_guess : int
+        Pyramid levels of the flow when it starts from the SIFT pose's projected motion (measured on
+        teabox-fast 320x240: the full pyramid left 11.7 px median error from an exact start, 3 levels
+        0.10 px).
     outlier_threshold_px : float
         Motion correspondences whose reprojection error after the prediction exceeds
         max(this, median + 3 robust sigmas) are dropped and the pose re-solved (the paper does this
         for SIFT; here it applies to flow too).
+    region : RegionConfig
+        Colour channels only (``texture=False``) by default: with the structure-tensor channels the
+        segmentation's bias at colour-ambiguous stretches of the contour doubled the pose error
+        (teabox-fast 1.75 -> 0.61 deg mean, stereo-noise sigma 20 1.84 -> 0.91 deg, teapot turntable
+        4.2 -> 3.7 deg / 12.7 -> 2.8 mm, all cues).
+    region_window_relative : float
+        The Gaussian window rho of the local densities (Eq. 12) as a fraction of the silhouette's
+        size sqrt(area) in pixels; 0 keeps ``region.window_sigma`` fixed. The paper's rho = 12 px
+        corresponds to 0.09 for a 640x480 view of the tea box (sqrt(area) = 136 px); at 320x240 a
+        fixed 12 px drifted region-only refinement to 17 mm from the truth, 6 px to 3 mm.
+    region_window_range_px : tuple
+        Bounds (low, high) of the scaled rho in pixels.
     lost_agreement_threshold : float
         The lost-track detector fires when the agreement between the segmented region and the
         projected silhouette (IoU, averaged over cameras) falls below this.
@@ -58,10 +87,17 @@ class TrackerConfig:
     refinement_tol: float = 5e-4
     roi_margin_px: int = 24
     region_grey: bool = False
+    flow_sampling: str = "pixels"
+    flow_boundary_margin_px: float = 6.0
+    flow_max_points: int = 400
+    sift_transfer: str = "pixels"
     min_sift_for_flow_guess: int = 8
+    flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
+    region_window_relative: float = 0.09
+    region_window_range_px: tuple = (4.0, 24.0)
     lost_agreement_threshold: float = 0.5
-    region: RegionConfig = field(default_factory=RegionConfig)
+    region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False))
     flow: FlowConfig = field(default_factory=FlowConfig)
     sift: SiftConfig = field(default_factory=SiftConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
@@ -74,6 +110,9 @@ class TrackerConfig:
         if unknown or not cues:
             raise ConfigError(f"expected a non-empty subset of {list(CUES)} for `cues`, got {list(cues)}")
         object.__setattr__(self, "cues", cues)
+        for name in ("flow_sampling", "sift_transfer"):
+            if getattr(self, name) not in ("pixels", "vertices"):
+                raise ConfigError(f"expected 'pixels' or 'vertices' for `{name}`, got {getattr(self, name)!r}")
         if self.max_refinement_iter < 1:
             raise ConfigError(f"expected max_refinement_iter >= 1, got {self.max_refinement_iter}")
         if not self.refinement_tol > 0:

@@ -19,7 +19,7 @@ Only this module wires the stages together: cues never call the solver.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -233,6 +233,7 @@ class Tracker:
                 for c, render in enumerate(renders):
                     if not render.mask.any():
                         continue
+                    region.config = self._region_config(render)
                     corr, info = region.step(c, grey[c] if cfg.region_grey else images[c], render)
                     contour_corrs.append(corr)
                     region_diag[c] = info
@@ -311,26 +312,63 @@ class Tracker:
     def _flow_correspondences(self, grey, guess: Pose | None = None) -> list[Correspondences]:
         from cuetrack.cues.flow import compute_flow, flow_correspondences
 
-        points, segments = self._vertex_arrays()
+        cfg = self.config
         out = []
         for c, render in enumerate(self._renders):
             if not render.mask.any():
                 continue
             initial_flow = None if guess is None else self._model_flow(render, guess)
+            flow_config = cfg.flow
+            if initial_flow is not None:
+                # Only the residual motion is left: a shallow pyramid keeps the coarse levels, where
+                # object and background mix, from pulling the good start away.
+                flow_config = replace(cfg.flow, max_levels=min(cfg.flow.max_levels, cfg.flow_levels_with_guess))
             occluded = self._occluded_vertices[c]
+            keep_map = None
             weights = None
             if occluded.any():
-                weights = render.paste(self._occlusion_weights(render, occluded), fill=1.0)
+                keep_map = self._occlusion_weights(render, occluded)
+                weights = render.paste(keep_map, fill=1.0)
             result = compute_flow(
                 self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False), weights=weights,
-                roi=render.roi, config=self.config.flow, initial_flow=initial_flow,
+                roi=render.roi, config=flow_config, initial_flow=initial_flow,
             )
-            out.append(
-                flow_correspondences(
-                    result, render.vertices_pixels, render.visible_vertices, points, segments, c, occluded=occluded
-                )
-            )
+            if cfg.flow_sampling == "pixels":
+                pixels, points, segments, occluded_samples = self._surface_samples(render, keep_map)
+                visible = np.ones(len(pixels), bool)
+            else:
+                pixels, visible, occluded_samples = render.vertices_pixels, render.visible_vertices, occluded
+                points, segments = self.model.vertices, self.model.vertex_segments
+            out.append(flow_correspondences(result, pixels, visible, points, segments, c, occluded=occluded_samples))
         return [c for c in out if len(c)]
+
+    def _surface_samples(self, render: TrackingRender, keep_map: np.ndarray | None):
+        """Pixels on a grid inside the silhouette, at least ``flow_boundary_margin_px`` from its
+        contour, with their surface points: (pixels (N, 2) full image, points_model (N, 3),
+        segment_ids (N,), occluded (N,) bool). At most about ``flow_max_points`` of them."""
+        cfg = self.config
+        inside = render.sdf > cfg.flow_boundary_margin_px
+        if np.count_nonzero(inside) < 16:
+            inside = render.mask
+        count = int(np.count_nonzero(inside))
+        stride = max(1, int(np.ceil(np.sqrt(count / max(cfg.flow_max_points, 1)))))
+        grid = np.zeros_like(inside)
+        grid[stride // 2 :: stride, stride // 2 :: stride] = True
+        ys, xs = np.nonzero(inside & grid)
+        pixels = np.stack([xs, ys], axis=1).astype(np.float64) + render.offset
+        occluded = np.zeros(len(xs), bool) if keep_map is None else keep_map[ys, xs] == 0
+        return pixels, render.points_model[ys, xs].astype(np.float64), render.segment_ids[ys, xs], occluded
+
+    def _region_config(self, render: TrackingRender):
+        """The region config for one render: the density window rho scales with the object's size in
+        the image (``region_window_relative``), so the cue behaves the same at any resolution."""
+        cfg = self.config
+        if cfg.region_window_relative <= 0:
+            return cfg.region
+        size = float(np.sqrt(np.count_nonzero(render.mask)))
+        low, high = cfg.region_window_range_px
+        rho = float(np.clip(cfg.region_window_relative * size, low, high))
+        return replace(cfg.region, window_sigma=round(rho, 1))
 
     def _model_flow(self, render: TrackingRender, pose: Pose) -> np.ndarray:
         """(h, w, 2) flow of the render's surface points from its pose to ``pose`` (ROI-sized)."""
@@ -383,6 +421,7 @@ class Tracker:
     def _sift_correspondences(self, images, grey) -> list[Correspondences]:
         from cuetrack.cues.sift import match_sift, sift_correspondences
 
+        cfg = self.config
         points, segments = self._vertex_arrays()
         grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
         out = []
@@ -395,13 +434,29 @@ class Tracker:
                 np.clip(self._previous_grey[c], 0, 255).astype(np.uint8), grey_u8[c], render.mask, roi_t=render.roi, config=self.config.sift,
                 occluded_t=occluded_map, cache=self._sift_cache, key_t=(c, self.frame), key_t1=(c, self.frame + 1),
             )
-            out.append(
-                sift_correspondences(
-                    matches, render.vertices_pixels, render.visible_vertices & ~occluded, points, segments, c,
-                    self.config.sift,
+            if cfg.sift_transfer == "pixels":
+                out.append(self._sift_pixel_correspondences(matches, render, c))
+            else:
+                out.append(
+                    sift_correspondences(
+                        matches, render.vertices_pixels, render.visible_vertices & ~occluded, points, segments, c,
+                        cfg.sift,
+                    )
                 )
-            )
         return [c for c in out if len(c)]
+
+    @staticmethod
+    def _sift_pixel_correspondences(matches, render: TrackingRender, camera_index: int) -> Correspondences:
+        """Fig. 3 at pixel scale: keypoint p -> p' gives the surface point X of the pixel q = round(p)
+        and the correspondence (q + p' - p, X); the render knows X at every pixel, so no vertex is needed."""
+        p, p1 = np.asarray(matches.points_t, float), np.asarray(matches.points_t1, float)
+        if len(p) == 0:
+            return Correspondences.empty(camera_index, "sift")
+        q = np.round(p)
+        points, segments, valid = render.lookup(q)
+        return Correspondences(
+            camera_index, (q + p1 - p)[valid], points[valid], segments[valid], np.ones(int(valid.sum())), "sift"
+        )
 
 
 def _pose_change(model: Model, a: Pose, b: Pose) -> float:
