@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--out", type=Path, default=Path("cuetrack-demo"), help="output folder (default: ./cuetrack-demo)")
     demo.add_argument("--frames", type=int, default=None, help="number of frames (default: the preset's)")
     demo.add_argument("--preset", default="teabox-fast", help="synthetic preset to track (default: teabox-fast)")
+    demo.add_argument("--size", type=_size, default=None, metavar="WxH", help="image size (default: the preset's)")
 
     synth = sub.add_parser("synth", help="write a synthetic sequence with ground truth")
     synth.add_argument("preset", nargs="?", help="preset name (see --list)")
@@ -112,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "demo":
             from cuetrack.demo import run_demo
 
-            return run_demo(args.out, preset=args.preset, frames=args.frames)
+            return run_demo(args.out, preset=args.preset, frames=args.frames, size=args.size)
         if args.command == "synth":
             return _synth(args, parser)
         if args.command == "track":
@@ -122,10 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "eval":
             from cuetrack.eval import evaluate_run, write_report
 
+            from cuetrack.eval.report import markdown_summary
+
             evaluation = evaluate_run(args.run, args.sequence)
             paths = write_report(evaluation, args.out or args.run)
-            print(evaluation.summary_markdown() if hasattr(evaluation, "summary_markdown") else evaluation)
-            for p in (paths.values() if isinstance(paths, dict) else paths):
+            print(markdown_summary(evaluation))
+            for p in paths.values():
                 print(f"wrote {p}")
             return 0
         if args.command == "bench":

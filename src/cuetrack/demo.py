@@ -15,8 +15,9 @@ import numpy as np
 DEMO_FRAMES = 40
 
 
-def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int | None = None) -> int:
+def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int | None = None, size=None) -> int:
     from cuetrack.eval import evaluate_run, write_report
+    from cuetrack.eval.report import markdown_summary
     from cuetrack.io.sequence import open_sequence
     from cuetrack.synth import write_preset
     from cuetrack.tracking.config import TrackerConfig
@@ -26,7 +27,7 @@ def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int
     frames = frames or DEMO_FRAMES
     sequence_dir = out / "sequence"
     print(f"[1/3] synthesising `{preset}` ({frames} frames) into {sequence_dir}")
-    write_preset(preset, sequence_dir, seed=0, frames=frames)
+    write_preset(preset, sequence_dir, seed=0, frames=frames, size=size)
     sequence = open_sequence(sequence_dir)
     run_dir = out / "run"
     print(f"[2/3] tracking with region + flow + SIFT cues into {run_dir}")
@@ -47,7 +48,7 @@ def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int
     print()
     stages = ", ".join(f"{k} {v:.1f} ms" for k, v in summary.stage_ms.items())
     print(f"speed: {summary.median_ms_per_frame:.1f} ms per frame (median; {stages})")
-    print(evaluation.summary_markdown())
+    print(markdown_summary(evaluation))
     print()
     print(f"overlays: {run_dir / 'overlays'}   report: {run_dir / 'report.md'}")
     for p in (paths.values() if isinstance(paths, dict) else paths):

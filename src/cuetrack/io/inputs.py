@@ -169,7 +169,9 @@ def open_any(path, camera_file=None, model_file=None, model_scale: float = 1.0, 
         from cuetrack.io.sequence import open_sequence
 
         return open_sequence(path)
-    if path.is_dir() and (path / "frames").is_dir() and (path / "poses_first.txt").exists():
+    if path.is_dir() and (path / "frames").is_dir() and any(
+        (folder / "poses_first.txt").exists() for folder in (path, path.parent)
+    ):
         from cuetrack.io.rbot import open_rbot
 
         return open_rbot(path, camera_file=camera_file, model_file=model_file)

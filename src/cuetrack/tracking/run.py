@@ -239,7 +239,7 @@ def track_command(args) -> int:
     if args.print_config:
         print(dump_config(build_config()))
         return 0
-    from cuetrack.io.sequence import open_any
+    from cuetrack.io.inputs import open_any
 
     config = build_config(args.config, args.set, args.cues, args.no_occlusion)
     sequence = open_any(

@@ -1,0 +1,138 @@
+"""End-to-end tracking on small rendered sequences, the CLI, and bad input (issue: combined tracker)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cuetrack.cli import main
+from cuetrack.errors import ConfigError, InputError
+from cuetrack.geometry.chain import Pose
+from cuetrack.io.sequence import open_sequence
+from cuetrack.synth import write_preset
+from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.run import build_config, track_sequence
+from cuetrack.tracking.tracker import Tracker, pose_error
+
+
+@pytest.fixture(scope="module")
+def teabox(tmp_path_factory):
+    """teabox-fast at 320x240: 7 frames, ~14 px mean motion per frame (large for region cues)."""
+    path = tmp_path_factory.mktemp("seq") / "teabox"
+    write_preset("teabox-fast", path, seed=0, frames=7, size=(320, 240), progress=False)
+    return path
+
+
+def _errors(run_dir):
+    rows = [json.loads(line) for line in (Path(run_dir) / "diagnostics.jsonl").read_text().splitlines()]
+    rows = [r for r in rows if "rotation_error_deg" in r]
+    return np.array([r["rotation_error_deg"] for r in rows]), np.array([r["translation_error_mm"] for r in rows])
+
+
+def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
+    sequence = open_sequence(teabox)
+    all_cues = track_sequence(sequence, tmp_path / "all", TrackerConfig(), overlays=False, progress=False)
+    rot, trans = _errors(tmp_path / "all")
+    assert all_cues.num_frames == 7 and len(rot) == 6
+    # Tolerances at 320x240 for a 0.21 m box ~1.2 m away: measured 1.4 deg / 1.7 mm mean.
+    assert rot.max() < 4.0 and trans.max() < 6.0
+    track_sequence(sequence, tmp_path / "region", TrackerConfig().with_cues("region"), overlays=False, progress=False)
+    rot_region, trans_region = _errors(tmp_path / "region")
+    # Region cues alone cannot follow ~14 px per frame (paper Fig. 5): measured > 80 mm at frame 1.
+    assert trans_region.max() > 30.0
+
+
+def test_run_folder_overlays_resume_and_report(teabox, tmp_path):
+    run = tmp_path / "run"
+    assert main(["track", str(teabox), "--out", str(run), "--quiet", "--frames", "0:3", "--cues", "flow,sift"]) == 0
+    poses = (run / "poses.jsonl").read_text().splitlines()
+    assert [json.loads(p)["frame"] for p in poses] == [0, 1, 2]
+    assert sorted(p.name for p in (run / "overlays" / "cam0").iterdir()) == ["000000.png", "000001.png", "000002.png"]
+    assert (run / "report.md").exists() and (run / "config.yaml").exists()
+    # A torn last line (crash mid-write) is dropped and tracking resumes after the last full frame.
+    with (run / "poses.jsonl").open("a") as handle:
+        handle.write('{"frame": 3, "T_wor')
+    assert main(["track", str(teabox), "--out", str(run), "--quiet", "--frames", "0:5", "--resume",
+                 "--cues", "flow,sift", "--no-overlays"]) == 0
+    frames = [json.loads(p)["frame"] for p in (run / "poses.jsonl").read_text().splitlines()]
+    assert frames == [0, 1, 2, 3, 4]
+
+
+def test_streaming_api_and_bad_input(teabox):
+    sequence = open_sequence(teabox)
+    cameras, model = list(sequence.cameras), sequence.model
+    tracker = Tracker(model, cameras, TrackerConfig().with_cues("sift"))
+    with pytest.raises(InputError, match="start"):
+        tracker.step(sequence.images(1))
+    with pytest.raises(InputError, match="one per camera"):
+        tracker.start(sequence.images(0)[:1], sequence.initial_pose)
+    with pytest.raises(InputError, match="320x240"):
+        tracker.start([im[:100] for im in sequence.images(0)], sequence.initial_pose)
+    bad = sequence.initial_pose.object2world.copy()
+    bad[0, 3] = np.nan
+    with pytest.raises(InputError, match="finite"):
+        Pose(bad)
+    away = sequence.initial_pose.object2world.copy()
+    away[:3, 3] += 100.0
+    with pytest.raises(InputError, match="outside every view"):
+        tracker.start(sequence.images(0), Pose(away))
+    tracker.start(sequence.images(0), sequence.initial_pose)
+    result = tracker.step(sequence.images(1))
+    rot, trans = pose_error(result.pose, sequence.gt_poses[1])
+    assert result.status == "ok" and rot < 3.0 and trans < 0.005
+    assert result.diagnostics["cues"]["sift"]["count"] > 10
+
+
+def test_missing_frame_mid_sequence_warns_and_keeps_run(teabox, tmp_path, capsys):
+    import shutil
+
+    copy = tmp_path / "seq"
+    shutil.copytree(teabox, copy)
+    (copy / "images" / "cam1" / "000002.png").unlink()
+    run = tmp_path / "run"
+    with pytest.raises(InputError):
+        open_sequence(copy)  # the reader validates up front ...
+    sequence = open_sequence(copy, validate=False)  # ... a live run meets it mid-sequence
+    track_sequence(sequence, run, TrackerConfig().with_cues("sift"), frames=(0, 4), overlays=False, progress=False)
+    assert "frame 2" in capsys.readouterr().err
+    rows = [json.loads(line) for line in (run / "diagnostics.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in rows] == [0, 1, 2, 3]
+    assert rows[2]["status"] == "bad_frame" and rows[3]["status"] in ("ok", "lost")
+
+
+def test_cli_errors_are_one_line(tmp_path, capsys, teabox):
+    assert main(["track", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
+    assert "no such sequence" in capsys.readouterr().err
+    video = tmp_path / "empty.mp4"
+    video.write_bytes(b"")
+    (tmp_path / "pose.txt").write_text("1 0 0  0 1 0  0 0 1  0 0 1")
+    code = main(["track", str(video), "--out", str(tmp_path / "r"), "--camera-file", str(teabox / "cameras.json"),
+                 "--model", str(teabox / "model" / "model.obj"), "--initial-pose", str(tmp_path / "pose.txt")])
+    assert code == 2 and "video" in capsys.readouterr().err
+    (tmp_path / "nan.txt").write_text("nan " * 12)
+    code = main(["track", str(tmp_path), "--out", str(tmp_path / "r"), "--camera-file", str(teabox / "cameras.json"),
+                 "--model", str(teabox / "model" / "model.obj"), "--initial-pose", str(tmp_path / "nan.txt")])
+    assert code == 2 and "finite" in capsys.readouterr().err
+
+
+def test_config_file_and_overrides(tmp_path):
+    (tmp_path / "c.yaml").write_text("cues: [region, flow]\nflow:\n  smoothness_weight: 400.0\n")
+    config = build_config(tmp_path / "c.yaml", ["solver.max_num_iter=7"], None, no_occlusion=True)
+    assert config.cues == ("region", "flow") and config.flow.smoothness_weight == 400.0
+    assert config.solver.max_num_iter == 7 and not config.occlusion_detection
+    with pytest.raises(ConfigError, match="unknown key `config.flow.nope`"):
+        build_config(None, ["flow.nope=1"])
+    with pytest.raises(ConfigError, match="cues"):
+        build_config(None, [], "region,magic")
+    assert main(["track", "x", "--out", "y", "--print-config"]) == 0
+
+
+def test_demo_runs_in_clean_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--frames", "4", "--size", "320x240"]) == 0
+    out = capsys.readouterr().out
+    assert "| contour |" in out and "rotation" in out.lower()
+    run = tmp_path / "cuetrack-demo" / "run"
+    assert (run / "poses.jsonl").exists() and (run / "report.md").exists()
+    assert any((run / "overlays").rglob("*.png"))
