@@ -198,7 +198,8 @@ def test_occlusion_mask_and_dynamic_light():
 # -- presets ----------------------------------------------------------------------------------------
 def test_list_presets_and_bad_options():
     names = [n for n, _ in list_presets()]
-    assert names == [
+    # The rigid presets of the paper's Section VI-A, in order (articulated ones follow).
+    assert names[:7] == [
         "teabox-fast",
         "puncher-noise",
         "stereo-noise",
