@@ -32,6 +32,7 @@ from numba import njit
 from cuetrack.correspondences import Correspondences
 from cuetrack.cues.shape_match import contour_correspondences
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
+from cuetrack.render.tracking import signed_distance as _render_signed_distance
 
 __all__ = [
     "RegionConfig",
@@ -241,11 +242,13 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     if mask.ndim != 2:
         raise ShapeError(f"expected shape (h, w) for `mask`, got {mask.shape}")
     limit = float(np.hypot(*mask.shape))
-    inside = np.ascontiguousarray(mask.astype(np.uint8))
-    d_in = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    d_out = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    phi = np.where(mask, d_in - 0.5, 0.5 - d_out)
-    return np.clip(phi, -limit, limit).astype(np.float32)
+    if mask.size == 0:
+        return np.zeros(mask.shape, np.float32)
+    if not mask.any() or mask.all():
+        # no boundary: the distance is unbounded, clipped to the diagonal
+        return np.full(mask.shape, limit if mask.all() else -limit, np.float32)
+    # exact Euclidean transform, both signs in one pass (values at most the diagonal)
+    return _render_signed_distance(mask)
 
 
 def _check_roi(roi, image_shape) -> tuple[int, int, int, int]:
@@ -375,23 +378,25 @@ class RegionDensities:
 
     def _grid_args(self, roi):
         x0, y0 = int(roi[0]), int(roi[1])
-        cache = self.__dict__.get("_cache")
-        if cache is None:
-            # per grid point: 1/σ1², 1/σ2², log(σ2²/σ1²)
-            cache = (
-                np.ascontiguousarray(1.0 / self.variance_inside, np.float32),
-                np.ascontiguousarray(1.0 / self.variance_outside, np.float32),
-                np.ascontiguousarray(
-                    np.log(self.variance_outside / self.variance_inside), np.float32
+        packed = self.__dict__.get("_packed")
+        if packed is None:
+            # per grid point, channels of μ1, 1/σ1², μ2, 1/σ2², log(σ2²/σ1²) side by side
+            packed = np.ascontiguousarray(
+                np.concatenate(
+                    [
+                        self.mean_inside,
+                        (1.0 / self.variance_inside).astype(np.float32),
+                        self.mean_outside,
+                        (1.0 / self.variance_outside).astype(np.float32),
+                        np.log(self.variance_outside / self.variance_inside).astype(np.float32),
+                    ],
+                    axis=2,
                 ),
+                np.float32,
             )
-            object.__setattr__(self, "_cache", cache)
+            object.__setattr__(self, "_packed", packed)
         return (
-            self.mean_inside,
-            cache[0],
-            self.mean_outside,
-            cache[1],
-            cache[2],
+            packed,
             np.float32((x0 - self.grid_origin[0]) / self.grid_spacing),
             np.float32((y0 - self.grid_origin[1]) / self.grid_spacing),
             np.float32(1.0 / self.grid_spacing),
@@ -466,15 +471,14 @@ def _check_features(features, num_channels, roi) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _pixel_log_ratio(
-    features, y, x, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing
-):
+def _pixel_log_ratio(features, y, x, fields, gx0, gy0, inv_spacing):
     """Eq. (12): Σ_channels log N(s; μ1, σ1) − log N(s; μ2, σ2) at one pixel.
 
-    The grid fields (means, inverse variances, log variance ratio) are interpolated
-    bilinearly at the pixel.
+    ``fields`` (gh, gw, 5C) holds per grid point the channels of μ1, 1/σ1², μ2, 1/σ2² and
+    log(σ2²/σ1²); they are interpolated bilinearly at the pixel.
     """
-    gh, gw, c = mean1.shape
+    gh, gw, c5 = fields.shape
+    c = c5 // 5
     gx = gx0 + x * inv_spacing
     gy = gy0 + y * inv_spacing
     gx = min(max(gx, 0.0), gw - 1.0)
@@ -492,34 +496,34 @@ def _pixel_log_ratio(
     total = np.float32(0.0)
     for k in range(c):
         m1 = (
-            w00 * mean1[iy, ix, k]
-            + w01 * mean1[iy, jx, k]
-            + w10 * mean1[jy, ix, k]
-            + w11 * mean1[jy, jx, k]
+            w00 * fields[iy, ix, k]
+            + w01 * fields[iy, jx, k]
+            + w10 * fields[jy, ix, k]
+            + w11 * fields[jy, jx, k]
         )
         a1 = (
-            w00 * ivar1[iy, ix, k]
-            + w01 * ivar1[iy, jx, k]
-            + w10 * ivar1[jy, ix, k]
-            + w11 * ivar1[jy, jx, k]
+            w00 * fields[iy, ix, c + k]
+            + w01 * fields[iy, jx, c + k]
+            + w10 * fields[jy, ix, c + k]
+            + w11 * fields[jy, jx, c + k]
         )
         m2 = (
-            w00 * mean2[iy, ix, k]
-            + w01 * mean2[iy, jx, k]
-            + w10 * mean2[jy, ix, k]
-            + w11 * mean2[jy, jx, k]
+            w00 * fields[iy, ix, 2 * c + k]
+            + w01 * fields[iy, jx, 2 * c + k]
+            + w10 * fields[jy, ix, 2 * c + k]
+            + w11 * fields[jy, jx, 2 * c + k]
         )
         a2 = (
-            w00 * ivar2[iy, ix, k]
-            + w01 * ivar2[iy, jx, k]
-            + w10 * ivar2[jy, ix, k]
-            + w11 * ivar2[jy, jx, k]
+            w00 * fields[iy, ix, 3 * c + k]
+            + w01 * fields[iy, jx, 3 * c + k]
+            + w10 * fields[jy, ix, 3 * c + k]
+            + w11 * fields[jy, jx, 3 * c + k]
         )
         lv = (
-            w00 * log_var_ratio[iy, ix, k]
-            + w01 * log_var_ratio[iy, jx, k]
-            + w10 * log_var_ratio[jy, ix, k]
-            + w11 * log_var_ratio[jy, jx, k]
+            w00 * fields[iy, ix, 4 * c + k]
+            + w01 * fields[iy, jx, 4 * c + k]
+            + w10 * fields[jy, ix, 4 * c + k]
+            + w11 * fields[jy, jx, 4 * c + k]
         )
         s = features[y, x, k]
         d1 = s - m1
@@ -528,36 +532,50 @@ def _pixel_log_ratio(
     return total
 
 
-@njit(cache=True)
-def _log_ratio_all(features, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing, out):
+@njit(cache=True, nogil=True)
+def _log_ratio_all(features, fields, gx0, gy0, inv_spacing, out):
     h, w, _ = features.shape
     for y in range(h):
         for x in range(w):
-            out[y, x] = _pixel_log_ratio(
-                features, y, x, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing
-            )
+            out[y, x] = _pixel_log_ratio(features, y, x, fields, gx0, gy0, inv_spacing)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _cell_sums(features, inside, factor, gh, gw):
-    """Cell averages of H, s, s², H s, H s² on a grid `factor` times coarser."""
+    """Cell averages of H, s, s², H s, H s² on a grid `factor` times coarser.
+
+    Every sum adds its pixels in row-major order (one row of a cell after the other).
+    """
     h, w, c = features.shape
     out = np.zeros((gh, gw, 1 + 4 * c), np.float32)
     count = np.zeros((gh, gw), np.float32)
     for y in range(h):
         cy = y // factor
-        for x in range(w):
-            cx = x // factor
-            hv = inside[y, x]
-            out[cy, cx, 0] += hv
+        for cx in range(gw):
+            x_start = cx * factor
+            x_end = min(x_start + factor, w)
+            acc = out[cy, cx, 0]
+            for x in range(x_start, x_end):
+                acc += inside[y, x]
+            out[cy, cx, 0] = acc
             for k in range(c):
-                s = features[y, x, k]
-                ss = s * s
-                out[cy, cx, 1 + k] += s
-                out[cy, cx, 1 + c + k] += ss
-                out[cy, cx, 1 + 2 * c + k] += hv * s
-                out[cy, cx, 1 + 3 * c + k] += hv * ss
-            count[cy, cx] += 1.0
+                sum_s = out[cy, cx, 1 + k]
+                sum_ss = out[cy, cx, 1 + c + k]
+                sum_hs = out[cy, cx, 1 + 2 * c + k]
+                sum_hss = out[cy, cx, 1 + 3 * c + k]
+                for x in range(x_start, x_end):
+                    hv = inside[y, x]
+                    value = features[y, x, k]
+                    square = value * value
+                    sum_s += value
+                    sum_ss += square
+                    sum_hs += hv * value
+                    sum_hss += hv * square
+                out[cy, cx, 1 + k] = sum_s
+                out[cy, cx, 1 + c + k] = sum_ss
+                out[cy, cx, 1 + 2 * c + k] = sum_hs
+                out[cy, cx, 1 + 3 * c + k] = sum_hss
+            count[cy, cx] += np.float32(x_end - x_start)
     for cy in range(gh):
         for cx in range(gw):
             n = count[cy, cx]
@@ -616,6 +634,12 @@ def estimate_densities(
     roi = (0, 0, w, h) if roi is None else tuple(int(value) for value in roi)
     features = _check_features(features, c, roi)
     phi = check_array(phi, (h, w), "phi", np.float32)
+    return _estimate_densities(features, phi, config, roi)
+
+
+def _estimate_densities(features, phi, config, roi) -> RegionDensities:
+    """:func:`estimate_densities` on checked inputs (contiguous float32 features, float32 Φ)."""
+    h, w, c = features.shape
     inside = (phi > 0).astype(np.float32)
     factor = config.statistics_downsample
     gh, gw = -(-h // factor), -(-w // factor)
@@ -662,7 +686,7 @@ def estimate_densities(
 # --------------------------------------------------------------------------- Eq. (13)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _band_iterations(
     phi,
     phi0,
@@ -676,11 +700,7 @@ def _band_iterations(
     log_ratio,
     known,
     features,
-    mean1,
-    ivar1,
-    mean2,
-    ivar2,
-    log_var_ratio,
+    fields,
     gx0,
     gy0,
     inv_spacing,
@@ -703,45 +723,147 @@ def _band_iterations(
         y = band_y[i]
         x = band_x[i]
         if not known[y, x]:
-            log_ratio[y, x] = _pixel_log_ratio(
-                features, y, x, mean1, ivar1, mean2, ivar2, log_var_ratio, gx0, gy0, inv_spacing
-            )
+            log_ratio[y, x] = _pixel_log_ratio(features, y, x, fields, gx0, gy0, inv_spacing)
             known[y, x] = True
+    # runs of consecutive band pixels per row (row-major, as the band list)
+    run_y = np.empty(n, np.int32)
+    run_start = np.empty(n, np.int32)
+    run_end = np.empty(n, np.int32)
+    num_runs = 0
+    i = 0
+    while i < n:
+        y = band_y[i]
+        start = band_x[i]
+        end = start + 1
+        i += 1
+        while i < n and band_y[i] == y and band_x[i] == end:
+            end += 1
+            i += 1
+        run_y[num_runs] = y
+        run_start[num_runs] = start
+        run_end[num_runs] = end
+        num_runs += 1
     current = phi.copy()
     nxt = phi.copy()
     inv_pi = np.float32(1.0 / np.pi)
     eps2 = width * width
     for _ in range(num_iter):
-        for i in range(n):
-            y = band_y[i]
-            x = band_x[i]
+        for r in range(num_runs):
+            y = run_y[r]
             ym = max(y - 1, 0)
             yp = min(y + 1, h - 1)
-            xm = max(x - 1, 0)
-            xp = min(x + 1, w - 1)
-            c = current[y, x]
-            # curvature div(grad phi / |grad phi|), central differences
-            px = np.float32(0.5) * (current[y, xp] - current[y, xm])
-            py = np.float32(0.5) * (current[yp, x] - current[ym, x])
-            pxx = current[y, xp] - 2 * c + current[y, xm]
-            pyy = current[yp, x] - 2 * c + current[ym, x]
-            pxy = np.float32(0.25) * (
-                current[yp, xp] - current[yp, xm] - current[ym, xp] + current[ym, xm]
-            )
-            inv_norm = 1.0 / np.sqrt(px * px + py * py + np.float32(1e-8))
-            curvature = (pxx * py * py - 2 * px * py * pxy + pyy * px * px) * (
-                inv_norm * inv_norm * inv_norm
-            )
-            curvature = min(max(curvature, -1.0), 1.0)
-            # H'(phi) of H(s) = 1/2 + arctan(s / eps) / pi
-            dirac = width * inv_pi / (eps2 + c * c)
-            speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
-                2 * shape_weight * (phi0[y, x] - c)
-            )
-            step = min(max(time_step * speed, -max_step), max_step)
-            nxt[y, x] = c + step
+            start = run_start[r]
+            end = run_end[r]
+            lo = max(start, 1)
+            hi = min(end, w - 1)
+            if start == 0:
+                _band_update(
+                    current,
+                    nxt,
+                    phi0,
+                    log_ratio,
+                    y,
+                    0,
+                    ym,
+                    yp,
+                    0,
+                    min(1, w - 1),
+                    time_step,
+                    max_step,
+                    width,
+                    eps2,
+                    inv_pi,
+                    curvature_weight,
+                    shape_weight,
+                )
+            # interior columns: the same arithmetic without clamping (vectorisable)
+            for x in range(lo, hi):
+                c = current[y, x]
+                px = np.float32(0.5) * (current[y, x + 1] - current[y, x - 1])
+                py = np.float32(0.5) * (current[yp, x] - current[ym, x])
+                pxx = current[y, x + 1] - 2 * c + current[y, x - 1]
+                pyy = current[yp, x] - 2 * c + current[ym, x]
+                pxy = np.float32(0.25) * (
+                    current[yp, x + 1]
+                    - current[yp, x - 1]
+                    - current[ym, x + 1]
+                    + current[ym, x - 1]
+                )
+                inv_norm = 1.0 / np.sqrt(px * px + py * py + np.float32(1e-8))
+                curvature = (pxx * py * py - 2 * px * py * pxy + pyy * px * px) * (
+                    inv_norm * inv_norm * inv_norm
+                )
+                curvature = min(max(curvature, -1.0), 1.0)
+                dirac = width * inv_pi / (eps2 + c * c)
+                speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
+                    2 * shape_weight * (phi0[y, x] - c)
+                )
+                step = min(max(time_step * speed, -max_step), max_step)
+                nxt[y, x] = c + step
+            if end == w and w > 1:
+                _band_update(
+                    current,
+                    nxt,
+                    phi0,
+                    log_ratio,
+                    y,
+                    w - 1,
+                    ym,
+                    yp,
+                    w - 2,
+                    w - 1,
+                    time_step,
+                    max_step,
+                    width,
+                    eps2,
+                    inv_pi,
+                    curvature_weight,
+                    shape_weight,
+                )
         current, nxt = nxt, current
     return current
+
+
+@njit(cache=True, inline="always")
+def _band_update(
+    current,
+    nxt,
+    phi0,
+    log_ratio,
+    y,
+    x,
+    ym,
+    yp,
+    xm,
+    xp,
+    time_step,
+    max_step,
+    width,
+    eps2,
+    inv_pi,
+    curvature_weight,
+    shape_weight,
+):
+    """One step of Eq. (13) at a pixel with the given (clamped) neighbours."""
+    c = current[y, x]
+    # curvature div(grad phi / |grad phi|), central differences
+    px = np.float32(0.5) * (current[y, xp] - current[y, xm])
+    py = np.float32(0.5) * (current[yp, x] - current[ym, x])
+    pxx = current[y, xp] - 2 * c + current[y, xm]
+    pyy = current[yp, x] - 2 * c + current[ym, x]
+    pxy = np.float32(0.25) * (current[yp, xp] - current[yp, xm] - current[ym, xp] + current[ym, xm])
+    inv_norm = 1.0 / np.sqrt(px * px + py * py + np.float32(1e-8))
+    curvature = (pxx * py * py - 2 * px * py * pxy + pyy * px * px) * (
+        inv_norm * inv_norm * inv_norm
+    )
+    curvature = min(max(curvature, -1.0), 1.0)
+    # H'(phi) of H(s) = 1/2 + arctan(s / eps) / pi
+    dirac = width * inv_pi / (eps2 + c * c)
+    speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
+        2 * shape_weight * (phi0[y, x] - c)
+    )
+    step = min(max(time_step * speed, -max_step), max_step)
+    nxt[y, x] = c + step
 
 
 def _signed_distance_fast(mask: np.ndarray) -> np.ndarray:
@@ -885,7 +1007,8 @@ class RegionCue:
     from that segmentation and runs ``num_iter`` more. In the first call of a new frame they
     are the previous frame's densities (Section IV-A); in later calls of the same frame they
     come from the same image at the previous pose. Also keeps the last segmentation Φ per
-    camera (:meth:`segmentation`).
+    camera (:meth:`segmentation`) and the features of the last image per camera, reused
+    while later calls pass the same image pixels (the refinement rounds of one frame).
 
     Parameters
     ----------
@@ -901,6 +1024,7 @@ class RegionCue:
         self._densities: dict[int, RegionDensities] = {}
         self._from_previous_frame: set[int] = set()
         self._segmentations: dict[int, tuple[np.ndarray, tuple[int, int, int, int]]] = {}
+        self._features: dict[int, _FeatureCache] = {}
 
     def reset(self, camera_index: int | None = None) -> None:
         """Forget the stored densities and segmentations (all cameras, or one)."""
@@ -908,10 +1032,65 @@ class RegionCue:
             self._densities.clear()
             self._segmentations.clear()
             self._from_previous_frame.clear()
+            self._features.clear()
         else:
             self._densities.pop(int(camera_index), None)
             self._segmentations.pop(int(camera_index), None)
             self._from_previous_frame.discard(int(camera_index))
+            self._features.pop(int(camera_index), None)
+
+    def _image_features(self, camera_index: int, image: np.ndarray, roi) -> np.ndarray:
+        """:func:`image_features`, reused across calls on the same image.
+
+        The refinement loop calls :meth:`step` several times per frame with the same image and
+        slightly different regions of interest. Features are computed for the region grown by
+        ``_FEATURE_CACHE_GROWTH`` pixels and kept with a copy of the image pixels they depend
+        on; a later call whose region lies inside and whose image agrees on those pixels
+        reads them from there. Every feature depends only on the image within
+        ``_feature_margin`` pixels of its pixel, so the values are those of a fresh
+        computation.
+        """
+        image = np.asarray(image)
+        x0, y0, x1, y1 = roi
+        cache = self._features.get(camera_index)
+        if cache is not None and cache.matches(image, roi):
+            fx0, fy0 = cache.roi[:2]
+            features = np.ascontiguousarray(
+                cache.features[y0 - fy0 : y1 - fy0, x0 - fx0 : x1 - fx0]
+            )
+            if not cache.finite:
+                _check_finite_features(features)
+            return features
+        features = image_features(image, roi, self.config)  # validates image and roi
+        height, width = image.shape[:2]
+        grow = _FEATURE_CACHE_GROWTH
+        big = (max(x0 - grow, 0), max(y0 - grow, 0), min(x1 + grow, width), min(y1 + grow, height))
+        if big != tuple(roi):
+            big_features = image_features(image, big, self.config)
+            features = big_features[y0 - big[1] : y1 - big[1], x0 - big[0] : x1 - big[0]]
+        else:
+            big_features = features
+        margin = _feature_margin(self.config)
+        crop = (
+            max(big[0] - margin, 0),
+            max(big[1] - margin, 0),
+            min(big[2] + margin, width),
+            min(big[3] + margin, height),
+        )
+        finite = bool(np.all(np.isfinite(big_features)))
+        self._features[camera_index] = _FeatureCache(
+            big,
+            crop,
+            image.shape,
+            image.dtype,
+            image[crop[1] : crop[3], crop[0] : crop[2]].copy(),
+            big_features,
+            finite,
+        )
+        features = np.ascontiguousarray(features)
+        if not finite:
+            _check_finite_features(features)
+        return features
 
     def new_frame(self) -> None:
         """Mark the start of a new frame: the stored densities become the previous frame's."""
@@ -972,7 +1151,7 @@ class RegionCue:
             }
         start = time.perf_counter()
         roi = _check_roi(roi, np.shape(image))
-        features = image_features(image, roi, config)
+        features = self._image_features(camera_index, image, roi)
         if mask.shape != features.shape[:2]:
             raise ShapeError(
                 f"expected shape {features.shape[:2]} for `mask` (the roi), got {mask.shape}"
@@ -999,7 +1178,7 @@ class RegionCue:
         timings["level_set_previous"] = time.perf_counter() - start
 
         start = time.perf_counter()
-        densities = estimate_densities(features, phi, config, roi=roi)
+        densities = _estimate_densities(features, np.asarray(phi, np.float32), config, roi)
         timings["densities"] = time.perf_counter() - start
 
         start = time.perf_counter()
@@ -1037,6 +1216,43 @@ class RegionCue:
             "timings": timings,
         }
         return correspondences, diagnostics
+
+
+#: Pixels by which the cached feature region extends the requested one on every side.
+_FEATURE_CACHE_GROWTH = 16
+
+
+def _feature_margin(config: RegionConfig) -> int:
+    """Reach of :func:`image_features`: pixels of the image around a pixel its features read."""
+    return math.ceil(3.0 * config.texture_sigma) + 2 if config.texture else 0
+
+
+@dataclass
+class _FeatureCache:
+    """Features of one image region and a copy of the image pixels they were computed from."""
+
+    roi: tuple  # region of `features`
+    crop: tuple  # region of `pixels` (roi grown by the feature margin, clipped)
+    shape: tuple  # of the whole image
+    dtype: np.dtype
+    pixels: np.ndarray
+    features: np.ndarray
+    finite: bool  # no NaN or inf in `features`
+
+    def matches(self, image: np.ndarray, roi) -> bool:
+        if image.shape != self.shape or image.dtype != self.dtype:
+            return False
+        x0, y0, x1, y1 = roi
+        fx0, fy0, fx1, fy1 = self.roi
+        if not (fx0 <= x0 and fy0 <= y0 and x1 <= fx1 and y1 <= fy1):
+            return False
+        cx0, cy0, cx1, cy1 = self.crop
+        return bool(np.array_equal(image[cy0:cy1, cx0:cx1], self.pixels))
+
+
+def _check_finite_features(features: np.ndarray) -> None:
+    if not np.all(np.isfinite(features)):
+        raise InputError("expected finite values for `features`, got NaN or inf")
 
 
 def _unpack_render(render):

@@ -122,7 +122,7 @@ def _bilinear(image, x, y):
     return (1.0 - ay) * top + ay * bottom
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_level(
     reference, target, u, v, alpha, epsilon, num_warps, num_fixed_point, num_sor, omega
 ):
@@ -394,13 +394,23 @@ def contour_correspondences(
     h, w = mask.shape
     sdf = check_array(sdf, (h, w), "sdf", np.float32)
     phi = check_array(phi, (h, w), "phi", np.float32)
-    points_model = check_array(points_model, (h, w, 3), "points_model", np.float64, finite=False)
-    segment_ids = check_array(segment_ids, (h, w), "segment_ids", np.int64)
+    # only the contour pixels are read: check shapes, convert after indexing
+    points_model = np.asarray(points_model)
+    if points_model.shape != (h, w, 3):
+        raise ShapeError(
+            f"expected shape ({h}, {w}, 3) for `points_model`, got {points_model.shape}"
+        )
+    segment_ids = np.asarray(segment_ids)
+    if segment_ids.shape != (h, w):
+        raise ShapeError(f"expected shape ({h}, {w}) for `segment_ids`, got {segment_ids.shape}")
+    if segment_ids.dtype.kind not in "iu":
+        segment_ids = check_array(segment_ids, (h, w), "segment_ids", np.int64)
     x0, y0 = _check_roi(roi, (h, w))
     source_contour = inner_contour(mask) & (segment_ids >= 0)
     ys, xs = np.nonzero(source_contour)
-    valid = np.all(np.isfinite(points_model[ys, xs]), axis=1)
-    ys, xs = ys[valid], xs[valid]
+    contour_points = points_model[ys, xs].astype(np.float64)
+    valid = np.all(np.isfinite(contour_points), axis=1)
+    ys, xs, contour_points = ys[valid], xs[valid], contour_points[valid]
     target_contour = inner_contour(phi > 0)
     if ys.size == 0 or not target_contour.any():
         return Correspondences.empty(camera_index, cue="contour")
@@ -426,8 +436,8 @@ def contour_correspondences(
     return Correspondences(
         camera_index,
         pixels,
-        points_model[ys[keep], xs[keep]],
-        segment_ids[ys[keep], xs[keep]],
+        contour_points[keep],
+        segment_ids[ys[keep], xs[keep]].astype(np.int64),
         np.ones(int(keep.sum())),
         cue="contour",
         info={

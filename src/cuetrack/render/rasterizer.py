@@ -190,7 +190,7 @@ def _resolve_kernel(
     ``vx``, ``vy`` are the vertex coordinates the barycentrics are computed against; the
     pixel centre is ``(x, y)`` or, when ``sample_x`` is non-empty, ``(sample_x, sample_y)``.
     ``depth`` holds the raster pass's inverse depth on entry and camera z (inf where empty)
-    on exit.
+    on exit; ``barycentrics`` is fully written (zero where empty).
     """
     h, w = triangle_ids.shape
     use_samples = sample_x.shape[0] > 0
@@ -199,6 +199,9 @@ def _resolve_kernel(
             f = triangle_ids[row, col]
             if f < 0:
                 depth[row, col] = np.inf
+                barycentrics[row, col, 0] = 0.0
+                barycentrics[row, col, 1] = 0.0
+                barycentrics[row, col, 2] = 0.0
                 continue
             if use_samples:
                 px = sample_x[row, col]
@@ -355,6 +358,107 @@ def _clip_near(vertices_camera: np.ndarray, faces: np.ndarray, z_near: float):
     return new_points, new_faces, parents, bary_maps
 
 
+@dataclass
+class _RasterPass:
+    """The z-buffer pass of :func:`rasterize` and what the deferred pass needs."""
+
+    triangle_ids: np.ndarray  # (h, w) int32, ids into ``faces`` (parents not yet resolved)
+    inverse_depth: np.ndarray  # (h, w) float64, 1/z of the visible surface, 0 where empty
+    faces: np.ndarray  # (F + K, 3) original faces followed by near-plane sub-triangles
+    num_faces: int  # F
+    reference_x: np.ndarray  # (P,) vertex x the barycentrics are computed against
+    reference_y: np.ndarray
+    inverse_z: np.ndarray  # (P,) 1/z, 0 behind the near plane
+    sample_x: np.ndarray  # (h, w) undistorted pixel centres, or (0, 0) for pinhole
+    sample_y: np.ndarray
+    parents: np.ndarray  # (K,) parent face of each sub-triangle
+    bary_maps: np.ndarray  # (K, 3, 3) sub-triangle -> parent barycentrics
+    empty: bool  # nothing to draw (empty ROI or no faces)
+
+
+def _raster_pass(vertices_camera, vertices_pixels, faces, roi, z_near, camera) -> _RasterPass:
+    """Near-plane clipping and the z-buffer pass over a validated ROI (inputs checked)."""
+    x0, y0, x1, y1 = roi
+    h, w = y1 - y0, x1 - x0
+    num_faces = faces.shape[0]
+    points = vertices_camera
+    pixels = vertices_pixels
+    all_faces = faces
+    parents = np.zeros(0, np.int64)
+    bary_maps = np.zeros((0, 3, 3))
+    if camera is not None:
+        new_points, new_faces, parents, bary_maps = _clip_near(vertices_camera, faces, z_near)
+        if new_faces.shape[0]:
+            points = np.concatenate([vertices_camera, new_points])
+            pixels = np.concatenate([vertices_pixels, camera.project_camera_points(new_points)])
+            all_faces = np.concatenate([faces, new_faces])
+
+    triangle_ids = np.full((h, w), -1, dtype=np.int32)
+    inverse_depth = np.zeros((h, w), dtype=np.float64)
+    no_samples = np.zeros((0, 0))
+    if h == 0 or w == 0 or all_faces.shape[0] == 0:
+        nothing = np.zeros(0)
+        return _RasterPass(
+            triangle_ids,
+            inverse_depth,
+            all_faces,
+            num_faces,
+            nothing,
+            nothing,
+            nothing,
+            no_samples,
+            no_samples,
+            parents,
+            bary_maps,
+            True,
+        )
+
+    z = np.ascontiguousarray(points[:, 2])
+    with np.errstate(invalid="ignore", over="ignore"):
+        fixed = np.round(pixels * SUBPIXEL)
+    fixed[~(z >= z_near)] = np.nan
+    _raster_kernel(
+        np.ascontiguousarray(fixed[:, 0]),
+        np.ascontiguousarray(fixed[:, 1]),
+        z,
+        all_faces,
+        x0,
+        y0,
+        x1,
+        y1,
+        float(z_near),
+        triangle_ids,
+        inverse_depth,
+    )
+    if camera is not None and camera.has_distortion:
+        reference = _pinhole_pixels(camera, points)
+        grid_x, grid_y = _undistorted_grid(
+            camera.K.tobytes(),
+            camera.dist.astype(np.float64).tobytes(),
+            camera.width,
+            camera.height,
+        )
+        sample_x = grid_x[y0:y1, x0:x1]
+        sample_y = grid_y[y0:y1, x0:x1]
+    else:
+        reference = pixels
+        sample_x = sample_y = no_samples
+    return _RasterPass(
+        triangle_ids,
+        inverse_depth,
+        all_faces,
+        num_faces,
+        np.ascontiguousarray(reference[:, 0]),
+        np.ascontiguousarray(reference[:, 1]),
+        1.0 / np.where(z >= z_near, z, np.inf),
+        sample_x,
+        sample_y,
+        parents,
+        bary_maps,
+        False,
+    )
+
+
 # -- public ---------------------------------------------------------------------------------
 def rasterize(
     vertices_camera,
@@ -405,68 +509,30 @@ def rasterize(
         x0, y0, x1, y1 = check_roi(roi)
     h, w = y1 - y0, x1 - x0
     num_faces = faces.shape[0]
-
-    points = vertices_camera
-    pixels = vertices_pixels
-    all_faces = faces
-    parents = bary_maps = None
-    if camera is not None:
-        new_points, new_faces, parents, bary_maps = _clip_near(vertices_camera, faces, z_near)
-        if new_faces.shape[0]:
-            points = np.concatenate([vertices_camera, new_points])
-            pixels = np.concatenate([vertices_pixels, camera.project_camera_points(new_points)])
-            all_faces = np.concatenate([faces, new_faces])
-
-    triangle_ids = np.full((h, w), -1, dtype=np.int32)
-    depth = np.zeros((h, w), dtype=np.float64)
-    barycentrics = np.zeros((h, w, 3), dtype=np.float64)
-    if h == 0 or w == 0 or all_faces.shape[0] == 0:
-        depth[:] = np.inf
-        return Rasterization((x0, y0, x1, y1), triangle_ids, depth, barycentrics)
-
-    z = np.ascontiguousarray(points[:, 2])
-    with np.errstate(invalid="ignore", over="ignore"):
-        fixed = np.round(pixels * SUBPIXEL)
-    fixed[~(z >= z_near)] = np.nan
-    _raster_kernel(
-        np.ascontiguousarray(fixed[:, 0]),
-        np.ascontiguousarray(fixed[:, 1]),
-        z,
-        all_faces,
-        x0,
-        y0,
-        x1,
-        y1,
-        float(z_near),
-        triangle_ids,
-        depth,
+    prepared = _raster_pass(
+        vertices_camera, vertices_pixels, faces, (x0, y0, x1, y1), z_near, camera
     )
-    if camera is not None and camera.has_distortion:
-        reference = _pinhole_pixels(camera, points)
-        grid_x, grid_y = _undistorted_grid(
-            camera.K.tobytes(),
-            camera.dist.astype(np.float64).tobytes(),
-            camera.width,
-            camera.height,
-        )
-        sample_x = np.ascontiguousarray(grid_x[y0:y1, x0:x1])
-        sample_y = np.ascontiguousarray(grid_y[y0:y1, x0:x1])
-    else:
-        reference = pixels
-        sample_x = sample_y = np.zeros((0, 0))
+    triangle_ids = prepared.triangle_ids
+    depth = prepared.inverse_depth
+    barycentrics = np.empty((h, w, 3), dtype=np.float64)
+    if prepared.empty:
+        depth[:] = np.inf
+        barycentrics[:] = 0.0
+        return Rasterization((x0, y0, x1, y1), triangle_ids, depth, barycentrics)
     _resolve_kernel(
         triangle_ids,
         x0,
         y0,
-        np.ascontiguousarray(reference[:, 0]),
-        np.ascontiguousarray(reference[:, 1]),
-        1.0 / np.where(z >= z_near, z, np.inf),
-        all_faces,
-        sample_x,
-        sample_y,
+        prepared.reference_x,
+        prepared.reference_y,
+        prepared.inverse_z,
+        prepared.faces,
+        prepared.sample_x,
+        prepared.sample_y,
         barycentrics,
         depth,
     )
+    parents, bary_maps = prepared.parents, prepared.bary_maps
     if parents is not None and parents.size:
         clipped = triangle_ids >= num_faces
         if np.any(clipped):

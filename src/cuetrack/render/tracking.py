@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from numba import njit
 
@@ -29,7 +28,7 @@ from cuetrack.errors import InputError, ShapeError, check_array
 from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import invert_transform
 from cuetrack.model.mesh import Model
-from cuetrack.render.rasterizer import check_roi, rasterize
+from cuetrack.render.rasterizer import _raster_pass, check_roi
 
 __all__ = [
     "TrackingRender",
@@ -64,7 +63,9 @@ class TrackingRender:
         segment's transform and projecting it gives back the pixel.
     sdf : (h, w) float32 or None
         Phi0, signed distance of the silhouette in pixels, > 0 inside (see
-        :func:`signed_distance`); None when not computed.
+        :func:`signed_distance`); None when not computed. :func:`render_tracking` computes
+        it from ``mask`` on first access (renders whose Phi0 is never read do not pay for
+        it).
     vertices_pixels : (V, 2) float64
         Projected vertices, full-image pixels (NaN for vertices behind the near plane).
     vertices_depth : (V,) float64
@@ -90,6 +91,16 @@ class TrackingRender:
     vertices_depth: np.ndarray
     visible_vertices: np.ndarray
     barycentrics: np.ndarray | None = None
+
+    def __getattr__(self, name):
+        # Only reached when normal lookup fails: ``sdf`` left to be computed on first access.
+        if name == "sdf":
+            mask = self.__dict__.get("mask")
+            if mask is not None:
+                value = signed_distance(mask)
+                self.__dict__["sdf"] = value
+                return value
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     # -- coordinates ----------------------------------------------------------------------
     @property
@@ -208,42 +219,310 @@ class TrackingRender:
 
 
 @njit(cache=True, nogil=True)
-def _surface_points_kernel(
+def _resolve_surface_kernel(
     triangle_ids,
-    barycentrics,
+    x0,
+    y0,
+    vx,
+    vy,
+    inverse_z,
     faces,
+    sample_x,
+    sample_y,
+    num_faces,
+    parents,
+    bary_maps,
     vertices_camera,
     face_segments,
     camera2model,
+    depth,
+    depth32,
+    barycentrics32,
     segment_ids,
     points_model,
 ):
-    """Per pixel: posed surface point (perspective-correct barycentrics), then the inverse
-    of its segment's transform (camera -> rest-pose model frame)."""
+    """Deferred pass of the tracking render, one sweep over the ROI.
+
+    Per pixel: perspective-correct barycentrics and depth of the visible triangle (as
+    :func:`cuetrack.render.rasterizer._resolve_kernel`, against ``vx, vy`` at the pixel
+    centre or at ``sample_x, sample_y``), near-plane sub-triangles mapped to their parent
+    face, then the posed surface point and the inverse of its segment's transform (camera ->
+    rest-pose model frame). ``depth`` holds the raster pass's inverse depth on entry and
+    camera z (inf where empty) on exit; every output pixel is written.
+    """
     h, w = triangle_ids.shape
+    use_samples = sample_x.shape[0] > 0
     for row in range(h):
         for col in range(w):
             f = triangle_ids[row, col]
             if f < 0:
+                depth[row, col] = np.inf
+                depth32[row, col] = np.inf
+                segment_ids[row, col] = -1
+                for i in range(3):
+                    barycentrics32[row, col, i] = 0.0
+                    points_model[row, col, i] = 0.0
                 continue
-            px = 0.0
-            py = 0.0
-            pz = 0.0
-            for k in range(3):
-                b = barycentrics[row, col, k]
-                v = faces[f, k]
-                px += b * vertices_camera[v, 0]
-                py += b * vertices_camera[v, 1]
-                pz += b * vertices_camera[v, 2]
+            if use_samples:
+                px = sample_x[row, col]
+                py = sample_y[row, col]
+            else:
+                px = float(col + x0)
+                py = float(row + y0)
+            ia = faces[f, 0]
+            ib = faces[f, 1]
+            ic = faces[f, 2]
+            ax = vx[ia]
+            ay = vy[ia]
+            bx = vx[ib]
+            by = vy[ib]
+            cx = vx[ic]
+            cy = vy[ic]
+            area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+            if area == 0.0:
+                l0 = 1.0 / 3.0
+                l1 = 1.0 / 3.0
+                l2 = 1.0 / 3.0
+            else:
+                inv_area = 1.0 / area
+                l0 = ((cx - bx) * (py - by) - (cy - by) * (px - bx)) * inv_area
+                l1 = ((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) * inv_area
+                l2 = 1.0 - l0 - l1
+            q0 = l0 * inverse_z[ia]
+            q1 = l1 * inverse_z[ib]
+            q2 = l2 * inverse_z[ic]
+            total = q0 + q1 + q2
+            depth_value = 1.0 / total
+            b0 = q0 * depth_value
+            b1 = q1 * depth_value
+            b2 = q2 * depth_value
+            if f >= num_faces:
+                # near-plane sub-triangle -> parent barycentrics (3D-linear, so exact)
+                local = f - num_faces
+                c0 = (
+                    b0 * bary_maps[local, 0, 0]
+                    + b1 * bary_maps[local, 1, 0]
+                    + b2 * bary_maps[local, 2, 0]
+                )
+                c1 = (
+                    b0 * bary_maps[local, 0, 1]
+                    + b1 * bary_maps[local, 1, 1]
+                    + b2 * bary_maps[local, 2, 1]
+                )
+                c2 = (
+                    b0 * bary_maps[local, 0, 2]
+                    + b1 * bary_maps[local, 1, 2]
+                    + b2 * bary_maps[local, 2, 2]
+                )
+                b0 = c0
+                b1 = c1
+                b2 = c2
+                f = parents[local]
+                triangle_ids[row, col] = f
+            depth[row, col] = depth_value
+            depth32[row, col] = depth_value
+            barycentrics32[row, col, 0] = b0
+            barycentrics32[row, col, 1] = b1
+            barycentrics32[row, col, 2] = b2
+            va = faces[f, 0]
+            vb = faces[f, 1]
+            vc = faces[f, 2]
+            sx = 0.0
+            sy = 0.0
+            sz = 0.0
+            sx += b0 * vertices_camera[va, 0]
+            sy += b0 * vertices_camera[va, 1]
+            sz += b0 * vertices_camera[va, 2]
+            sx += b1 * vertices_camera[vb, 0]
+            sy += b1 * vertices_camera[vb, 1]
+            sz += b1 * vertices_camera[vb, 2]
+            sx += b2 * vertices_camera[vc, 0]
+            sy += b2 * vertices_camera[vc, 1]
+            sz += b2 * vertices_camera[vc, 2]
             s = face_segments[f]
             segment_ids[row, col] = s
             for i in range(3):
                 points_model[row, col, i] = (
-                    camera2model[s, i, 0] * px
-                    + camera2model[s, i, 1] * py
-                    + camera2model[s, i, 2] * pz
+                    camera2model[s, i, 0] * sx
+                    + camera2model[s, i, 1] * sy
+                    + camera2model[s, i, 2] * sz
                     + camera2model[s, i, 3]
                 )
+
+
+@njit(cache=True, nogil=True)
+def _visible_vertices_kernel(
+    vertices_pixels, vertices_depth, zbuffer, x0, y0, z_near, tolerance, visible
+):
+    """:func:`_visible_vertices` per vertex (same arithmetic)."""
+    h, w = zbuffer.shape
+    for i in range(vertices_pixels.shape[0]):
+        x = vertices_pixels[i, 0] - x0
+        y = vertices_pixels[i, 1] - y0
+        d = vertices_depth[i]
+        col = np.floor(x + 0.5)
+        row = np.floor(y + 0.5)
+        if not (d >= z_near and col >= 0 and col < w and row >= 0 and row < h):
+            visible[i] = False
+            continue
+        c0 = int(np.floor(x))
+        r0 = int(np.floor(y))
+        farthest = -np.inf
+        for dr in range(2):
+            r = r0 + dr
+            if r < 0 or r >= h:
+                continue
+            for dc in range(2):
+                c = c0 + dc
+                if c < 0 or c >= w:
+                    continue
+                value = zbuffer[r, c]
+                farthest = max(farthest, value)
+        visible[i] = d <= farthest + tolerance
+
+
+@njit(cache=True, nogil=True)
+def _lower_envelope(f, v, z, out):
+    """1D squared Euclidean distance transform (Felzenszwalb-Huttenlocher).
+
+    ``out[q] = min_p (q - p)^2 + f[p]`` over the finite ``f[p]``; integer-valued inputs give
+    exact results (the intersections only decide between parabolas, exact ties are equal).
+    """
+    n = f.shape[0]
+    inf = np.inf
+    k = -1
+    for q in range(n):
+        fq = f[q]
+        if fq == inf:
+            continue
+        if k < 0:
+            k = 0
+            v[0] = q
+            z[0] = -inf
+            z[1] = inf
+            continue
+        s = 0.0
+        while k >= 0:
+            p = v[k]
+            s = ((fq + q * q) - (f[p] + p * p)) / (2.0 * (q - p))
+            if s <= z[k]:
+                k -= 1
+            else:
+                break
+        k += 1
+        v[k] = q
+        z[k] = s if k > 0 else -inf
+        z[k + 1] = inf
+    k = 0
+    for q in range(n):
+        while z[k + 1] < q:
+            k += 1
+        p = v[k]
+        out[q] = (q - p) * (q - p) + f[p]
+
+
+@njit(cache=True, nogil=True)
+def _signed_distance_kernel(mask, out):
+    """Exact signed Euclidean distance (see :func:`signed_distance`); the mask holds both labels.
+
+    Separable: per column the distance to the nearest pixel of the other label, then per row
+    two lower envelopes (distance to the outside for inside pixels and vice versa).
+    """
+    h, w = mask.shape
+    inf = np.inf
+    g = np.empty((h, w), np.float64)
+    last_in = np.full(w, -1, np.int64)
+    last_out = np.full(w, -1, np.int64)
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x]:
+                last_in[x] = y
+                g[y, x] = (y - last_out[x]) if last_out[x] >= 0 else inf
+            else:
+                last_out[x] = y
+                g[y, x] = (y - last_in[x]) if last_in[x] >= 0 else inf
+    last_in[:] = -1
+    last_out[:] = -1
+    for y in range(h - 1, -1, -1):
+        for x in range(w):
+            if mask[y, x]:
+                last_in[x] = y
+                if last_out[x] >= 0 and last_out[x] - y < g[y, x]:
+                    g[y, x] = last_out[x] - y
+            else:
+                last_out[x] = y
+                if last_in[x] >= 0 and last_in[x] - y < g[y, x]:
+                    g[y, x] = last_in[x] - y
+    f_out = np.empty(w, np.float64)
+    f_in = np.empty(w, np.float64)
+    d_in = np.empty(w, np.float64)
+    d_out = np.empty(w, np.float64)
+    v = np.empty(w, np.int64)
+    z = np.empty(w + 1, np.float64)
+    half = np.float32(0.5)
+    for y in range(h):
+        any_in = False
+        any_out = False
+        for x in range(w):
+            square = g[y, x] * g[y, x]
+            if mask[y, x]:
+                any_in = True
+                f_out[x] = square
+                f_in[x] = 0.0
+            else:
+                any_out = True
+                f_out[x] = 0.0
+                f_in[x] = square
+        if any_in:
+            _lower_envelope(f_out, v, z, d_in)
+        if any_out:
+            _lower_envelope(f_in, v, z, d_out)
+        for x in range(w):
+            if mask[y, x]:
+                out[y, x] = np.float32(np.sqrt(d_in[x])) - half
+            else:
+                out[y, x] = half - np.float32(np.sqrt(d_out[x]))
+
+
+@njit(cache=True, nogil=True)
+def _bounding_box_kernel(pixels, depth, z_near, bounds):
+    """Box of the finite projections of vertices in front of ``z_near`` (see :func:`auto_roi`).
+
+    Returns 0 when no vertex lies in front or none of them has a finite projection, 1 when
+    some vertex lies behind ``z_near`` (``bounds`` then unset), 2 with ``bounds`` =
+    ``(xmin, ymin, xmax, ymax)``.
+    """
+    n = depth.shape[0]
+    num_front = 0
+    for i in range(n):
+        if depth[i] >= z_near:
+            num_front += 1
+    if num_front == 0:
+        return 0
+    if num_front < n:
+        return 1
+    found = False
+    xmin = np.inf
+    ymin = np.inf
+    xmax = -np.inf
+    ymax = -np.inf
+    for i in range(n):
+        x = pixels[i, 0]
+        y = pixels[i, 1]
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        found = True
+        xmin = min(xmin, x)
+        xmax = max(xmax, x)
+        ymin = min(ymin, y)
+        ymax = max(ymax, y)
+    if not found:
+        return 0
+    bounds[0] = xmin
+    bounds[1] = ymin
+    bounds[2] = xmax
+    bounds[3] = ymax
+    return 2
 
 
 # -- pieces -----------------------------------------------------------------------------------
@@ -289,17 +568,21 @@ def auto_roi(
         raise InputError(
             f"expected margin >= 0 and margin_fraction >= 0, got {margin} and {margin_fraction}"
         )
-    front = depth >= z_near
-    if not np.any(front):
+    if pixels.ndim != 2 or pixels.shape[1] != 2 or depth.shape != (pixels.shape[0],):
+        raise ShapeError(
+            f"expected (V, 2) pixels and (V,) depths for `vertices_pixels`, `vertices_depth`, "
+            f"got {pixels.shape} and {depth.shape}"
+        )
+    bounds = np.empty(4)
+    state = _bounding_box_kernel(
+        np.ascontiguousarray(pixels), np.ascontiguousarray(depth), float(z_near), bounds
+    )
+    if state == 0:
         return (0, 0, 0, 0)
-    if not np.all(front):
+    if state == 1:
         return (0, 0, int(width), int(height))
-    p = pixels[front]
-    p = p[np.all(np.isfinite(p), axis=1)]
-    if p.shape[0] == 0:
-        return (0, 0, 0, 0)
-    lo = p.min(axis=0)
-    hi = p.max(axis=0)
+    lo = bounds[:2]
+    hi = bounds[2:]
     grow = margin + margin_fraction * float(np.max(hi - lo))
     lo = np.floor(lo - grow)
     hi = np.ceil(hi + grow) + 1
@@ -315,9 +598,10 @@ def signed_distance(mask) -> np.ndarray:
     """Phi0 of Section IV-A: signed Euclidean distance of a silhouette, pixels, > 0 inside.
 
     ``sdf = d_in - 0.5`` inside and ``0.5 - d_out`` outside, with ``d_in`` (``d_out``) the
-    exact Euclidean distance (OpenCV ``distanceTransform``, ``DIST_L2``,
-    ``DIST_MASK_PRECISE``) from a pixel centre to the nearest pixel centre outside
-    (inside) the silhouette. The half-pixel offset puts the zero level on the boundary
+    exact Euclidean distance from a pixel centre to the nearest pixel centre outside
+    (inside) the silhouette (separable exact transform of Felzenszwalb and Huttenlocher, the
+    algorithm of OpenCV's ``DIST_MASK_PRECISE``; both signs in one pass, float32 values
+    rounded from the exact ones). The half-pixel offset puts the zero level on the boundary
     between pixels: |sdf| = 0.5 on both sides of it. Pixels beyond the array border are not
     counted as outside. An empty mask gives ``-(h + w)`` everywhere, a full one ``h + w``.
 
@@ -339,10 +623,9 @@ def signed_distance(mask) -> np.ndarray:
         return np.full((h, w), -float(h + w), dtype=np.float32)
     if mask.all():
         return np.full((h, w), float(h + w), dtype=np.float32)
-    inside = mask.astype(np.uint8)
-    d_in = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    d_out = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
-    return np.where(mask, d_in - 0.5, 0.5 - d_out).astype(np.float32, copy=False)
+    out = np.empty((h, w), dtype=np.float32)
+    _signed_distance_kernel(np.ascontiguousarray(mask), out)
+    return out
 
 
 def _visible_vertices(
@@ -356,29 +639,17 @@ def _visible_vertices(
     within one pixel of an occluding contour counts as visible.
     """
     x0, y0, _, _ = roi
-    h, w = zbuffer.shape
-    with np.errstate(invalid="ignore"):
-        x = vertices_pixels[:, 0] - x0
-        y = vertices_pixels[:, 1] - y0
-        cols = np.floor(x + 0.5)
-        rows = np.floor(y + 0.5)
-        inside = (vertices_depth >= z_near) & (cols >= 0) & (cols < w) & (rows >= 0) & (rows < h)
-    visible = inside.copy()
-    idx = np.flatnonzero(inside)
-    if idx.size == 0:
-        return visible
-    c0 = np.floor(x[idx]).astype(np.int64)
-    r0 = np.floor(y[idx]).astype(np.int64)
-    farthest = np.full(idx.size, -np.inf)
-    for dr in (0, 1):
-        for dc in (0, 1):
-            r = r0 + dr
-            c = c0 + dc
-            ok = (r >= 0) & (r < h) & (c >= 0) & (c < w)
-            values = np.full(idx.size, -np.inf)
-            values[ok] = zbuffer[r[ok], c[ok]]
-            farthest = np.maximum(farthest, values)
-    visible[idx] = vertices_depth[idx] <= farthest + tolerance
+    visible = np.empty(vertices_pixels.shape[0], dtype=bool)
+    _visible_vertices_kernel(
+        np.ascontiguousarray(vertices_pixels, dtype=np.float64),
+        np.ascontiguousarray(vertices_depth, dtype=np.float64),
+        zbuffer,
+        float(x0),
+        float(y0),
+        float(z_near),
+        float(tolerance),
+        visible,
+    )
     return visible
 
 
@@ -438,7 +709,8 @@ def render_tracking(
         ROI growth for ``roi="auto"``: ``margin + margin_fraction * box size`` pixels;
         defaults 16 px and 0.1.
     compute_sdf : bool
-        Compute Phi0 (:func:`signed_distance`); default True.
+        Provide Phi0 (:func:`signed_distance`), computed on the first access of
+        ``sdf``; default True. False: ``sdf`` is None.
     z_near : float
         Near plane, metres; default 0.01.
     visibility_tolerance : float
@@ -483,41 +755,60 @@ def render_tracking(
         roi = (0, 0, camera.width, camera.height)
     roi = check_roi(roi, camera.width, camera.height)
 
-    raster = rasterize(
-        vertices_camera, vertices_pixels, model.faces, roi, z_near=z_near, camera=camera
-    )
-    triangle_ids = raster.triangle_ids
+    if not (np.isfinite(z_near) and z_near > 0):
+        raise InputError(f"expected z_near > 0 for `z_near`, got {z_near}")
+    faces = np.ascontiguousarray(model.faces, dtype=np.int64)
+    prepared = _raster_pass(vertices_camera, vertices_pixels, faces, roi, z_near, camera)
+    triangle_ids = prepared.triangle_ids
+    zbuffer = prepared.inverse_depth  # camera z after the deferred pass
+    h, w = triangle_ids.shape
+    depth = np.empty((h, w), dtype=np.float32)
+    barycentrics = np.empty((h, w, 3), dtype=np.float32)
+    segment_ids = np.empty((h, w), dtype=np.int32)
+    points_model = np.empty((h, w, 3), dtype=np.float32)
+    if prepared.empty:
+        zbuffer[:] = np.inf
+        depth[:] = np.inf
+        barycentrics[:] = 0.0
+        segment_ids[:] = -1
+        points_model[:] = 0.0
+    else:
+        # Camera frame -> rest-pose model frame of each segment.
+        camera2model = np.stack([invert_transform(camera.world2camera @ t) for t in segment2world])
+        _resolve_surface_kernel(
+            triangle_ids,
+            roi[0],
+            roi[1],
+            prepared.reference_x,
+            prepared.reference_y,
+            prepared.inverse_z,
+            prepared.faces,
+            prepared.sample_x,
+            prepared.sample_y,
+            prepared.num_faces,
+            prepared.parents,
+            prepared.bary_maps,
+            vertices_camera,
+            np.ascontiguousarray(model.face_segments, dtype=np.int64),
+            camera2model,
+            zbuffer,
+            depth,
+            barycentrics,
+            segment_ids,
+            points_model,
+        )
     mask = triangle_ids >= 0
-    h, w = mask.shape
-
-    segment_ids = np.full((h, w), -1, dtype=np.int32)
-    points_model = np.zeros((h, w, 3), dtype=np.float32)
-    # Camera frame -> rest-pose model frame of each segment.
-    camera2model = np.stack([invert_transform(camera.world2camera @ t) for t in segment2world])
-    _surface_points_kernel(
-        triangle_ids,
-        raster.barycentrics,
-        model.faces,
-        vertices_camera,
-        np.ascontiguousarray(model.face_segments, dtype=np.int64),
-        camera2model,
-        segment_ids,
-        points_model,
-    )
-
-    depth = raster.depth.astype(np.float32)
-    sdf = signed_distance(mask) if compute_sdf else None
 
     visible = _visible_vertices(
         vertices_pixels,
         vertices_depth,
-        raster.depth,
+        zbuffer,
         roi,
         z_near,
         visibility_tolerance * model.diameter,
     )
 
-    return TrackingRender(
+    render = TrackingRender(
         camera=camera,
         roi=roi,
         mask=mask,
@@ -525,12 +816,16 @@ def render_tracking(
         triangle_ids=triangle_ids,
         segment_ids=segment_ids,
         points_model=points_model,
-        sdf=sdf,
+        sdf=None,
         vertices_pixels=vertices_pixels,
         vertices_depth=vertices_depth,
         visible_vertices=visible,
-        barycentrics=raster.barycentrics.astype(np.float32),
+        barycentrics=barycentrics,
     )
+    if compute_sdf:
+        # Phi0 is computed on first access (see TrackingRender.__getattr__).
+        del render.__dict__["sdf"]
+    return render
 
 
 def render_tracking_all(
