@@ -1,0 +1,318 @@
+"""Benchmark suite: experiment registry, resume, crash recording, Dask vs one process, reports."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cuetrack.errors import ConfigError
+from cuetrack.eval.bench import RunOutcome, build_suite, execute_runs, run_bench
+from cuetrack.eval.experiments import (
+    SCALES,
+    TIMING_KEYS,
+    Experiment,
+    RunSpec,
+    SteppedSequence,
+    available_presets,
+    paper_experiments,
+    perturbation_twist,
+    perturbed_pose,
+    rbot_experiments,
+)
+from cuetrack.eval.html import Document
+
+# One run per experiment at 160x120 and 4-6 frames keeps the whole suite to seconds.
+TINY = replace(SCALES["tiny"], subset=1)
+
+
+def _strip_timings(result: dict) -> dict:
+    out = {k: v for k, v in result.items() if k not in TIMING_KEYS and k != "sequence_dir"}
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_bench(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    result = run_bench("paper", out, scale=TINY, progress=False)
+    return out, result
+
+
+# -- registry -------------------------------------------------------------------------------
+def test_paper_registry_covers_the_experiments():
+    experiments = {e.key: e for e in paper_experiments("full")}
+    for key in ("fig5", "fig6", "fig7", "table1", "turntable", "occlusion", "table2", "fig14"):
+        assert key in experiments
+    assert {s.group["cues"] for s in experiments["fig5"].runs} == {
+        "region",
+        "flow",
+        "sift",
+        "region+flow",
+        "region+sift",
+        "flow+sift",
+        "all",
+    }
+    table1 = experiments["table1"].runs
+    assert len(table1) == 20
+    assert {s.group["noise"] for s in table1} == {0, 20, 40, 60, 80}
+    assert all(s.synth["noise"] == s.group["noise"] for s in table1)
+    assert [
+        s.group["theta"] for s in experiments["fig6"].runs if s.group["object"] == "textured"
+    ] == list(range(1, 41))
+    turntable = {s.group["case"]: s for s in experiments["turntable"].runs}
+    assert turntable["teapot-noise"].synth["uniform_noise"] == 0.5
+    occlusion = {s.occlusion_detection for s in experiments["occlusion"].runs}
+    assert occlusion == {True, False}
+    # articulated experiments follow the presets that exist
+    assert experiments["table2"].available == ("running-4cam" in available_presets())
+    # run ids are unique within the suite
+    ids = [s.run_id for e in experiments.values() for s in e.runs]
+    assert len(ids) == len(set(ids))
+
+
+def test_run_id_and_sequence_key_follow_the_computation():
+    a = RunSpec(
+        "x", "a", preset="teabox-fast", synth={"seed": 0, "size": "160x120"}, cues=("region",)
+    )
+    b = replace(a, label="renamed", group={"k": 1})
+    c = replace(a, synth={"seed": 1, "size": "160x120"})
+    d = replace(a, cues=("region", "flow"))
+    assert (
+        a.run_id.split("-")[-1] == b.run_id.split("-")[-1]
+    )  # label and group do not change the hash
+    assert a.run_id != c.run_id and a.run_id != d.run_id
+    assert a.sequence_key == d.sequence_key != c.sequence_key
+    assert RunSpec.from_dict(json.loads(json.dumps(a.to_dict()))) == a
+    with pytest.raises(ConfigError):
+        RunSpec("x", "bad", kind="nope", preset="teabox-fast")
+    with pytest.raises(ConfigError):
+        RunSpec("x", "bad")
+
+
+def test_quick_scale_is_smaller_than_full():
+    quick = {s.run_id: s for e in paper_experiments("quick") for s in e.runs}
+    full = {s.run_id: s for e in paper_experiments("full") for s in e.runs}
+    assert all(s.synth["size"] == "320x240" for s in quick.values() if s.kind == "track")
+    assert sum(s.cost for s in quick.values()) < 0.2 * sum(s.cost for s in full.values())
+
+
+def test_perturbation_twist_matches_the_paper():
+    xi = perturbation_twist(10, diameter=0.2)
+    # rotation part 0.016 * 0.5 * theta, translation 0.016 * 10 * theta paper units of d / 20
+    np.testing.assert_allclose(xi[3:], 0.08)
+    np.testing.assert_allclose(xi[:3], 0.016 * 10 * 10 * 0.01)
+    np.testing.assert_allclose(perturbation_twist(20, 0.4)[:3], 4 * xi[:3])
+
+    from cuetrack.geometry.chain import Pose
+    from cuetrack.synth.objects import tea_box
+
+    model = tea_box(0)
+    truth = Pose(np.eye(4))
+    moved = perturbed_pose(truth, 10, model)
+    angle = np.degrees(np.arccos((np.trace(moved.object2world[:3, :3]) - 1) / 2))
+    np.testing.assert_allclose(angle, np.degrees(np.linalg.norm(xi[3:])), rtol=1e-6)
+    # the rotation acts about the model centre: the centre moves by the translation part only
+    center = np.append(model.center, 1.0)
+    shift = (moved.object2world @ center)[:3] - model.center
+    np.testing.assert_allclose(
+        np.linalg.norm(shift), np.linalg.norm(perturbation_twist(10, model.diameter)[:3]), rtol=1e-6
+    )
+
+
+def test_stepped_sequence_renumbers_frames():
+    class Base:
+        num_frames = 10
+        cameras = []
+        name = "base"
+        fps = 30.0
+        path = Path(".")
+        model = None
+        gt_poses = {i: f"pose{i}" for i in range(10)}
+        initial_pose = "pose0"
+
+        def images(self, frame, grey=False):
+            return [frame]
+
+    stepped = SteppedSequence(Base(), 3)
+    assert stepped.num_frames == 4  # frames 0, 3, 6, 9
+    assert stepped.images(2) == [6]
+    assert stepped.gt_poses == {0: "pose0", 1: "pose3", 2: "pose6", 3: "pose9"}
+    assert stepped.fps == pytest.approx(10.0)
+
+
+def test_document_writes_markdown_and_self_contained_html(tmp_path):
+    doc = Document("t")
+    doc.heading("Section")
+    doc.table(["a", "b"], [[1, 2.5], ["x|y", None]])
+    doc.image(b"\x89PNG-fake", "p.png", "caption")
+    paths = doc.write(tmp_path)
+    md = paths["markdown"].read_text()
+    page = paths["html"].read_text()
+    assert "| a | b |" in md and "x\\|y" in md and "plots/p.png" in md
+    assert (tmp_path / "plots" / "p.png").read_bytes() == b"\x89PNG-fake"
+    assert "data:image/png;base64," in page and "<th>a</th>" in page and "plots/p.png" not in page
+
+
+# -- end to end -----------------------------------------------------------------------------
+def test_tiny_paper_suite_end_to_end(tiny_bench):
+    out, result = tiny_bench
+    assert result.exit_code == 0, [o.error for o in result.failed]
+    report = (out / "report.md").read_text()
+    page = (out / "report.html").read_text()
+    for experiment in result.experiments:
+        if experiment.available:
+            assert experiment.title in report
+            assert experiment.title.replace("&", "&amp;") in page
+        else:
+            assert "Not available" in report
+    # each table next to the paper's numbers
+    assert "paper (Fig. 5)" in report and "/ 194" in report and "paper: mean angle error" in report
+    assert "## Performance" in report and "ms / frame" in report and "## Machine" in report
+    assert "data:image/png;base64," in page
+    for outcome in result.outcomes.values():
+        r = outcome.result
+        run_dir = out / "runs" / outcome.spec.run_id
+        assert (run_dir / "result.json").exists()
+        if r["kind"] == "track":
+            assert (run_dir / "poses.jsonl").exists() and (run_dir / "diagnostics.jsonl").exists()
+            assert r["num_frames"] >= 4 and r["ms_per_frame_median"] > 0
+            assert len(r["curves"]["rotation_deg"]) == r["num_frames"]
+            assert r["curves"]["rotation_deg"][0] == pytest.approx(
+                0.0, abs=1e-6
+            )  # frame 0 = given pose
+            assert 0.0 <= r["success_rate"] <= 1.0
+        else:
+            assert r["initial_vertex_mm"] > 0 and r["final_vertex_mm"] is not None
+    # sequences are synthesised once and cached by options
+    cached = [p for p in (out / "cache").iterdir() if p.is_dir() and not p.name.startswith(".")]
+    keys = {o.spec.sequence_key for o in result.outcomes.values()}
+    assert {p.name for p in cached} == keys
+    saved = json.loads((out / "results.json").read_text())
+    assert len(saved["runs"]) == len(result.outcomes)
+
+
+def test_dask_cluster_and_one_process_give_identical_results(tiny_bench, tmp_path):
+    pytest.importorskip("dask.distributed")
+    out, single = tiny_bench
+    picked = [
+        o.spec for o in single.outcomes.values() if o.spec.experiment in ("fig5", "fig6", "fig7")
+    ]
+    outcomes = execute_runs(picked, tmp_path, cache_dir=out / "cache", workers=2, progress=False)
+    assert all(o.status == "done" for o in outcomes.values()), [o.error for o in outcomes.values()]
+    for run_id, outcome in outcomes.items():
+        assert (
+            outcome.result["pid"] != single.outcomes[run_id].result["pid"]
+        )  # ran in a worker process
+        assert _strip_timings(outcome.result) == _strip_timings(single.outcomes[run_id].result)
+        assert (tmp_path / "runs" / run_id / "poses.jsonl").read_text() == (
+            out / "runs" / run_id / "poses.jsonl"
+        ).read_text()
+
+
+def test_crashing_run_is_recorded_and_finished_runs_are_kept(tiny_bench, tmp_path):
+    out, single = tiny_bench
+    good = next(o.spec for o in single.outcomes.values() if o.spec.experiment == "fig7")
+    bad = RunSpec(
+        "fig7",
+        "broken",
+        preset="no-such-preset",
+        synth={"seed": 0},
+        cues=("region",),
+        group={"cues": "broken"},
+    )
+    experiments = [Experiment("fig7", "Fig. 7 (with an injected crash)", "", [good, bad])]
+    first = run_bench(
+        "paper",
+        tmp_path,
+        scale=TINY,
+        experiments=experiments,
+        cache_dir=out / "cache",
+        progress=False,
+        retries=1,
+    )
+    assert first.exit_code == 1
+    assert [o.spec.run_id for o in first.failed] == [bad.run_id]
+    assert "no-such-preset" in first.failed[0].error
+    report = (tmp_path / "report.md").read_text()
+    assert "## Crashed runs" in report and bad.run_id in report
+    good_result = tmp_path / "runs" / good.run_id / "result.json"
+    stamp = good_result.stat().st_mtime_ns
+    second = run_bench(
+        "paper",
+        tmp_path,
+        scale=TINY,
+        experiments=experiments,
+        cache_dir=out / "cache",
+        progress=False,
+    )
+    assert second.outcomes[good.run_id].status == "resumed"
+    assert good_result.stat().st_mtime_ns == stamp
+    assert second.outcomes[bad.run_id].status == "error" and second.exit_code == 1
+
+
+def test_rbot_suite_on_synthetic_and_rbot_layout_data(tmp_path):
+    from cuetrack.io.rbot import export_rbot
+
+    experiment = rbot_experiments(TINY)[0]
+    assert {s.group["variant"] for s in experiment.runs} == {
+        "a_regular",
+        "b_dynamiclight",
+        "c_noisy",
+        "d_occlusion",
+    }
+    assert all(s.reset_on_failure for s in experiment.runs)
+    picked = [
+        s
+        for s in experiment.runs
+        if (s.group["variant"], s.group["step"]) in {("a_regular", 1), ("d_occlusion", 2)}
+    ]
+    synthetic = run_bench(
+        "rbot",
+        tmp_path / "synthetic",
+        scale=TINY,
+        experiments=[replace(experiment, runs=picked)],
+        progress=False,
+    )
+    assert synthetic.exit_code == 0, [o.error for o in synthetic.failed]
+    stepped = synthetic.outcomes[picked[1].run_id].result
+    assert stepped["num_frames"] == 3  # 6 frames, every second one
+    report = (tmp_path / "synthetic" / "report.md").read_text()
+    assert (
+        "Success rate (%), frame step S = 1" in report and "| variant | spot | average |" in report
+    )
+
+    # the same set in RBOT's own layout, read in place
+    set_dir = Path(synthetic.outcomes[picked[0].run_id].result["sequence_dir"])
+    root = tmp_path / "RBOT"
+    export_rbot(set_dir, root, object_name="spot")
+    real = rbot_experiments(TINY, data=root)[0]
+    assert {s.object_name for s in real.runs} == {"spot"} and all(s.data for s in real.runs)
+    one = [s for s in real.runs if s.variant == "a_regular" and s.step == 1]
+    outcome = execute_runs(one, tmp_path / "real", progress=False)[one[0].run_id]
+    assert outcome.status == "done", outcome.error
+    ours = synthetic.outcomes[picked[0].run_id].result
+    assert outcome.result["num_frames"] == ours["num_frames"]
+    assert outcome.result["success_rate"] == pytest.approx(ours["success_rate"], abs=0.2)
+
+
+def test_bad_arguments_raise():
+    with pytest.raises(ConfigError):
+        build_suite("nope")
+    with pytest.raises(ConfigError):
+        execute_runs([], ".", workers=0)
+    assert isinstance(RunOutcome(RunSpec("x", "y", preset="p"), "done"), RunOutcome)
+
+
+def test_one_process_mode_needs_no_dask(tiny_bench, tmp_path, monkeypatch):
+    out, single = tiny_bench
+    specs = [o.spec for o in single.outcomes.values()][:3]
+    for name in ("dask", "dask.distributed", "distributed"):
+        monkeypatch.setitem(__import__("sys").modules, name, None)  # import fails
+    again = execute_runs(specs, out, workers=1, progress=False)
+    assert all(o.status == "resumed" for o in again.values())
+    assert [o.result for o in again.values()] == [single.outcomes[s.run_id].result for s in specs]
+    with pytest.raises(ConfigError, match="Dask"):
+        execute_runs(specs, tmp_path, workers=2, progress=False)
