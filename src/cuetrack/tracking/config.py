@@ -76,6 +76,9 @@ class TrackerConfig:
         fixed 12 px drifted region-only refinement to 17 mm from the truth, 6 px to 3 mm.
     region_window_range_px : tuple
         Bounds (low, high) of the scaled rho in pixels.
+    num_threads : int
+        Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
+        number of cores; 1: sequential).
     lost_agreement_threshold : float
         The lost-track detector fires when the agreement between the segmented region and the
         projected silhouette (IoU, averaged over cameras) falls below this.
@@ -96,6 +99,7 @@ class TrackerConfig:
     outlier_threshold_px: float = 3.0
     region_window_relative: float = 0.09
     region_window_range_px: tuple = (4.0, 24.0)
+    num_threads: int = 0
     lost_agreement_threshold: float = 0.5
     region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False))
     flow: FlowConfig = field(default_factory=FlowConfig)

@@ -189,6 +189,7 @@ def track_sequence(
             _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, frame, writers, video, gt)
         if bar is not None and frame_ms:
             bar.set_postfix(fps=f"{1e3 / np.median(frame_ms):.1f}", status=result.status)
+    tracker.close()
     poses_file.close()
     diag_file.close()
     for writer in writers.values():

@@ -18,7 +18,9 @@ Only this module wires the stages together: cues never call the solver.
 
 from __future__ import annotations
 
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -100,11 +102,27 @@ class Tracker:
         self._previous_grey = None
         self._renders: list[TrackingRender] | None = None
         self._occluded_vertices: list[np.ndarray] | None = None
-        self._sift_cache = None
+        self._keep_maps: list[np.ndarray | None] = [None] * len(self.cameras)
+        self._sift_caches = None
         if "sift" in self.config.cues:
             from cuetrack.cues.sift import SiftFeatureCache
 
-            self._sift_cache = SiftFeatureCache(max_entries=2 * len(self.cameras))
+            self._sift_caches = [SiftFeatureCache(max_entries=2) for _ in self.cameras]
+        threads = self.config.num_threads or min(len(self.cameras), os.cpu_count() or 1)
+        self._pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 and len(self.cameras) > 1 else None
+
+    def _map(self, function, *iterables) -> list:
+        """``function`` over the cameras' items, on a thread per camera where enabled (the numba
+        kernels and OpenCV release the GIL)."""
+        if self._pool is None:
+            return list(map(function, *iterables))
+        return list(self._pool.map(function, *iterables))
+
+    def close(self) -> None:
+        """Release the worker threads."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     # -- set-up ---------------------------------------------------------------------------
     def _build_cues(self) -> dict:
@@ -113,7 +131,7 @@ class Tracker:
         if "region" in cfg.cues:
             from cuetrack.cues.region import RegionCue
 
-            cues["region"] = RegionCue(cfg.region)
+            cues["region"] = [RegionCue(cfg.region) for _ in self.cameras]
         if cfg.occlusion_detection and ("flow" in cfg.cues or "sift" in cfg.cues):
             from cuetrack.cues.occlusion import AppearanceModel
 
@@ -137,30 +155,33 @@ class Tracker:
         return out
 
     def _render_all(self, pose: Pose) -> list[TrackingRender]:
-        return [render_tracking(self.model, pose, camera, margin=self.config.roi_margin_px) for camera in self.cameras]
+        margin = self.config.roi_margin_px
+        return self._map(lambda camera: render_tracking(self.model, pose, camera, margin=margin), self.cameras)
 
-    def _check_pose(self, pose: Pose) -> Pose:
+    def _check_pose(self, pose: Pose) -> list[TrackingRender]:
+        """Validate an initial pose; returns its renders."""
         if not isinstance(pose, Pose):
             raise InputError(f"expected a Pose, got {type(pose).__name__}")
         self.model.tree.check_angles(pose.joint_angles)
         renders = self._render_all(pose)
         if not any(r.mask.any() for r in renders):
             raise InputError("expected the initial pose to show the object in at least one camera, got it outside every view")
-        return pose
+        return renders
 
     # -- public API -----------------------------------------------------------------------
     def start(self, images, pose: Pose, frame: int = 0) -> FrameResult:
         """Initialise on the first frame with a known pose."""
         images = self._check_images(images)
-        pose = self._check_pose(pose)
+        self._renders = self._check_pose(pose)
         self.frame = frame
         self.pose = pose
         self._previous_images = images
         self._previous_grey = [to_grey(im) for im in images]
-        self._renders = self._render_all(pose)
-        if "region" in self._cues:
-            self._cues["region"].reset()
+        self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in self._previous_grey]
+        for region in self._cues.get("region", []):
+            region.reset()
         self._occluded_vertices = [np.zeros(self.model.vertices.shape[0], bool) for _ in self.cameras]
+        self._keep_maps = [None] * len(self.cameras)
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
@@ -224,19 +245,25 @@ class Tracker:
         contour_corrs: list[Correspondences] = []
         renders = None
         if "region" in cfg.cues:
-            region = self._cues["region"]
-            region.new_frame()
+            regions = self._cues["region"]
+            for region in regions:
+                region.new_frame()
             tol = cfg.refinement_tol * self.model.diameter
+            region_images = grey if cfg.region_grey else images
+
+            def region_step(c, render):
+                if not render.mask.any():
+                    return None
+                regions[c].config = self._region_config(render)
+                return regions[c].step(c, region_images[c], render)
+
             for _ in range(cfg.max_refinement_iter):
                 renders = self._render_all(pose)
                 contour_corrs = []
-                for c, render in enumerate(renders):
-                    if not render.mask.any():
-                        continue
-                    region.config = self._region_config(render)
-                    corr, info = region.step(c, grey[c] if cfg.region_grey else images[c], render)
-                    contour_corrs.append(corr)
-                    region_diag[c] = info
+                for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
+                    if out is not None:
+                        contour_corrs.append(out[0])
+                        region_diag[c] = out[1]
                 fused = fuse(contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
                 if not fused:
                     break
@@ -267,6 +294,8 @@ class Tracker:
                                   mask=render.mask, roi=render.roi)
                 visible = max(int(render.visible_vertices.sum()), 1)
                 occluded_fraction.append(float((occluded & render.visible_vertices).sum()) / visible)
+                # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
+                self._keep_maps[c] = self._occlusion_weights(render, occluded) if occluded.any() else None
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Lost-track detector: agreement of the segmentation with the projected model.
@@ -297,6 +326,7 @@ class Tracker:
         self.pose = pose
         self._previous_images = images
         self._previous_grey = grey
+        self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
         self._renders = renders
         return FrameResult(self.frame, pose, status, diagnostics, renders)
 
@@ -313,22 +343,18 @@ class Tracker:
         from cuetrack.cues.flow import compute_flow, flow_correspondences
 
         cfg = self.config
-        out = []
-        for c, render in enumerate(self._renders):
+
+        def one_camera(c, render):
             if not render.mask.any():
-                continue
+                return None
             initial_flow = None if guess is None else self._model_flow(render, guess)
             flow_config = cfg.flow
             if initial_flow is not None:
                 # Only the residual motion is left: a shallow pyramid keeps the coarse levels, where
                 # object and background mix, from pulling the good start away.
                 flow_config = replace(cfg.flow, max_levels=min(cfg.flow.max_levels, cfg.flow_levels_with_guess))
-            occluded = self._occluded_vertices[c]
-            keep_map = None
-            weights = None
-            if occluded.any():
-                keep_map = self._occlusion_weights(render, occluded)
-                weights = render.paste(keep_map, fill=1.0)
+            keep_map = self._keep_maps[c]
+            weights = None if keep_map is None else render.paste(keep_map, fill=1.0)
             result = compute_flow(
                 self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False), weights=weights,
                 roi=render.roi, config=flow_config, initial_flow=initial_flow,
@@ -337,10 +363,12 @@ class Tracker:
                 pixels, points, segments, occluded_samples = self._surface_samples(render, keep_map)
                 visible = np.ones(len(pixels), bool)
             else:
-                pixels, visible, occluded_samples = render.vertices_pixels, render.visible_vertices, occluded
+                pixels, visible, occluded_samples = render.vertices_pixels, render.visible_vertices, self._occluded_vertices[c]
                 points, segments = self.model.vertices, self.model.vertex_segments
-            out.append(flow_correspondences(result, pixels, visible, points, segments, c, occluded=occluded_samples))
-        return [c for c in out if len(c)]
+            return flow_correspondences(result, pixels, visible, points, segments, c, occluded=occluded_samples)
+
+        out = self._map(one_camera, range(len(self._renders)), self._renders)
+        return [c for c in out if c is not None and len(c)]
 
     def _surface_samples(self, render: TrackingRender, keep_map: np.ndarray | None):
         """Pixels on a grid inside the silhouette, at least ``flow_boundary_margin_px`` from its
@@ -424,26 +452,23 @@ class Tracker:
         cfg = self.config
         points, segments = self._vertex_arrays()
         grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
-        out = []
-        for c, render in enumerate(self._renders):
+
+        def one_camera(c, render):
             if not render.mask.any():
-                continue
-            occluded = self._occluded_vertices[c]
-            occluded_map = self._occlusion_weights(render, occluded) == 0 if occluded.any() else None
+                return None
+            keep_map = self._keep_maps[c]
             matches = match_sift(
-                np.clip(self._previous_grey[c], 0, 255).astype(np.uint8), grey_u8[c], render.mask, roi_t=render.roi, config=self.config.sift,
-                occluded_t=occluded_map, cache=self._sift_cache, key_t=(c, self.frame), key_t1=(c, self.frame + 1),
+                self._previous_u8[c], grey_u8[c], render.mask, roi_t=render.roi, config=cfg.sift,
+                occluded_t=None if keep_map is None else keep_map == 0, cache=self._sift_caches[c],
+                key_t=self.frame, key_t1=self.frame + 1,
             )
             if cfg.sift_transfer == "pixels":
-                out.append(self._sift_pixel_correspondences(matches, render, c))
-            else:
-                out.append(
-                    sift_correspondences(
-                        matches, render.vertices_pixels, render.visible_vertices & ~occluded, points, segments, c,
-                        cfg.sift,
-                    )
-                )
-        return [c for c in out if len(c)]
+                return self._sift_pixel_correspondences(matches, render, c)
+            visible = render.visible_vertices & ~self._occluded_vertices[c]
+            return sift_correspondences(matches, render.vertices_pixels, visible, points, segments, c, cfg.sift)
+
+        out = self._map(one_camera, range(len(self._renders)), self._renders)
+        return [c for c in out if c is not None and len(c)]
 
     @staticmethod
     def _sift_pixel_correspondences(matches, render: TrackingRender, camera_index: int) -> Correspondences:
