@@ -52,6 +52,9 @@ class TrackerConfig:
     sift_transfer : str
         ``"pixels"``: a match p -> p' takes the surface point at round(p) (Fig. 3 at pixel scale);
         ``"vertices"``: the nearest projected visible vertex, as in the paper.
+    sift_min_matches_per_camera : int
+        A camera's SIFT matches are used only when there are at least this many (fewer escape the
+        cue's RANSAC check; on ``occluders`` two such matches wrecked a prediction).
     min_sift_for_flow_guess : int
         With at least this many SIFT matches, their pose seeds the optical flow (the projected
         model motion is the flow's initial value). Not in the paper; it extends the flow's reach
@@ -76,6 +79,12 @@ class TrackerConfig:
         fixed 12 px drifted region-only refinement to 17 mm from the truth, 6 px to 3 mm.
     region_window_range_px : tuple
         Bounds (low, high) of the scaled rho in pixels.
+    occlusion_masks_contour : bool
+        Leave out contour correspondences where the occlusion detector (at the predicted pose in
+        the new frame) finds the object hidden: there the segmented contour is the occluder's.
+        Not in the paper, which applies r(x) to the motion cues only.
+    occlusion_contour_margin_px : float
+        The occluded area is grown by this before masking contour pixels.
     num_threads : int
         Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
         number of cores; 1: sequential).
@@ -94,11 +103,14 @@ class TrackerConfig:
     flow_boundary_margin_px: float = 6.0
     flow_max_points: int = 400
     sift_transfer: str = "pixels"
+    sift_min_matches_per_camera: int = 5
     min_sift_for_flow_guess: int = 8
     flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
     region_window_relative: float = 0.09
     region_window_range_px: tuple = (4.0, 24.0)
+    occlusion_masks_contour: bool = True
+    occlusion_contour_margin_px: float = 4.0
     num_threads: int = 0
     lost_agreement_threshold: float = 0.5
     region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False))

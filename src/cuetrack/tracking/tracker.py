@@ -219,6 +219,9 @@ class Tracker:
         guess = None
         if sum(len(c) for c in sift_corrs) >= cfg.min_sift_for_flow_guess:
             guess, sift_corrs = self._robust_solve([], [], sift_corrs, pose)
+            if guess is not None and not self._consistent(guess, sift_corrs):
+                diagnostics["sift_guess_rejected"] = True
+                guess = None
         timings["sift_pose"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
         if "flow" in cfg.cues:
@@ -230,12 +233,23 @@ class Tracker:
         if flow_corrs or sift_corrs:
             start = guess.pose if guess is not None else pose
             prediction, kept = self._robust_solve([], flow_corrs, sift_corrs, start)
-            if prediction is not None and prediction.pose_estimated:
+            if self._consistent(prediction, kept):
                 pose = prediction.pose
                 flow_corrs = [c for c in kept if c.cue == "flow"]
                 sift_corrs = [c for c in kept if c.cue == "sift"]
+            else:
+                # The motion cues disagree among themselves (e.g. an occluder moved in): keep the
+                # last pose and refine with the region cue alone.
+                diagnostics["prediction_rejected"] = True
+                flow_corrs, sift_corrs = [], []
         timings["prediction"] = 1e3 * (time.perf_counter() - t0)
         diagnostics["prediction"] = _solver_summary(prediction)
+
+        # Occlusion at the predicted pose in the new frame: contour correspondences under an
+        # occluder describe the occluder's outline, not the object's, and are left out.
+        occluded_full = None
+        if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
+            occluded_full = self._occluded_pixels(pose, grey)
 
         # Step 5: refinement with region cues.
         t0 = time.perf_counter()
@@ -262,7 +276,13 @@ class Tracker:
                 contour_corrs = []
                 for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
                     if out is not None:
-                        contour_corrs.append(out[0])
+                        corr = out[0]
+                        if occluded_full is not None and occluded_full[c] is not None and len(corr):
+                            source = np.round(corr.info["source_pixels"]).astype(int)
+                            hidden = occluded_full[c][source[:, 1], source[:, 0]]
+                            out[1]["num_occluded_contour"] = int(hidden.sum())
+                            corr = corr.subset(~hidden)
+                        contour_corrs.append(corr)
                         region_diag[c] = out[1]
                 fused = fuse(contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
                 if not fused:
@@ -398,6 +418,26 @@ class Tracker:
         rho = float(np.clip(cfg.region_window_relative * size, low, high))
         return replace(cfg.region, window_sigma=round(rho, 1))
 
+    def _occluded_pixels(self, pose: Pose, grey) -> list[np.ndarray | None]:
+        """Per camera, a full-image bool map of object pixels found occluded at ``pose`` (Eq. 9),
+        grown by a few pixels; None where nothing is occluded. The appearance model is not updated."""
+        appearance = self._cues["occlusion"]
+        out = []
+        for c, render in enumerate(self._render_all(pose)):
+            if not render.mask.any():
+                out.append(None)
+                continue
+            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices,
+                                            mask=render.mask, roi=render.roi)
+            if not occluded.any():
+                out.append(None)
+                continue
+            local = self._occlusion_weights(render, occluded) == 0
+            grow = 2 * int(self.config.occlusion_contour_margin_px) + 1
+            local = cv2.dilate(local.astype(np.uint8), np.ones((grow, grow), np.uint8)) > 0
+            out.append(render.paste(local, fill=False))
+        return out
+
     def _model_flow(self, render: TrackingRender, pose: Pose) -> np.ndarray:
         """(h, w, 2) flow of the render's surface points from its pose to ``pose`` (ROI-sized)."""
         flow = np.zeros(render.mask.shape + (2,), np.float32)
@@ -430,6 +470,14 @@ class Tracker:
             return result, fused
         again = self.solver.solve(self.model, self.cameras, kept, result.pose)
         return (again if again.pose_estimated else result), kept
+
+    def _consistent(self, result, corrs: list[Correspondences]) -> bool:
+        """A motion-only pose is trusted when enough matches agree with it to within
+        ``outlier_threshold_px`` (median)."""
+        if result is None or not result.pose_estimated:
+            return False
+        errors = np.concatenate([self._reprojection_errors(c, result.pose) for c in corrs]) if corrs else np.zeros(0)
+        return errors.size >= self.config.min_sift_for_flow_guess and float(np.median(errors)) <= 0.5 * self.config.outlier_threshold_px
 
     def _reprojection_errors(self, corr: Correspondences, pose: Pose) -> np.ndarray:
         camera = self.cameras[corr.camera_index]
@@ -468,7 +516,8 @@ class Tracker:
             return sift_correspondences(matches, render.vertices_pixels, visible, points, segments, c, cfg.sift)
 
         out = self._map(one_camera, range(len(self._renders)), self._renders)
-        return [c for c in out if c is not None and len(c)]
+        # Too few matches in a camera escape the cue's geometric check (RANSAC needs 4 or more).
+        return [c for c in out if c is not None and len(c) >= cfg.sift_min_matches_per_camera]
 
     @staticmethod
     def _sift_pixel_correspondences(matches, render: TrackingRender, camera_index: int) -> Correspondences:
