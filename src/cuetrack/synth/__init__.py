@@ -5,10 +5,12 @@
 - :mod:`~cuetrack.synth.rigs` — stereo, single and ring camera rigs;
 - :mod:`~cuetrack.synth.degradations` — noise, blur, uniform-noise pixels, subsampling, dynamic light;
 - :mod:`~cuetrack.synth.scenes` — scene recipes rendered into sequence folders;
+- :mod:`~cuetrack.synth.human` — articulated human-body scenes (running, waving; Section VI-B);
 - :mod:`~cuetrack.synth.presets` — the named presets (``list_presets``, ``write_preset``).
 """
 
 from cuetrack.synth.degradations import Degradations, subsample_sequence
+from cuetrack.synth.human import GreyDegradations, dark_clothing, on_the_spot
 from cuetrack.synth.presets import build_preset, list_presets, write_preset
 from cuetrack.synth.rigs import ring_rig, single_camera, stereo_rig
 from cuetrack.synth.scenes import BackgroundPlane, Scene, SceneObject, render_frame, write_scene
@@ -17,11 +19,14 @@ from cuetrack.synth.trajectories import moving_camera
 __all__ = [
     "BackgroundPlane",
     "Degradations",
+    "GreyDegradations",
     "Scene",
     "SceneObject",
     "build_preset",
+    "dark_clothing",
     "list_presets",
     "moving_camera",
+    "on_the_spot",
     "render_frame",
     "ring_rig",
     "single_camera",

@@ -13,6 +13,9 @@ preset                 paper analogue
 ``car-turntable``      Fig. 11: toy car on a turntable, 1.5°/frame
 ``occluders``          Figs. 12–13: two boxes moving across a swaying teapot, stereo, with
                        ``gt/occlusion`` masks
+``running-4cam``       Table II: 26-DOF body running (mocap), 4 grey cameras, 120 fps;
+                       ``every=3/4/5`` for 40/30/24 fps; ``running-4cam-dark``: dark clothing
+``waving-2cam``        Fig. 14: body waving its arms, 2 cameras (:mod:`cuetrack.synth.human`)
 ``rbot-style``         RBOT-like set (one camera, RBOT intrinsics, 640x512, random smooth 6-DOF
                        motion): variants ``a_regular``, ``b_dynamiclight``, ``c_noisy``,
                        ``d_occlusion`` written as four sequence folders under the output folder
@@ -703,8 +706,35 @@ PRESETS = {
             100,
             _rbot_style,
         ),
+        Preset(
+            "running-4cam",
+            "26-DOF body running on the spot (mocap), 4 grey cameras, 120 fps (Table II)",
+            180,
+            lambda options, frames: _human("running_scene", options, frames),
+            fps=120.0,
+        ),
+        Preset(
+            "running-4cam-dark",
+            "running-4cam with dark, low-contrast clothing (few SIFT features)",
+            180,
+            lambda options, frames: _human("running_scene", options, frames, dark=True),
+            fps=120.0,
+        ),
+        Preset(
+            "waving-2cam",
+            "26-DOF body waving its arms, legs still, 2 cameras, 30 fps (Fig. 14)",
+            100,
+            lambda options, frames: _human("waving_scene", options, frames),
+        ),
     )
 }
+
+
+def _human(builder: str, options: PresetOptions, default_frames: int, **kwargs) -> Scene:
+    """Articulated presets live in :mod:`cuetrack.synth.human` (imported on use)."""
+    from cuetrack.synth import human
+
+    return getattr(human, builder)(options, default_frames, **kwargs)
 
 
 def list_presets() -> list[tuple[str, str]]:

@@ -42,11 +42,14 @@ class TrackerConfig:
     flow_sampling : str
         ``"pixels"``: flow correspondences at a grid of silhouette pixels with the surface point the
         renderer gives each (independent of the mesh's tessellation); ``"vertices"``: at the visible
-        vertices, as in the paper.
+        vertices, as in the paper; ``"auto"``: pixels for rigid models, vertices for articulated ones
+        (running-4cam 320x240, 16 frames, all cues: knee/elbow error 0.60/6.45 deg with vertices,
+        1.11/8.62 with pixels; rigid teabox-fast: pixels removed the 3-5 px contour bias of vertex flow).
     flow_boundary_margin_px : float
         Pixel samples keep at least this distance from the silhouette contour, where the flow mixes
         object and background motion (measured: errors of 3-5 px within 5 px of the contour, 0.1-0.2 px
-        beyond 15 px, on ``teabox-fast``).
+        beyond 15 px, on ``teabox-fast``); per segment at most half its deepest interior distance, so
+        thin parts keep samples.
     flow_max_points : int
         About this many pixel samples per camera.
     sift_transfer : str
@@ -99,7 +102,7 @@ class TrackerConfig:
     refinement_tol: float = 5e-4
     roi_margin_px: int = 24
     region_grey: bool = False
-    flow_sampling: str = "pixels"
+    flow_sampling: str = "auto"
     flow_boundary_margin_px: float = 6.0
     flow_max_points: int = 400
     sift_transfer: str = "pixels"
@@ -126,9 +129,10 @@ class TrackerConfig:
         if unknown or not cues:
             raise ConfigError(f"expected a non-empty subset of {list(CUES)} for `cues`, got {list(cues)}")
         object.__setattr__(self, "cues", cues)
-        for name in ("flow_sampling", "sift_transfer"):
-            if getattr(self, name) not in ("pixels", "vertices"):
-                raise ConfigError(f"expected 'pixels' or 'vertices' for `{name}`, got {getattr(self, name)!r}")
+        if self.flow_sampling not in ("auto", "pixels", "vertices"):
+            raise ConfigError(f"expected 'auto', 'pixels' or 'vertices' for `flow_sampling`, got {self.flow_sampling!r}")
+        if self.sift_transfer not in ("pixels", "vertices"):
+            raise ConfigError(f"expected 'pixels' or 'vertices' for `sift_transfer`, got {self.sift_transfer!r}")
         if self.max_refinement_iter < 1:
             raise ConfigError(f"expected max_refinement_iter >= 1, got {self.max_refinement_iter}")
         if not self.refinement_tol > 0:

@@ -379,7 +379,10 @@ class Tracker:
                 self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False), weights=weights,
                 roi=render.roi, config=flow_config, initial_flow=initial_flow,
             )
-            if cfg.flow_sampling == "pixels":
+            sampling = cfg.flow_sampling
+            if sampling == "auto":
+                sampling = "vertices" if self.model.is_articulated else "pixels"
+            if sampling == "pixels":
                 pixels, points, segments, occluded_samples = self._surface_samples(render, keep_map)
                 visible = np.ones(len(pixels), bool)
             else:
@@ -395,9 +398,14 @@ class Tracker:
         contour, with their surface points: (pixels (N, 2) full image, points_model (N, 3),
         segment_ids (N,), occluded (N,) bool). At most about ``flow_max_points`` of them."""
         cfg = self.config
-        inside = render.sdf > cfg.flow_boundary_margin_px
-        if np.count_nonzero(inside) < 16:
-            inside = render.mask
+        sdf, segments = render.sdf, render.segment_ids
+        # Per segment, the margin shrinks to half the segment's largest depth inside the
+        # silhouette, so thin parts (limbs, handles) keep samples along their middle.
+        labels = np.where(render.mask, segments, -1)
+        deepest = np.zeros(self.model.tree.num_segments, np.float64)
+        np.maximum.at(deepest, labels[render.mask], sdf[render.mask])
+        margin = np.minimum(cfg.flow_boundary_margin_px, 0.5 * deepest)
+        inside = render.mask & (sdf > margin[np.maximum(labels, 0)])
         count = int(np.count_nonzero(inside))
         stride = max(1, int(np.ceil(np.sqrt(count / max(cfg.flow_max_points, 1)))))
         grid = np.zeros_like(inside)

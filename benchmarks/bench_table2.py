@@ -1,0 +1,332 @@
+"""Table II analogue (paper Section VI-B, Figs. 14-17): articulated tracking at 120/40/30/24 fps.
+
+The ``running-4cam`` preset (26-DOF body, DeepMimic running mocap, four grey-scale cameras,
+120 fps) is tracked at its full rate and subsampled to 40, 30 and 24 fps (``every`` = 3, 4, 5
+over the same stretch of motion) with five cue combinations: flow only, region only,
+region+SIFT, region+flow and all cues. For every run it prints
+
+* mean ± std over the tracked frames of the absolute knee and elbow angle errors (degrees,
+  the four joints ``l_knee``, ``r_knee``, ``l_elbow``, ``r_elbow`` pooled, as in Table II);
+* the frame where a limb failed, if one did. **Failure criterion**: a knee or elbow angle error
+  above 30 degrees, or a limb (upper arm + forearm, thigh + shin + foot) whose mean vertex
+  error exceeds 10 cm, for 3 consecutive frames; the first of those frames is reported, counted
+  in frames of the 120 fps source (``@120``) so that rates compare;
+* knees and elbows apart (the pooled number hides which limb fails);
+* the mean 3D error of the 26 joint positions (``KinematicTree.joint_positions_world``), mm;
+* per-frame errors of every run in ``OUT/table2_errors.json``.
+
+Then the median time per frame (all cues) for the full body in four views and the upper body
+(``waving-2cam``) in two views, and a plot of the elbow and knee angles against ground truth
+(paper Fig. 17) for all cues at 120 fps and at the lowest rate.
+
+Configuration (paper VI-B): robust flow smoothness (alpha = 50, beta = 3), SIFT without the
+homography check (``geometric_model="none"``: one homography cannot describe articulated motion),
+region cue on grey values for the grey-scale sequence, flow correspondences at the visible
+vertices as in the paper (``flow_sampling="vertices"``; see ``--flow-sampling``).
+
+Usage::
+
+    python benchmarks/bench_table2.py --quick            # 320x240, 12 frames, 2 cameras
+    python benchmarks/bench_table2.py --size 320x240 --frames 60 --out table2_out
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cuetrack.cues.flow import FlowConfig
+from cuetrack.cues.sift import SiftConfig
+from cuetrack.model.body import ELBOW_JOINTS, KNEE_JOINTS
+from cuetrack.synth import build_preset
+from cuetrack.synth.scenes import render_frame
+from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.tracker import Tracker
+
+COMBINATIONS = {
+    "flow only": ("flow",),
+    "region only": ("region",),
+    "region+SIFT": ("region", "sift"),
+    "region+flow": ("region", "flow"),
+    "all": ("region", "flow", "sift"),
+}
+RATES = {120: 1, 40: 3, 30: 4, 24: 5}
+LIMB_JOINTS = KNEE_JOINTS + ELBOW_JOINTS
+FAIL_ANGLE_DEG = 30.0
+FAIL_LIMB_M = 0.10
+FAIL_CONSECUTIVE = 3
+LIMBS = {
+    "l_arm": ("l_upper_arm", "l_forearm"),
+    "r_arm": ("r_upper_arm", "r_forearm"),
+    "l_leg": ("l_thigh", "l_shin", "l_foot"),
+    "r_leg": ("r_thigh", "r_shin", "r_foot"),
+}
+
+
+def articulated_config(cues, *, grey: bool, flow_sampling: str = "vertices") -> TrackerConfig:
+    """The tracker configuration for articulated models (see the module docstring)."""
+    config = TrackerConfig().with_cues(",".join(cues))
+    return dataclasses.replace(
+        config,
+        flow=FlowConfig(robust_smoothness=True),
+        sift=SiftConfig(geometric_model="none"),
+        region_grey=grey,
+        flow_sampling=flow_sampling,
+    )
+
+
+def render_sequence(scene, num_cameras: int | None = None):
+    """Images of every frame of a scene (list over frames of lists over cameras)."""
+    return [render_frame(scene, f).images[:num_cameras] for f in range(scene.num_frames)]
+
+
+def limb_vertex_errors(model, estimate, truth) -> dict:
+    """Mean vertex error (m) of each limb of :data:`LIMBS` between two poses."""
+    names = [s.name for s in model.tree.segments]
+    a = model.tree.posed_points(estimate, model.vertices, model.vertex_segments)
+    b = model.tree.posed_points(truth, model.vertices, model.vertex_segments)
+    error = np.linalg.norm(a - b, axis=1)
+    out = {}
+    for limb, segments in LIMBS.items():
+        ids = [names.index(s) for s in segments]
+        out[limb] = float(error[np.isin(model.vertex_segments, ids)].mean())
+    return out
+
+
+def track(scene, images, cameras, config, *, every: int) -> dict:
+    """Track the rendered ``images``; per-frame errors, the failure frame and timings."""
+    model = scene.target.model
+    tree = model.tree
+    limb_index = [tree.joint_index(n) for n in LIMB_JOINTS]
+    tracker = Tracker(model, cameras, config)
+    tracker.start(images[0], scene.target.poses[0])
+    angle_errors, joint_mm, estimates, times = [], [], [scene.target.poses[0]], []
+    bad_run, failure, failure_cause = 0, None, None
+    for frame in range(1, len(images)):
+        t0 = time.perf_counter()
+        result = tracker.step(images[frame])
+        times.append(time.perf_counter() - t0)
+        truth = scene.target.poses[frame]
+        delta = result.pose.joint_angles[limb_index] - truth.joint_angles[limb_index]
+        errors = np.degrees(np.abs((delta + np.pi) % (2 * np.pi) - np.pi))
+        angle_errors.append(errors)
+        positions = tree.joint_positions_world(result.pose) - tree.joint_positions_world(truth)
+        joint_mm.append(1e3 * float(np.linalg.norm(positions, axis=1).mean()))
+        estimates.append(result.pose)
+        limbs = limb_vertex_errors(model, result.pose, truth)
+        causes = [n for n, e in zip(LIMB_JOINTS, errors) if e > FAIL_ANGLE_DEG]
+        causes += [n for n, e in limbs.items() if e > FAIL_LIMB_M]
+        bad_run = bad_run + 1 if causes else 0
+        if bad_run >= FAIL_CONSECUTIVE and failure is None:
+            failure, failure_cause = frame - FAIL_CONSECUTIVE + 1, causes
+    angle_errors = np.array(angle_errors)
+    return {
+        "angle_errors": angle_errors,
+        "joint_mm": np.array(joint_mm),
+        "failure": failure,
+        "failure_cause": failure_cause,
+        "failure_source_frame": None if failure is None else failure * every,
+        "estimates": estimates,
+        "median_s": float(np.median(times)) if times else float("nan"),
+    }
+
+
+def _cell(result) -> str:
+    errors = result["angle_errors"]
+    text = f"{errors.mean():.2f} ± {errors.std():.2f}"
+    if result["failure"] is not None:
+        cause = "/".join(result["failure_cause"])
+        text += f" (fails at {result['failure']}, @120: {result['failure_source_frame']}, {cause})"
+    return text
+
+
+def plot_angles(scene_by_rate, results, out_path, rates) -> None:
+    """Fig. 17 analogue: elbow and knee angles, estimate (all cues) vs ground truth."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(LIMB_JOINTS), 1, figsize=(8, 2.2 * len(LIMB_JOINTS)), sharex=True)
+    for rate in rates:
+        scene = scene_by_rate[rate]
+        tree = scene.target.model.tree
+        every = RATES[rate]
+        frames = np.arange(scene.num_frames) * every
+        estimates = results[(rate, "all")]["estimates"]
+        for ax, name in zip(axes, LIMB_JOINTS):
+            j = tree.joint_index(name)
+            if rate == rates[0]:
+                truth = [p.joint_angles[j] for p in scene.target.poses]
+                ax.plot(frames, np.degrees(truth), "k-", lw=2, label="ground truth")
+            ax.plot(
+                frames[: len(estimates)],
+                np.degrees([p.joint_angles[j] for p in estimates]),
+                "o-" if every > 1 else "-",
+                ms=3,
+                label=f"all cues, {rate} fps",
+            )
+            ax.set_ylabel(f"{name} (deg)")
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("frame (120 fps numbering)")
+    fig.suptitle("running-4cam: knee and elbow angles (paper Fig. 17 analogue)")
+    fig.tight_layout()
+    fig.savefig(out_path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="320x240, 12 source frames, 2 cameras")
+    parser.add_argument(
+        "--frames", type=int, default=None, help="source frames at 120 fps (default 60)"
+    )
+    parser.add_argument("--size", default=None, help="image size WxH (default 320x240)")
+    parser.add_argument(
+        "--cameras", type=int, default=None, help="number of cameras used (default 4)"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--rates", default="120,40,30,24")
+    parser.add_argument("--combinations", default=",".join(COMBINATIONS))
+    parser.add_argument("--flow-sampling", default="vertices", choices=("vertices", "pixels"))
+    parser.add_argument("--out", type=Path, default=Path("table2_out"), help="folder for the plot")
+    parser.add_argument("--no-timing", action="store_true", help="skip the per-frame timing runs")
+    args = parser.parse_args(argv)
+    size = args.size or "320x240"
+    frames = args.frames or (12 if args.quick else 60)
+    num_cameras = args.cameras or (2 if args.quick else 4)
+    rates = [int(r) for r in args.rates.split(",")]
+    combinations = [c.strip() for c in args.combinations.split(",")]
+    for rate in rates:
+        if rate not in RATES:
+            parser.error(f"expected rates among {sorted(RATES)}, got {rate}")
+    for combination in combinations:
+        if combination not in COMBINATIONS:
+            parser.error(f"expected combinations among {list(COMBINATIONS)}, got {combination!r}")
+    args.out.mkdir(parents=True, exist_ok=True)
+
+    print(
+        f"# Table II analogue: running-4cam, {size}, {num_cameras} cameras, {frames} source frames "
+        f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling}\n"
+    )
+    scenes, results = {}, {}
+    for rate in rates:
+        every = RATES[rate]
+        scene = build_preset("running-4cam", seed=args.seed, frames=frames, every=every, size=size)
+        scenes[rate] = scene
+        t0 = time.perf_counter()
+        images = render_sequence(scene, num_cameras)
+        cameras = list(scene.cameras)[:num_cameras]
+        print(
+            f"{rate} fps: {scene.num_frames} frames rendered in {time.perf_counter() - t0:.1f} s, "
+            f"mean motion {scene.meta['motion_px_per_frame']['mean']:.1f} px/frame (cam0)",
+            file=sys.stderr,
+        )
+        for combination in combinations:
+            config = articulated_config(
+                COMBINATIONS[combination], grey=True, flow_sampling=args.flow_sampling
+            )
+            t0 = time.perf_counter()
+            results[(rate, combination)] = track(scene, images, cameras, config, every=every)
+            print(
+                f"  {combination}: {_cell(results[(rate, combination)])} "
+                f"[{time.perf_counter() - t0:.0f} s]",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    print("## Knee and elbow angle error (deg), mean ± std over the tracked frames\n")
+    print("| cues | " + " | ".join(f"{r} fps" for r in rates) + " |")
+    print("|---|" + "---|" * len(rates))
+    for combination in combinations:
+        print(
+            f"| {combination} | "
+            + " | ".join(_cell(results[(r, combination)]) for r in rates)
+            + " |"
+        )
+    print(
+        f"\nFailure: a knee/elbow error > {FAIL_ANGLE_DEG:.0f} deg or a limb's mean vertex error > "
+        f"{100 * FAIL_LIMB_M:.0f} cm for {FAIL_CONSECUTIVE} consecutive frames (first such frame; "
+        "@120: in 120 fps frames). Paper (all cues): 4.46±3.38 / 4.29±3.38 / 4.73±3.99 / 5.83±4.91; "
+        "region only fails at 40 fps.\n"
+    )
+    print("## Knees and elbows apart (deg, mean over the tracked frames): knees / elbows\n")
+    print("| cues | " + " | ".join(f"{r} fps" for r in rates) + " |")
+    print("|---|" + "---|" * len(rates))
+    for combination in combinations:
+        cells = []
+        for rate in rates:
+            errors = results[(rate, combination)]["angle_errors"]
+            cells.append(f"{errors[:, :2].mean():.1f} / {errors[:, 2:].mean():.1f}")
+        print(f"| {combination} | " + " | ".join(cells) + " |")
+    print()
+    print("## Mean 3D joint position error (mm, 26 joints)\n")
+    print("| cues | " + " | ".join(f"{r} fps" for r in rates) + " |")
+    print("|---|" + "---|" * len(rates))
+    for combination in combinations:
+        print(
+            f"| {combination} | "
+            + " | ".join(f"{results[(r, combination)]['joint_mm'].mean():.1f}" for r in rates)
+            + " |"
+        )
+
+    records = {
+        f"{rate}fps/{combination}": {
+            "angle_errors_deg": {
+                name: np.round(result["angle_errors"][:, i], 3).tolist()
+                for i, name in enumerate(LIMB_JOINTS)
+            },
+            "joint_mm": np.round(result["joint_mm"], 2).tolist(),
+            "failure": result["failure"],
+            "failure_source_frame": result["failure_source_frame"],
+            "failure_cause": result["failure_cause"],
+        }
+        for (rate, combination), result in results.items()
+    }
+    (args.out / "table2_errors.json").write_text(json.dumps(records, indent=1))
+    print(f"\nPer-frame errors: {args.out / 'table2_errors.json'}")
+
+    if "all" in combinations:
+        plot_rates = [rates[0]] + ([rates[-1]] if len(rates) > 1 else [])
+        plot_path = args.out / "table2_angles.png"
+        plot_angles(scenes, results, plot_path, plot_rates)
+        print(f"\nPlot (Fig. 17 analogue): {plot_path}")
+
+    if not args.no_timing:
+        print("\n## Time per frame, all cues (median)\n")
+        print("| sequence | views | size | s/frame |")
+        print("|---|---|---|---|")
+        timing_frames = 6 if args.quick else 10
+        if 120 in rates and "all" in combinations:
+            full = results[(120, "all")]["median_s"]
+        else:
+            scene = build_preset("running-4cam", seed=args.seed, frames=timing_frames, size=size)
+            config = articulated_config(
+                COMBINATIONS["all"], grey=True, flow_sampling=args.flow_sampling
+            )
+            full = track(
+                scene,
+                render_sequence(scene, num_cameras),
+                list(scene.cameras)[:num_cameras],
+                config,
+                every=1,
+            )["median_s"]
+        print(f"| running-4cam (full body) | {num_cameras} | {size} | {full:.2f} |")
+        scene = build_preset("waving-2cam", seed=args.seed, frames=timing_frames, size=size)
+        config = articulated_config(
+            COMBINATIONS["all"], grey=False, flow_sampling=args.flow_sampling
+        )
+        upper = track(scene, render_sequence(scene), list(scene.cameras), config, every=1)
+        print(f"| waving-2cam (upper body) | 2 | {size} | {upper['median_s']:.2f} |")
+        print("\nPaper: 4 min/frame full body 4 views, 80 s/frame upper body 2 views.")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

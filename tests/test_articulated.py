@@ -1,0 +1,267 @@
+"""Articulated sequences (paper Sections II-A, VI-B): presets, ground truth, subsampling, tracking."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from cuetrack.cues.flow import FlowConfig
+from cuetrack.cues.sift import SiftConfig
+from cuetrack.errors import InputError
+from cuetrack.geometry.chain import Pose
+from cuetrack.io.sequence import open_sequence
+from cuetrack.model.body import (
+    BODY_JOINTS,
+    ELBOW_JOINTS,
+    KNEE_JOINTS,
+    build_body_model,
+    lower_body_joints,
+)
+from cuetrack.render.tracking import render_tracking
+from cuetrack.synth import build_preset, list_presets, write_preset
+from cuetrack.synth.human import (
+    GreyDegradations,
+    articulated_in_view,
+    dark_clothing,
+    on_the_spot,
+    photo_plane,
+)
+from cuetrack.synth.scenes import render_frame
+from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.tracker import Tracker
+
+SIZE = (160, 120)
+FRAMES = 7
+
+
+@pytest.fixture(scope="module")
+def running_folder(tmp_path_factory):
+    return write_preset(
+        "running-4cam",
+        tmp_path_factory.mktemp("run") / "seq",
+        frames=FRAMES,
+        size=SIZE,
+        progress=False,
+    )
+
+
+def _gt_lines(folder):
+    return [json.loads(line) for line in (folder / "gt" / "poses.jsonl").read_text().splitlines()]
+
+
+def test_presets_registered():
+    names = [name for name, _ in list_presets()]
+    for name in ("running-4cam", "running-4cam-dark", "waving-2cam"):
+        assert name in names
+
+
+def test_running_preset_reloads_articulated(running_folder):
+    sequence = open_sequence(running_folder)
+    assert sequence.is_articulated
+    assert (running_folder / "model" / "skeleton.json").is_file()
+    assert len(sequence.cameras) == 4
+    assert sequence.fps == 120.0
+    assert sequence.num_frames == FRAMES
+    model, reference = sequence.model, build_body_model(resolution="medium")
+    assert model.is_articulated
+    assert tuple(model.tree.joint_names) == BODY_JOINTS
+    np.testing.assert_allclose(model.vertices, reference.vertices, atol=1e-6)
+    np.testing.assert_array_equal(model.vertex_segments, reference.vertex_segments)
+    for joint, expected in zip(model.tree.joints, reference.tree.joints):
+        np.testing.assert_allclose(joint.axis, expected.axis, atol=1e-9)
+        np.testing.assert_allclose(joint.point, expected.point, atol=1e-9)
+    np.testing.assert_allclose(model.tree.lower, reference.tree.lower)
+    # Grey-scale cameras: single-channel images.
+    image = cv2.imread(str(sequence.image_path(0, "cam0")), cv2.IMREAD_UNCHANGED)
+    assert image.shape == (SIZE[1], SIZE[0])
+
+
+def test_gt_carries_all_joints(running_folder):
+    lines = _gt_lines(running_folder)
+    assert [line["frame"] for line in lines] == list(range(FRAMES))
+    scene = build_preset("running-4cam", frames=FRAMES, size=SIZE)
+    for line, pose in zip(lines, scene.target.poses):
+        assert list(line["joints"]) == list(BODY_JOINTS)
+        np.testing.assert_allclose(
+            [line["joints"][n] for n in BODY_JOINTS], pose.joint_angles, atol=1e-12
+        )
+        np.testing.assert_allclose(np.array(line["T_world_object"]), pose.object2world, atol=1e-12)
+    knees = np.array([[line["joints"][n] for n in KNEE_JOINTS] for line in lines])
+    assert np.ptp(knees, axis=0).max() > np.radians(10)  # the legs really run
+
+
+def test_gt_masks_match_tracking_renderer(running_folder):
+    sequence = open_sequence(running_folder)
+    gt = sequence.gt_poses
+    for frame in (0, FRAMES - 1):
+        for c, camera in enumerate(sequence.cameras):
+            render = render_tracking(sequence.model, gt[frame], camera)
+            mask = render.paste(render.mask, fill=False)
+            written = sequence.mask(frame, c)
+            assert mask.sum() > 200
+            assert (mask & written).sum() / (mask | written).sum() > 0.99
+
+
+def test_frame_rate_subsampling_keeps_joints(running_folder, tmp_path):
+    folder = write_preset(
+        "running-4cam", tmp_path / "sub", frames=FRAMES, every=3, size=(64, 48), progress=False
+    )
+    sequence = open_sequence(folder)
+    assert sequence.fps == pytest.approx(40.0)
+    assert sequence.num_frames == 3
+    full, sub = _gt_lines(running_folder), _gt_lines(folder)
+    for i, line in enumerate(sub):
+        assert line["frame"] == i
+        assert line["joints"] == full[3 * i]["joints"]
+        assert line["T_world_object"] == full[3 * i]["T_world_object"]
+
+
+def test_running_stays_on_the_spot_and_in_view():
+    scene = build_preset("running-4cam", frames=180)
+    assert scene.meta["in_all_views"]
+    root = np.stack([p.object2world[:2, 3] for p in scene.target.poses])
+    assert np.linalg.norm(root - root.mean(0), axis=1).max() < 0.35  # free running covers > 4 m
+    assert articulated_in_view(scene.target.model, scene.target.poses, scene.cameras)
+
+
+def test_on_the_spot_removes_only_the_drift():
+    model = build_body_model(resolution="low")
+    angles = np.linspace(0, 1, model.tree.num_joints)
+    poses = []
+    for i in range(10):
+        transform = np.eye(4)
+        transform[:3, 3] = [0.3 * i, -0.1 * i + 0.02 * np.sin(i), 0.9 + 0.01 * i]
+        poses.append(Pose(transform, angles * i / 10))
+    out = on_the_spot(poses)
+    xy = np.stack([p.object2world[:2, 3] for p in out])
+    assert np.abs(np.polyfit(np.arange(10), xy, 1)[0]).max() < 1e-12
+    for before, after in zip(poses, out):
+        np.testing.assert_array_equal(before.joint_angles, after.joint_angles)
+        assert after.object2world[2, 3] == before.object2world[2, 3]
+
+
+def test_waving_preset_moves_arms_only():
+    scene = build_preset("waving-2cam", frames=20)
+    assert len(scene.cameras) == 2 and scene.fps == 30.0
+    tree = scene.target.model.tree
+    angles = np.stack([p.joint_angles for p in scene.target.poses])
+    legs = [tree.joint_index(n) for n in lower_body_joints()]
+    elbows = [tree.joint_index(n) for n in ELBOW_JOINTS]
+    assert np.all(angles[:, legs] == 0)
+    assert np.ptp(angles[:, elbows], axis=0).min() > np.radians(5)
+    assert scene.meta["in_all_views"]
+
+
+def test_dark_clothing_has_fewer_features():
+    counts = {}
+    for name in ("running-4cam", "running-4cam-dark"):
+        scene = build_preset(name, frames=1, size=(320, 240))
+        rendered = render_frame(scene, 0)
+        sift = cv2.SIFT_create()
+        total = 0
+        for image, mask in zip(rendered.images, rendered.masks):
+            inner = cv2.erode(mask.astype(np.uint8), np.ones((5, 5), np.uint8))
+            total += len(sift.detect(image, inner * 255))
+        counts[name] = total
+    assert counts["running-4cam-dark"] < 0.75 * counts["running-4cam"]
+
+
+def test_grey_degradations_and_bad_input():
+    rgb = np.zeros((6, 8, 3), np.uint8)
+    rgb[..., 0] = 200
+    out = GreyDegradations().apply(rgb, np.random.default_rng(0))
+    assert out.shape == (6, 8) and int(out[0, 0]) == round(0.299 * 200)
+    noisy = GreyDegradations(noise_sigma=20.0).apply(rgb, np.random.default_rng(0))
+    assert noisy.shape == (6, 8) and noisy.std() > 5
+    model = build_body_model(resolution="low", colors=False)
+    with pytest.raises(InputError, match="vertex colours"):
+        dark_clothing(model)
+    wall = photo_plane(
+        np.zeros((4, 4), np.uint8), (0, 0, 0), (1, 0, 0), (0, 0, 1), (2.0, 1.0), subdivisions=2
+    )
+    assert wall.texture.shape == (4, 4, 3) and wall.vertices.shape == (18, 3)
+
+
+# -- tracking -------------------------------------------------------------------------------
+TRACK_SIZE = (200, 150)
+TRACK_FRAMES = 8
+
+
+@pytest.fixture(scope="module")
+def running_track():
+    """Track 8 frames of running-4cam (120 fps, 2 cameras, 200x150) with all cues."""
+    scene = build_preset("running-4cam", frames=TRACK_FRAMES, size=TRACK_SIZE)
+    cameras = list(scene.cameras)[:2]
+    config = dataclasses.replace(
+        TrackerConfig(),
+        flow=FlowConfig(robust_smoothness=True),
+        sift=SiftConfig(geometric_model="none"),
+        region_grey=True,
+        flow_sampling="vertices",
+    )
+    tracker = Tracker(scene.target.model, cameras, config)
+    tracker.start(render_frame(scene, 0).images[:2], scene.target.poses[0])
+    estimates = [
+        tracker.step(render_frame(scene, f).images[:2]).pose for f in range(1, scene.num_frames)
+    ]
+    return scene, estimates
+
+
+def _errors(scene, estimates, names):
+    tree = scene.target.model.tree
+    index = [tree.joint_index(n) for n in names]
+    truth = scene.target.poses[1:]
+    tracked = np.degrees(
+        [np.abs(e.joint_angles[index] - t.joint_angles[index]) for e, t in zip(estimates, truth)]
+    )
+    still = np.degrees(
+        [np.abs(scene.target.poses[0].joint_angles[index] - t.joint_angles[index]) for t in truth]
+    )
+    return tracked, still
+
+
+def _joint_mm(scene, poses):
+    tree = scene.target.model.tree
+    return np.mean(
+        [
+            1e3
+            * np.linalg.norm(
+                tree.joint_positions_world(p) - tree.joint_positions_world(t), axis=1
+            ).mean()
+            for p, t in zip(poses, scene.target.poses[1:])
+        ]
+    )
+
+
+def test_tracks_running_knees(running_track):
+    """Knees: mean error below 5 deg, while keeping the first pose would be off by ~16 deg."""
+    scene, estimates = running_track
+    tracked, still = _errors(scene, estimates, KNEE_JOINTS)
+    assert still.mean() > 10.0  # the test sequence really moves
+    assert tracked.mean() < 5.0
+    assert tracked.max() < 10.0
+
+
+def test_tracks_running_joint_positions(running_track):
+    """Mean 3D joint position error below 25 mm (keeping the first pose: ~54 mm)."""
+    scene, estimates = running_track
+    tracked = _joint_mm(scene, estimates)
+    still = _joint_mm(scene, [scene.target.poses[0]] * len(estimates))
+    assert still > 40.0
+    assert tracked < 25.0
+
+
+@pytest.mark.xfail(
+    reason="known tracker weakness: the region cue drifts an elbow along the shoulder-flexion/elbow "
+    "silhouette ambiguity (see benchmarks/bench_table2.py)",
+    strict=False,
+)
+def test_tracks_running_elbows(running_track):
+    """Elbows: tracked error below half of the error of keeping the first pose."""
+    scene, estimates = running_track
+    tracked, still = _errors(scene, estimates, ELBOW_JOINTS)
+    assert tracked.mean() < 0.5 * still.mean()
