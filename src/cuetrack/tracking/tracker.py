@@ -1,17 +1,31 @@
 """The per-frame tracking loop, paper Fig. 2 and Sections III-V (DESIGN §1).
 
-For each new frame t+1, given the pose at t:
+For each new frame t+1, given the pose at t (and tracking renders of it in every camera):
 
-1. tracking render of the model at the pose of frame t in every camera (silhouette, depth,
-   surface points, visible vertices, Phi0);
-2. optical flow I_t -> I_{t+1} inside the object region, data term switched off where the
-   occlusion map of frame t says occluded (Eq. 7); visible, unoccluded vertices give flow
-   correspondences weighted by the confidence (Eq. 8);
-3. SIFT matches t -> t+1 in the unoccluded object region, moved onto vertices (III-D);
-4. prediction: pose from flow + SIFT only (Section V with n_C := n_OF);
-5. refinement: render at the current pose, a few level-set steps (Eq. 13), contour matching
-   (IV-B), solve with contour + flow + SIFT (Section V); repeat until the pose stops changing;
-6. occlusion detection and appearance update at the final pose of t+1 (Eqs. 9-10).
+1. SIFT matches t -> t+1 in the unoccluded object region (III-D); each keypoint p -> p' gives
+   the correspondence (round(p) + p' - p, X) with X the rendered surface point at round(p)
+   (Fig. 3 at pixel scale). Their pose, if enough matches agree with it, seeds step 2.
+2. Optical flow I_t -> I_{t+1} inside the object region (III-A), data term off where the
+   occlusion map r(x) of frame t says occluded (Eq. 7), started from the model motion of the
+   SIFT pose when there is one; flow correspondences (x + w(x), X) at interior pixels (rigid)
+   or visible vertices (articulated), weighted by the confidence c(x) (Eq. 8).
+3. Prediction: pose from flow + SIFT (Section V with n_C := n_OF), then correspondences whose
+   reprojection error is an outlier are dropped and the pose re-solved; a prediction the
+   remaining matches do not agree with is rejected (the last pose is kept).
+4. Refinement: render at the current pose, level-set segmentation with the shape prior
+   (Eq. 13), contour matching (IV-B), solve with contour + flow + SIFT (Section V); repeat until
+   the pose stops changing. Contour pixels the occlusion detector finds hidden at the
+   predicted pose are left out.
+5. Occlusion detection and appearance update at the final pose (Eqs. 9-10); r(x) for the
+   next frame.
+
+Deviations from the paper (SIFT seeding the flow, outlier rejection for flow too, pixel
+sampling, occlusion-aware contour, a size-scaled density window) are measured and documented
+on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`.
+
+Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
+projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
+when no pose could be estimated and no contour was found, or when the model leaves every view.
 
 Only this module wires the stages together: cues never call the solver.
 """
