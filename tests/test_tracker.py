@@ -136,3 +136,23 @@ def test_demo_runs_in_clean_directory(tmp_path, monkeypatch, capsys):
     run = tmp_path / "cuetrack-demo" / "run"
     assert (run / "poses.jsonl").exists() and (run / "report.md").exists()
     assert any((run / "overlays").rglob("*.png"))
+
+
+def test_printed_config_documents_every_key_and_round_trips(tmp_path):
+    import dataclasses
+
+    from cuetrack.tracking.config_io import dump_config, field_docs
+
+    def undocumented(config, prefix=""):
+        docs, out = field_docs(type(config)), []
+        for f in dataclasses.fields(config):
+            value = getattr(config, f.name)
+            if not docs.get(f.name):
+                out.append(prefix + f.name)
+            if dataclasses.is_dataclass(value):
+                out += undocumented(value, prefix + f.name + ".")
+        return out
+
+    assert undocumented(TrackerConfig()) == []
+    (tmp_path / "c.yaml").write_text(dump_config(TrackerConfig()))
+    assert build_config(tmp_path / "c.yaml") == TrackerConfig()

@@ -91,6 +91,16 @@ class TrackerConfig:
     num_threads : int
         Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
         number of cores; 1: sequential).
+    flow : FlowConfig
+        Optical flow, Eq. (6) (quadratic smoothness alpha = 800 for rigid models as in the paper).
+    sift : SiftConfig
+        SIFT matching and filtering, Section III-D (ratio 0.6).
+    occlusion : OcclusionConfig
+        Appearance-model occlusion detection, Eqs. (9)-(10).
+    fusion : FusionConfig
+        Cue weights, Section V.
+    solver : SolverConfig
+        Weighted Gauss-Newton, Eqs. (4)-(5).
     lost_agreement_threshold : float
         The lost-track detector fires when the agreement between the segmented region and the
         projected silhouette (IoU, averaged over cameras) falls below this.

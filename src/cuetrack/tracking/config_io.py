@@ -109,5 +109,57 @@ def load_config_file(path) -> dict:
     return data
 
 
-def dump_config(config) -> str:
-    return yaml.safe_dump(config_to_dict(config), sort_keys=False)
+def field_docs(cls) -> dict[str, str]:
+    """Descriptions of a config class's fields from its numpydoc ``Parameters`` section."""
+    import inspect
+    import re
+
+    doc = inspect.getdoc(cls) or ""
+    out: dict[str, str] = {}
+    current = None
+    for line in doc.splitlines():
+        match = re.match(r"^(\w+)(?:, (\w+))* : ", line)
+        if match:
+            names = [n.strip() for n in line.split(" : ")[0].split(",")]
+            current = names
+            for name in names:
+                out[name] = ""
+        elif current and line.startswith("    ") and line.strip():
+            for name in current:
+                out[name] = (out[name] + " " + line.strip()).strip()
+        elif not line.strip():
+            continue
+        else:
+            current = None
+    return out
+
+
+def dump_config(config, comments: bool = True) -> str:
+    """YAML of a config; with ``comments`` every key gets its description from the docstrings."""
+    if not comments:
+        return yaml.safe_dump(config_to_dict(config), sort_keys=False)
+    lines: list[str] = []
+    _dump_commented(config, lines, 0)
+    return "\n".join(lines) + "\n"
+
+
+def _dump_commented(config, lines: list[str], indent: int) -> None:
+    import textwrap
+
+    docs = field_docs(type(config))
+    pad = "  " * indent
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        text = docs.get(f.name)
+        if text:
+            for chunk in textwrap.wrap(text, width=96 - len(pad)):
+                lines.append(f"{pad}# {chunk}")
+        if dataclasses.is_dataclass(value):
+            lines.append(f"{pad}{f.name}:")
+            _dump_commented(value, lines, indent + 1)
+        else:
+            plain = list(value) if isinstance(value, tuple) else value
+            dumped = yaml.safe_dump({f.name: plain}, default_flow_style=True, sort_keys=False).strip()
+            if dumped.startswith("{") and dumped.endswith("}"):
+                dumped = dumped[1:-1]
+            lines.append(f"{pad}{dumped}")
