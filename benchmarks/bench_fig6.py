@@ -191,7 +191,11 @@ def main(argv=None) -> dict:
             print(row)
     print()
     for label, runs in results["runs"].items():
-        ok = [float(t) for t, r in runs.items() if float(t) <= 20 and r["final_mm"] <= 0.01 * r["diameter_mm"]]
+        ok = [
+            float(t)
+            for t, r in runs.items()
+            if float(t) <= 20 and r["final_mm"] <= 0.01 * r["diameter_mm"]
+        ]
         total = [float(t) for t in runs if float(t) <= 20]
         print(f"{label}: target (≤ 1% of diameter for θ ≤ 20) met for {len(ok)}/{len(total)} θ")
     if args.json:
@@ -207,14 +211,30 @@ def main(argv=None) -> dict:
             ts = [float(t) for t in runs]
             d = next(iter(runs.values()))["diameter_mm"]
             colour = f"C{i}"
-            ax.plot(ts, [100 * r["initial_mm"] / d for r in runs.values()], ":", color=colour,
-                    label=f"{label}, before")
-            ax.plot(ts, [100 * r["final_mm"] / d for r in runs.values()], "o-", color=colour,
-                    label=f"{label}, after")
+            ax.plot(
+                ts,
+                [100 * r["initial_mm"] / d for r in runs.values()],
+                ":",
+                color=colour,
+                label=f"{label}, before",
+            )
+            ax.plot(
+                ts,
+                [100 * r["final_mm"] / d for r in runs.values()],
+                "o-",
+                color=colour,
+                label=f"{label}, after",
+            )
             old = previous.get(label)
             if old:
-                ax.plot([float(t) for t in old], [100 * r["final_mm"] / d for r in old.values()],
-                        "x--", color=colour, alpha=0.6, label=f"{label}, after (earlier)")
+                ax.plot(
+                    [float(t) for t in old],
+                    [100 * r["final_mm"] / d for r in old.values()],
+                    "x--",
+                    color=colour,
+                    alpha=0.6,
+                    label=f"{label}, after (earlier)",
+                )
         ax.axhline(1.0, color="k", lw=0.8, label="1% of diameter")
         ax.set_xlabel("θ")
         ax.set_ylabel("mean vertex error, % of diameter")
