@@ -10,6 +10,10 @@ Cases: textured object (rotation 3°, scale 1.02, translation (3, -2)); homogene
 Gaussian noise σ = 20; large motion (translation (16, -12) plus 4°, about 20 px); an occluding
 patch moving the other way, with r(x) from the known occluder mask versus r ≡ 1.
 
+A second table is the tracker's case: the flow starts from a good initial flow (the true flow,
+3 % too short, offset by (0.3, -0.2) px) with a 3-level pyramid, with the harmonic extension in
+a band around the mask (default) and over the whole region of interest.
+
 Run: ``python benchmarks/bench_flow.py [--repeats N]``; prints Markdown tables. OpenCV is
 limited to one thread; our kernels are single-threaded.
 """
@@ -233,6 +237,32 @@ def main(argv=None):
             ]
             row[method] = (float(error.mean()), seconds, CPU_TIMES[-1])
         rows.append(row)
+    # The tracker's case: a start value from the SIFT pose (here the true flow, 3 % too short and
+    # offset by (0.3, -0.2) px) and a shallow pyramid (3 levels); the harmonic extension in a
+    # band around the mask (default) against the whole ROI.
+    guess_methods = {
+        "guess, 3 levels": FlowConfig(max_levels=3),
+        "guess, 3 levels, extension_band=None": FlowConfig(max_levels=3, extension_band=None),
+    }
+    guess_rows = []
+    for name, (image0, image1, mask, flow_true, weights), weight_mode in cases():
+        guess = flow_true * 0.97 + np.array([0.3, -0.2])
+        row = {"case": name}
+        for label, config in guess_methods.items():
+            run = functools.partial(
+                compute_flow,
+                image0,
+                image1,
+                mask=mask,
+                weights=weights if weight_mode else None,
+                config=config,
+                initial_flow=guess,
+            )
+            result, seconds = _timed(run, args.repeats)
+            x0, y0, x1, y1 = result.roi
+            error = np.linalg.norm(result.flow - flow_true[y0:y1, x0:x1], axis=-1)[result.mask]
+            row[label] = (float(error.mean()), seconds)
+        guess_rows.append(row)
     labels = list(methods) + references
     print("| case | " + " | ".join(labels) + " |")
     print("|---|" + "---|" * len(labels))
@@ -249,6 +279,16 @@ def main(argv=None):
         f"Median CPU time (one thread), large-motion case, region {large['roi']}: "
         + ", ".join(f"{label} {large[label][2] * 1e3:.0f} ms" for label in labels)
     )
+    print()
+    print("Tracker case (initial flow given, 3 levels), mean EPE / median wall time:")
+    print()
+    print("| case | " + " | ".join(guess_methods) + " |")
+    print("|---|" + "---|" * len(guess_methods))
+    for row in guess_rows:
+        cells = [
+            f"{row[label][0]:.3f} px / {row[label][1] * 1e3:.0f} ms" for label in guess_methods
+        ]
+        print(f"| {row['case']} | " + " | ".join(cells) + " |")
     print()
     print("| case | method | Pearson(c, EPE) | Spearman(c, EPE) | median c |")
     print("|---|---|---|---|---|")

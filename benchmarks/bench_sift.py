@@ -14,6 +14,9 @@ perturbed by a 1 px pose error; precision and recall of the dense occlusion map 
 true occlusion mask are swept over the threshold of Eq. (9) and the update rate ``a`` of
 Eq. (10). The default of ``OcclusionConfig`` is the setting with the best F1 score.
 
+Part 1 runs twice on the same pairs: SIFT on the whole search region of frame t+1 (default)
+and with the template-translation prior (``SiftConfig(motion_prior="template")``).
+
 Run ``python benchmarks/bench_sift.py`` (``--quick`` for a shorter run, ``--output FILE.json``).
 """
 
@@ -231,6 +234,8 @@ def bench_sift(rng, count, config: SiftConfig) -> dict:
                 "matches": len(matches),
                 "raw_matches": len(raw),
                 "keypoints_t": matches.stats["keypoints_t"],
+                "keypoints_t1": matches.stats["keypoints_t1"],
+                "prior_retry": float(matches.stats.get("prior_retry", False)),
                 "inlier_ratio": float(inlier.mean()) if len(matches) else float("nan"),
                 "raw_inlier_ratio": float(raw_inlier.mean()) if len(raw) else float("nan"),
                 "correspondences": len(corr),
@@ -385,16 +390,24 @@ def main(argv=None):
     parser.add_argument("--output", type=Path, help="write the results as JSON")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
+    cv2.setNumThreads(1)  # one core: timings comparable with the other cue benchmarks
     cv2.setRNGSeed(args.seed)
     rng = np.random.default_rng(args.seed)
     report = {}
 
-    config = SiftConfig()
-    summary = bench_sift(rng, 6 if args.quick else 18, config)
-    report["sift"] = summary
+    # The whole search region of frame t+1 (default) and the template-translation prior, on the
+    # same pairs (same seed).
+    num_pairs = 6 if args.quick else 18
+    summaries = {}
+    summaries["motion_prior=none"] = bench_sift(rng, num_pairs, SiftConfig())
+    summaries["motion_prior=template"] = bench_sift(
+        np.random.default_rng(args.seed), num_pairs, SiftConfig(motion_prior="template")
+    )
+    report["sift"] = summaries
     print("SIFT, pairs with known motion (medians over pairs):")
-    for key, value in summary.items():
-        print(f"  {key:>20}: {value:.3f}")
+    print(f"  {'':>26}" + "".join(f"{label:>24}" for label in summaries))
+    for key in next(iter(summaries.values())):
+        print(f"  {key:>26}" + "".join(f"{summary[key]:>24.3f}" for summary in summaries.values()))
 
     thresholds = (
         [0.3, 0.4, 0.5, 0.6]

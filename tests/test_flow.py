@@ -403,3 +403,54 @@ def test_smoothness_does_not_couple_across_mask_gaps(rng):
     joined = compute_flow(texture, image1, mask=rows & (xs >= 8) & (xs < 104))
     joined_error = np.linalg.norm(joined.full_flow() - flow_true, axis=-1)
     assert joined_error[(left_mask | right_mask) & near_gap].mean() > 0.15
+
+
+def test_extension_band_leaves_the_mask_flow_unchanged(rng):
+    """The harmonic extension only in a band around the mask: nearly the same flow inside the
+    mask as with the extension over the whole ROI, the start value beyond the band."""
+    texture = smooth_texture(rng, (SIZE, SIZE), sigma=2.5)
+    shift = np.array([2.4, -1.6])
+    image1 = moved(texture, lambda x, y: (x - shift[0], y - shift[1]))
+    mask = disc(22)
+    roi = (20, 20, SIZE - 20, SIZE - 20)
+    guess = np.broadcast_to(shift + [0.5, -0.3], (SIZE, SIZE, 2))
+    config = FlowConfig(max_levels=1, extension_band=3)
+    banded = compute_flow(texture, image1, mask=mask, roi=roi, config=config, initial_flow=guess)
+    whole = compute_flow(
+        texture,
+        image1,
+        mask=mask,
+        roi=roi,
+        config=FlowConfig(max_levels=1, extension_band=None),
+        initial_flow=guess,
+    )
+    # inside the mask nearly the same (the extension enters only through the warped second
+    # derivatives next to the boundary)
+    difference = np.linalg.norm(banded.flow[banded.mask] - whole.flow[whole.mask], axis=-1)
+    assert difference.mean() < 0.01 and difference.max() < 0.1
+    assert np.linalg.norm(banded.flow[banded.mask] - shift, axis=-1).mean() < 0.05
+    near = cv2.dilate(banded.mask.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    # beyond the band: the start value, untouched
+    np.testing.assert_allclose(
+        banded.flow[~near], np.broadcast_to(guess[0, 0], banded.flow[~near].shape), atol=1e-6
+    )
+    # in the band: the harmonic extension between the boundary flow and the start value
+    ring = near & ~banded.mask
+    offset = np.linalg.norm(guess[0, 0] - shift)
+    assert np.linalg.norm(banded.flow[ring] - shift, axis=-1).mean() < 0.6 * offset
+    # with a pyramid, the start values near the boundary differ slightly: same accuracy
+    pyramid = compute_flow(texture, image1, mask=mask, roi=roi, config=FlowConfig())
+    pyramid_whole = compute_flow(
+        texture, image1, mask=mask, roi=roi, config=FlowConfig(extension_band=None)
+    )
+    error = np.linalg.norm(pyramid.flow[pyramid.mask] - shift, axis=-1).mean()
+    error_whole = np.linalg.norm(pyramid_whole.flow[pyramid_whole.mask] - shift, axis=-1).mean()
+    assert error < error_whole + 0.01 and error < 0.05
+
+
+def test_extension_band_validation():
+    with pytest.raises(ConfigError, match="extension_band"):
+        FlowConfig(extension_band=0)
+    with pytest.raises(ConfigError, match="extension_band"):
+        FlowConfig(extension_band=True)
+    assert FlowConfig(extension_band=None).extension_band is None

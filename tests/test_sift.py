@@ -17,6 +17,7 @@ from cuetrack.cues.sift import (
     filter_by_motion,
     filter_by_reprojection,
     match_sift,
+    predict_translation,
     ratio_test_matches,
     reject_reprojection_outliers,
     sift_correspondences,
@@ -343,3 +344,87 @@ def test_bad_input():
         )
     # an empty mask is no error: no matches
     assert len(match_sift(image, image, np.zeros((40, 50), bool))) == 0
+
+
+def test_template_prior_narrows_frame_t1(scene):
+    none = match_sift(scene["image_t"], scene["image_t1"], scene["mask_t"])
+    config = SiftConfig(motion_prior="template")
+    prior = match_sift(scene["image_t"], scene["image_t1"], scene["mask_t"], config=config)
+    assert not none.stats["prior_used"]
+    assert prior.stats["prior_used"] and not prior.stats["prior_retry"]
+    # the centre of the object moves by (11, -7) (the affine map is about the image centre)
+    np.testing.assert_allclose(prior.stats["prior_shift_px"], (11.0, -7.0), atol=2.0)
+    # a smaller region of frame t+1 that still holds the moved object
+    x0, y0, x1, y1 = prior.stats["region_t1"]
+    corners = _apply(scene["affine"], np.array([[64.0, 64], [192, 64], [64, 192], [192, 192]]))
+    assert x0 <= corners[:, 0].min() and x1 >= corners[:, 0].max()
+    assert y0 <= corners[:, 1].min() and y1 >= corners[:, 1].max()
+    assert prior.stats["keypoints_t1"] < 0.85 * none.stats["keypoints_t1"]
+    assert len(prior) >= 0.95 * len(none)
+    error = np.linalg.norm(_apply(scene["affine"], prior.points_t) - prior.points_t1, axis=1)
+    assert np.median(error) < 0.3 and np.all(error < SiftConfig().reprojection_threshold_px)
+    # too few matches in the narrowed region: frame t+1 is searched again in the whole region
+    retry = match_sift(
+        scene["image_t"],
+        scene["image_t1"],
+        scene["mask_t"],
+        config=SiftConfig(motion_prior="template", prior_min_matches=10**6),
+    )
+    assert retry.stats["prior_retry"]
+    np.testing.assert_allclose(retry.points_t1, none.points_t1)
+    # an untrusted correlation (threshold above any score): the whole region
+    untrusted = match_sift(
+        scene["image_t"],
+        scene["image_t1"],
+        scene["mask_t"],
+        config=SiftConfig(motion_prior="template", prior_min_score=1.0),
+    )
+    assert not untrusted.stats["prior_used"]
+    np.testing.assert_allclose(untrusted.points_t1, none.points_t1)
+
+
+def test_predict_translation_known_shift(rng):
+    image = _texture(rng, 160, 200).astype(np.uint8)
+    shifted = np.roll(image, (-9, 14), axis=(0, 1))  # content moves by dx = 14, dy = -9
+    box = (60, 50, 130, 110)
+    mask = np.ones((60, 70), bool)
+    mask[:20, :20] = False
+    shift, score = predict_translation(image, shifted, box, mask, (20, 10, 170, 150), 4)
+    np.testing.assert_allclose(shift, (14.0, -9.0), atol=1.5)
+    assert score > 0.7
+    # a patch too small for the reduced resolution: no estimate
+    shift, score = predict_translation(
+        image, shifted, (60, 50, 80, 70), mask[:20, :20], (20, 10, 170, 150), 4
+    )
+    assert shift is None and np.isnan(score)
+
+
+def test_prior_config_validation():
+    with pytest.raises(ConfigError, match="motion_prior"):
+        SiftConfig(motion_prior="flow")
+    with pytest.raises(ConfigError, match="prior_downsample"):
+        SiftConfig(prior_downsample=0)
+    with pytest.raises(ConfigError, match="prior_margin_px"):
+        SiftConfig(prior_margin_px=-1.0)
+    with pytest.raises(ConfigError, match="prior_min_score"):
+        SiftConfig(prior_min_score=2.0)
+
+
+def test_template_prior_region_serves_the_cache(scene):
+    # frame t+1's features come from the narrowed region; they still cover the object there
+    config = SiftConfig(motion_prior="template")
+    cue = SiftCue(config, SiftFeatureCache())
+    first = cue.match(scene["image_t"], scene["image_t1"], scene["mask_t"], key_t=0, key_t1=1)
+    assert first.stats["prior_used"] and 1 in cue.cache
+    mask_t1 = (
+        cv2.warpAffine(scene["mask_t"].astype(np.float32), scene["affine"], (SIZE, SIZE)) > 0.5
+    )
+    shift = np.float32([[1, 0, 3], [0, 1, 0]])
+    image_t2 = cv2.warpAffine(scene["image_t1"], shift, (SIZE, SIZE), borderMode=cv2.BORDER_REFLECT)
+    cached = cue.match(scene["image_t1"], image_t2, mask_t1, key_t=1, key_t1=2)
+    fresh = match_sift(scene["image_t1"], image_t2, mask_t1, config=config)
+    assert cached.stats["cache_hit"] and not fresh.stats["cache_hit"]
+    assert len(cached) >= 0.9 * len(fresh) and len(cached) >= 50
+    np.testing.assert_allclose(
+        cached.displacements, np.tile([3.0, 0.0], (len(cached), 1)), atol=0.6
+    )

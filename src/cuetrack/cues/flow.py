@@ -37,10 +37,15 @@ Choices (measured on ``benchmarks/bench_flow.py``, 256 x 240 object regions):
   253 x 235 region on one core). With 10 sweeps, ω = 1.6 / 1.8 / 1.95 gave 0.25 / 0.21 /
   0.165 px on the textured case: with few sweeps a large ω propagates best.
 - Domain: smoothness acts only between pairs of mask pixels, so the flow inside the mask is
-  the minimiser of Eq. (6) restricted to Ω1; outside the mask the ROI holds a harmonic
+  the minimiser of Eq. (6) restricted to Ω1; next to the mask the ROI holds a harmonic
   extension (for initialising finer levels and bilinear sampling near the border). The
   alternative, the whole ROI with zero data term outside the mask, was measured worse
   (mean EPE 0.19–0.23 px instead of 0.175 px, worse with a wider ROI).
+- The harmonic extension is computed only in a band of ``extension_band`` = 3 pixels around
+  the mask (pixels farther out keep the level's start value and are neither warped nor
+  relaxed): on ``benchmarks/bench_flow.py`` the same mean EPE (±0.005 px, quadratic and robust)
+  for 8 % less time with the benchmark's tight ROI (mask box + 4 px) and 16 % less with the
+  tracker's (mask box + 16 px, initial flow, 3 levels: 64 → 54 ms).
 - Known behaviour of Eq. (6) on Ω1: the natural boundary condition ∂w/∂n = 0 of the
   smoothness term bends non-translational motion near ∂Ω1; the mean EPE within 3 px of the
   boundary is ~0.6 px for a 3° rotation (0.05 px in the interior), decaying over ~25 px.
@@ -122,6 +127,14 @@ class FlowConfig:
         Pixels around the region of interest (plus the largest initial flow) in which the
         second image is read; motions leaving it count as out of frame (data term off).
         Default 32.
+    extension_band : int or None
+        ROI pixels outside the mask within this many pixels of it (chessboard distance) hold the
+        harmonic extension of the flow, updated with the mask pixels; farther ones keep the
+        start value of the level (the initial flow, or the upsampled coarser level) and are not
+        computed. The extension enters the mask's equations only through the warped second
+        derivatives next to the boundary; the band serves those, the initialisation of the
+        finer level and bilinear sampling next to the boundary. Default 3; None: the whole ROI (slower, the same flow
+        inside the mask up to the initialisation near the boundary).
 
     Notes
     -----
@@ -147,6 +160,7 @@ class FlowConfig:
     warp_second_derivatives: bool = False
     roi_margin: int = 4
     search_margin: int = 32
+    extension_band: int | None = 3
 
     def __post_init__(self):
         if self.smoothness_weight is None:
@@ -178,6 +192,14 @@ class FlowConfig:
         if not (math.isfinite(self.presmoothing_sigma) and self.presmoothing_sigma >= 0):
             raise ConfigError(
                 f"expected a value >= 0 for `presmoothing_sigma`, got {self.presmoothing_sigma!r}"
+            )
+        if self.extension_band is not None and (
+            isinstance(self.extension_band, bool)
+            or not isinstance(self.extension_band, (int, np.integer))
+            or self.extension_band < 1
+        ):
+            raise ConfigError(
+                f"expected None or an integer >= 1 for `extension_band`, got {self.extension_band!r}"
             )
         counts = {
             "min_level_size": (self.min_level_size, 2),
@@ -220,7 +242,8 @@ class FlowResult:
     ----------
     flow : (h, w, 2) float
         Displacement from frame t to t+1 in pixels, ``[..., 0] = u`` (x). Inside ``mask`` the
-        minimiser of Eq. (6); outside it a smooth (harmonic) extension, not a measurement.
+        minimiser of Eq. (6); within ``FlowConfig.extension_band`` pixels outside it a smooth
+        (harmonic) extension, farther out the start value of the finest level; not a measurement.
     roi : tuple of int
         ``(x0, y0, x1, y1)``, end exclusive, frame pixels.
     mask : (h, w) bool
@@ -316,11 +339,13 @@ def _region_of_interest(mask, margin, shape) -> tuple:
     )
 
 
-def _derivatives(image):
-    """First and second derivatives (5-point stencils), edge-replicated borders."""
+def _derivatives(image, second: bool = True):
+    """First and (if ``second``) second derivatives (5-point stencils), edge-replicated borders."""
     border = cv2.BORDER_REPLICATE
     dx = cv2.sepFilter2D(image, cv2.CV_32F, _DERIVATIVE_KERNEL, _IDENTITY_KERNEL, borderType=border)
     dy = cv2.sepFilter2D(image, cv2.CV_32F, _IDENTITY_KERNEL, _DERIVATIVE_KERNEL, borderType=border)
+    if not second:
+        return dx, dy, None, None, None
     dxx = cv2.sepFilter2D(dx, cv2.CV_32F, _DERIVATIVE_KERNEL, _IDENTITY_KERNEL, borderType=border)
     dxy = cv2.sepFilter2D(dx, cv2.CV_32F, _IDENTITY_KERNEL, _DERIVATIVE_KERNEL, borderType=border)
     dyy = cv2.sepFilter2D(dy, cv2.CV_32F, _IDENTITY_KERNEL, _DERIVATIVE_KERNEL, borderType=border)
@@ -343,6 +368,7 @@ class _Level:
     image0_y: np.ndarray
     mask: np.ndarray  # (h, w) bool
     data_weight: np.ndarray  # (h, w) float64
+    active: np.ndarray  # (h, w) bool: mask plus the band of the harmonic extension
 
 
 def _level_positions(level: _Level, roi_offset_x: float, roi_offset_y: float):
@@ -362,6 +388,16 @@ def _resample_flow(flow_u, flow_v, map_x, map_y, scale_x, scale_y):
         flow_v.astype(np.float32), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
     )
     return u.astype(np.float64) * scale_x, v.astype(np.float64) * scale_y
+
+
+def _active_pixels(mask: np.ndarray, band: int | None) -> np.ndarray:
+    """The mask and the ROI pixels within ``band`` pixels of it (chessboard distance); all
+    pixels when ``band`` is None."""
+    if band is None:
+        return np.ones(mask.shape, dtype=np.bool_)
+    size = 2 * int(band) + 1
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((size, size), np.uint8))
+    return np.ascontiguousarray(grown.astype(bool))
 
 
 def _build_pyramid(grey0, grey1, mask_search, weight_search, roi_in_search, roi_size, config):
@@ -416,8 +452,8 @@ def _build_pyramid(grey0, grey1, mask_search, weight_search, roi_in_search, roi_
                 sub
             ]
             data_weight = data_weight.astype(np.float64)
-        dx0, dy0, _, _, _ = _derivatives(image0)
-        dx1, dy1, dxx1, dxy1, dyy1 = _derivatives(image1)
+        dx0, dy0, _, _, _ = _derivatives(image0, second=False)
+        dx1, dy1, dxx1, dxy1, dyy1 = _derivatives(image1, second=config.warp_second_derivatives)
         if config.warp_second_derivatives:
             channels1 = np.ascontiguousarray(
                 np.stack([image1, dx1, dy1, dxx1, dxy1, dyy1], axis=-1)
@@ -438,6 +474,7 @@ def _build_pyramid(grey0, grey1, mask_search, weight_search, roi_in_search, roi_
                 image0_y=np.ascontiguousarray(dy0[sub]),
                 mask=np.ascontiguousarray(mask),
                 data_weight=np.ascontiguousarray(data_weight),
+                active=_active_pixels(mask, config.extension_band),
             )
         )
     return levels
@@ -492,7 +529,8 @@ def compute_flow(
     -----
     Discretisation: smoothness couples only pairs of mask pixels, so inside the mask the flow
     is the minimiser of Eq. (6) restricted to Ω1 (natural boundary conditions on ∂Ω1); ROI
-    pixels outside the mask get a harmonic extension that does not feed back. Where x + w(x)
+    pixels within ``extension_band`` of the mask get a harmonic extension (it enters the mask's
+    equations only through the warped second derivatives next to the boundary). Where x + w(x)
     leaves the frame (or the search window) the data term is switched off during the solve.
     Pre-smoothing (``presmoothing_sigma``), anti-aliased pyramid (σ = 0.6 sqrt(1/f² − 1) per
     step of factor f, masks by area coverage ≥ 0.5, r(x) by area average), 5-point derivative
@@ -613,7 +651,15 @@ def compute_flow(
         if level.mask.any():
             for _ in range(config.num_warps):
                 flow_kernels.warp_channels(
-                    level.channels1, u, v, level.offset_x, level.offset_y, bicubic, warped, valid
+                    level.channels1,
+                    u,
+                    v,
+                    level.offset_x,
+                    level.offset_y,
+                    bicubic,
+                    warped,
+                    valid,
+                    level.active,
                 )
                 if level.channels1.shape[2] == 3:
                     flow_kernels.warped_second_derivatives(warped)
@@ -639,6 +685,7 @@ def compute_flow(
                     float(config.sor_omega),
                     coef,
                     psi_s,
+                    level.active,
                 )
                 u = flow_u[1:-1, 1:-1].copy()
                 v = flow_v[1:-1, 1:-1].copy()
@@ -647,7 +694,15 @@ def compute_flow(
 
     finest = levels[0]
     flow_kernels.warp_channels(
-        finest.channels1, u, v, finest.offset_x, finest.offset_y, bicubic, warped, valid
+        finest.channels1,
+        u,
+        v,
+        finest.offset_x,
+        finest.offset_y,
+        bicubic,
+        warped,
+        valid,
+        np.ones(u.shape, dtype=np.bool_),
     )
     energy = np.empty((finest.height, finest.width))
     flow_kernels.energy_density(

@@ -16,7 +16,7 @@ from numba import njit
 
 
 @njit(cache=True, error_model="numpy", fastmath=True)
-def warp_channels(channels, u, v, offset_x, offset_y, bicubic, out, valid):
+def warp_channels(channels, u, v, offset_x, offset_y, bicubic, out, valid, active):
     """Sample every channel of the second image at ``x + w(x)``.
 
     Parameters
@@ -34,11 +34,18 @@ def warp_channels(channels, u, v, offset_x, offset_y, bicubic, out, valid):
         of frame).
     valid : (h, w) bool
         Written: False where ``x + w(x)`` falls outside the search grid (out of frame).
+    active : (h, w) bool
+        Pixels to warp; elsewhere ``out`` is 0 and ``valid`` False.
     """
     height1, width1, num_channels = channels.shape
     height, width = u.shape
     for y in range(height):
         for x in range(width):
+            if not active[y, x]:
+                valid[y, x] = False
+                for c in range(out.shape[2]):
+                    out[y, x, c] = 0.0
+                continue
             px = x + offset_x + u[y, x]
             py = y + offset_y + v[y, x]
             valid[y, x] = (px >= 0.0) & (py >= 0.0) & (px <= width1 - 1.0) & (py <= height1 - 1.0)
@@ -63,31 +70,38 @@ def warp_channels(channels, u, v, offset_x, offset_y, bicubic, out, valid):
                 if ix >= 1 and iy >= 1 and ix + 2 < width1 and iy + 2 < height1:
                     # Interior: no clamping, contiguous taps.
                     if num_channels == 3:
+                        # Unrolled 4 x 4 taps, direct indexing (no slices in the inner loop).
                         sum0 = 0.0
                         sum1 = 0.0
                         sum2 = 0.0
+                        xa = ix - 1
                         for j in range(4):
-                            weight_y = (
-                                wy0 if j == 0 else (wy1 if j == 1 else (wy2 if j == 2 else wy3))
-                            )
-                            taps = channels[iy - 1 + j, ix - 1 : ix + 3]
+                            if j == 0:
+                                weight_y = wy0
+                            elif j == 1:
+                                weight_y = wy1
+                            elif j == 2:
+                                weight_y = wy2
+                            else:
+                                weight_y = wy3
+                            row = iy - 1 + j
                             sum0 += weight_y * (
-                                wx0 * taps[0, 0]
-                                + wx1 * taps[1, 0]
-                                + wx2 * taps[2, 0]
-                                + wx3 * taps[3, 0]
+                                wx0 * channels[row, xa, 0]
+                                + wx1 * channels[row, xa + 1, 0]
+                                + wx2 * channels[row, xa + 2, 0]
+                                + wx3 * channels[row, xa + 3, 0]
                             )
                             sum1 += weight_y * (
-                                wx0 * taps[0, 1]
-                                + wx1 * taps[1, 1]
-                                + wx2 * taps[2, 1]
-                                + wx3 * taps[3, 1]
+                                wx0 * channels[row, xa, 1]
+                                + wx1 * channels[row, xa + 1, 1]
+                                + wx2 * channels[row, xa + 2, 1]
+                                + wx3 * channels[row, xa + 3, 1]
                             )
                             sum2 += weight_y * (
-                                wx0 * taps[0, 2]
-                                + wx1 * taps[1, 2]
-                                + wx2 * taps[2, 2]
-                                + wx3 * taps[3, 2]
+                                wx0 * channels[row, xa, 2]
+                                + wx1 * channels[row, xa + 1, 2]
+                                + wx2 * channels[row, xa + 2, 2]
+                                + wx3 * channels[row, xa + 3, 2]
                             )
                         out[y, x, 0] = sum0
                         out[y, x, 1] = sum1
@@ -202,14 +216,16 @@ def solve_warp(
     omega,
     coef,
     psi_s,
+    active,
 ):
     """One warping step: inner fixed point (lagged Ψ') with red-black block SOR.
 
     Minimises the linearised Eq. (6) around the flow ``(u, v)`` of the current warp, the data
     term weighted by ``data_weight`` (r(x) of Eq. 7 times the warp validity). Smoothness
     couples only mask pixels with mask pixels, so inside the mask the result is the minimiser
-    of the energy restricted to the mask; ROI pixels outside the mask receive the harmonic
-    extension of the flow (pure smoothness, one-way coupling, no feedback into the mask).
+    of the energy restricted to the mask; ``active`` ROI pixels outside the mask receive the
+    harmonic extension of the flow (pure smoothness, one-way coupling, no feedback into the
+    mask within this step); inactive pixels are skipped.
 
     Parameters
     ----------
@@ -230,6 +246,10 @@ def solve_warp(
         Workspace (per pixel: four edge weights, inverse 2x2 system, right-hand side).
     psi_s : (h + 2, w + 2) float64
         Workspace for the smoothness weights Ψ2'; must be 1 where the smoothness is quadratic.
+    active : (h, w) bool
+        Pixels that are updated: the mask and the band of the harmonic extension around it
+        (must contain the mask); the others keep their value and act as fixed boundary values
+        of the extension.
 
     Notes
     -----
@@ -265,6 +285,8 @@ def solve_warp(
                     psi_s[yp, xp] = 0.5 / np.sqrt(ux * ux + uy * uy + vx * vx + vy * vy + eps2)
         for y in range(height):
             for x in range(width):
+                if not active[y, x]:
+                    continue
                 yp = y + 1
                 xp = x + 1
                 c = coef[y, x]
@@ -374,24 +396,30 @@ def solve_warp(
                 for y in range(height):
                     yp = y + 1
                     for x in range((y + colour) & 1, width, 2):
+                        if not active[y, x]:
+                            continue
                         xp = x + 1
-                        c = coef[y, x]
+                        cw = coef[y, x, 0]
+                        ce = coef[y, x, 1]
+                        cn = coef[y, x, 2]
+                        cs = coef[y, x, 3]
                         r1 = (
-                            c[7]
-                            + c[0] * flow_u[yp, xp - 1]
-                            + c[1] * flow_u[yp, xp + 1]
-                            + c[2] * flow_u[yp - 1, xp]
-                            + c[3] * flow_u[yp + 1, xp]
+                            coef[y, x, 7]
+                            + cw * flow_u[yp, xp - 1]
+                            + ce * flow_u[yp, xp + 1]
+                            + cn * flow_u[yp - 1, xp]
+                            + cs * flow_u[yp + 1, xp]
                         )
                         r2 = (
-                            c[8]
-                            + c[0] * flow_v[yp, xp - 1]
-                            + c[1] * flow_v[yp, xp + 1]
-                            + c[2] * flow_v[yp - 1, xp]
-                            + c[3] * flow_v[yp + 1, xp]
+                            coef[y, x, 8]
+                            + cw * flow_v[yp, xp - 1]
+                            + ce * flow_v[yp, xp + 1]
+                            + cn * flow_v[yp - 1, xp]
+                            + cs * flow_v[yp + 1, xp]
                         )
-                        flow_u[yp, xp] += omega * (c[4] * r1 + c[5] * r2 - flow_u[yp, xp])
-                        flow_v[yp, xp] += omega * (c[5] * r1 + c[6] * r2 - flow_v[yp, xp])
+                        i12 = coef[y, x, 5]
+                        flow_u[yp, xp] += omega * (coef[y, x, 4] * r1 + i12 * r2 - flow_u[yp, xp])
+                        flow_v[yp, xp] += omega * (i12 * r1 + coef[y, x, 6] * r2 - flow_v[yp, xp])
 
 
 @njit(cache=True, error_model="numpy")

@@ -4,7 +4,12 @@ Pipeline of :func:`match_sift` (frame ``t`` → ``t+1``, one camera):
 
 1. SIFT keypoints and descriptors (OpenCV) of frame ``t`` only inside the unoccluded object
    region, computed on a crop around it; keypoints of frame ``t+1`` inside the same region
-   enlarged by the expected motion.
+   enlarged by the expected motion. Not in the paper, for speed: the object's masked patch is
+   first located in frame ``t+1`` by a coarse normalised cross-correlation
+   (:func:`predict_translation`), and SIFT runs on frame ``t+1`` only around the shifted
+   region (the background keypoints of the rest of the search region, whose descriptors make
+   most of the cost, cannot give true matches); too few matches there repeat the search on
+   the whole region.
 2. Nearest-neighbour distance-ratio matching, ratio 0.6 (paper).
 3. Conflicting matches deleted: when several keypoints of ``t`` match the same keypoint of
    ``t+1``, all of them are dropped.
@@ -23,6 +28,7 @@ vertex ``q`` and returns the 2D-3D correspondence ``(q + p' − p, X_q)`` (Fig. 
 
 from __future__ import annotations
 
+import math
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -37,6 +43,7 @@ from cuetrack.cues.occlusion import to_grey
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 
 GEOMETRIC_MODELS = ("homography", "affine", "fundamental", "none")
+MOTION_PRIORS = ("template", "none")
 _MIN_MATCHES = {"homography": 6, "affine": 5, "fundamental": 10, "none": 0}
 
 
@@ -76,7 +83,33 @@ class SiftConfig:
         Strongest keypoints kept in frame ``t`` (``0``: all); frame ``t+1`` keeps twice as many.
     roi_margin_px : int
         Expected inter-frame motion: the search region in frame ``t+1`` is the object's region in
-        frame ``t`` enlarged by this many pixels on each side. Default 40.
+        frame ``t`` (the bounding box of its unoccluded mask) enlarged by this many pixels on each
+        side. Default 40.
+    motion_prior : {"none", "template"}
+        ``"none"`` (default): SIFT runs on the whole search region of frame ``t+1``.
+        ``"template"`` (faster): before SIFT runs on frame ``t+1``, the object's masked image
+        patch of frame ``t`` is located in frame ``t+1`` by normalised cross-correlation at
+        ``1 / prior_downsample`` resolution inside the search region; SIFT then runs only on
+        the object's region shifted by that translation and enlarged by the residual margin
+        (see ``prior_margin_px``), instead of the whole search region. Most of the cost of
+        SIFT in frame ``t+1`` is in background keypoints of that region (their descriptors),
+        which cannot match. The matches are the same or nearly (``benchmarks/bench_sift.py``:
+        same match counts and inlier ratios, 40 % of the keypoints of frame ``t+1``); with
+        fewer distractors in frame ``t+1`` a few more borderline matches pass the ratio test.
+    prior_downsample : int
+        Resolution divisor of the template search. Default 4.
+    prior_margin_px, prior_margin_fraction : float
+        Residual margin around the shifted region: ``prior_margin_px`` plus
+        ``prior_margin_fraction`` times the object's larger side (rotation and scaling move the
+        object's extremities away from the mean translation). Defaults 8 px and 0.08 (24 px for
+        a 200 px object).
+    prior_min_score : float
+        Normalised cross-correlation below which the translation is not trusted (whole search
+        region). Default 0.5.
+    prior_min_matches : int
+        When the shifted region gives fewer final matches than this, frame ``t+1`` is searched
+        again in the whole search region (a wrong translation costs one more SIFT call, not
+        the matches). Default 8; 0 never searches again.
     context_margin_px : int
         Extra image border around each region given to SIFT, so that keypoints near the region's
         edge get full descriptor support. Default 8.
@@ -104,6 +137,12 @@ class SiftConfig:
     sigma: float = 1.6
     num_octave_layers: int = 3
     ransac_max_iter: int = 2000
+    motion_prior: str = "none"
+    prior_downsample: int = 4
+    prior_margin_px: float = 8.0
+    prior_margin_fraction: float = 0.08
+    prior_min_score: float = 0.5
+    prior_min_matches: int = 8
 
     def __post_init__(self):
         if not 0.0 < self.ratio <= 1.0:
@@ -144,6 +183,23 @@ class SiftConfig:
         if self.ransac_max_iter < 1:
             raise ConfigError(
                 f"expected a positive value for `ransac_max_iter`, got {self.ransac_max_iter}"
+            )
+        if self.motion_prior not in MOTION_PRIORS:
+            raise ConfigError(
+                f"expected one of {MOTION_PRIORS} for `motion_prior`, got {self.motion_prior!r}"
+            )
+        if not isinstance(self.prior_downsample, (int, np.integer)) or self.prior_downsample < 1:
+            raise ConfigError(
+                f"expected an integer >= 1 for `prior_downsample`, got {self.prior_downsample!r}"
+            )
+        for name in ("prior_margin_px", "prior_margin_fraction", "prior_min_matches"):
+            if getattr(self, name) < 0:
+                raise ConfigError(
+                    f"expected a non-negative value for `{name}`, got {getattr(self, name)}"
+                )
+        if not -1.0 <= self.prior_min_score <= 1.0:
+            raise ConfigError(
+                f"expected a value in [-1, 1] for `prior_min_score`, got {self.prior_min_score}"
             )
 
 
@@ -225,8 +281,11 @@ class SiftMatches:
         ``d_1 / d_2`` of the ratio test.
     stats : dict
         Match counts after each filter (``keypoints_t``, ``keypoints_t1``, ``ratio``,
-        ``unique``, ``static``, ``displacement``, ``geometric``, ``reprojection``) and
-        timings in milliseconds (``time_*_ms``).
+        ``unique``, ``static``, ``displacement``, ``geometric``, ``reprojection``), timings
+        in milliseconds (``time_*_ms``; ``time_detect_t1_ms`` includes ``time_prior_ms``,
+        ``time_match_ms`` a repeated search), ``cache_hit``, ``region_t1`` (the region of
+        frame ``t+1`` searched) and, for the motion prior, ``prior_used``, ``prior_score``,
+        ``prior_shift_px`` and ``prior_retry``.
     """
 
     points_t: np.ndarray
@@ -411,6 +470,85 @@ def detect_sift(
     if max_keypoints and len(features) > max_keypoints:
         features = features.subset(np.sort(np.argsort(-responses, kind="stable")[:max_keypoints]))
     return features
+
+
+def predict_translation(
+    image_t: np.ndarray,
+    image_t1: np.ndarray,
+    box_t: tuple,
+    box_mask: np.ndarray,
+    search_roi: tuple,
+    downsample: int = 4,
+) -> tuple[np.ndarray | None, float]:
+    """Translation of the object's masked patch from frame ``t`` to ``t+1``.
+
+    Normalised cross-correlation (zero-mean, restricted to the mask) of the patch ``box_t`` of
+    frame ``t`` against ``search_roi`` of frame ``t+1``, both reduced by ``downsample`` (area
+    averaging); sub-pixel peak by a parabola through the neighbours of the best position.
+
+    Parameters
+    ----------
+    image_t, image_t1 : (H, W) uint8
+    box_t : (x0, y0, x1, y1)
+        The object's bounding box in frame ``t`` (exclusive end).
+    box_mask : (y1 - y0, x1 - x0) bool
+        The object's pixels inside ``box_t``.
+    search_roi : (x0, y0, x1, y1)
+        Where the patch may be in frame ``t+1``; contains ``box_t``.
+    downsample : int
+
+    Returns
+    -------
+    shift : (2,) float or None
+        ``(dx, dy)`` in full-image pixels; ``None`` when the patch or the search region is too
+        small or the correlation is undefined.
+    score : float
+        The normalised cross-correlation at the peak (``nan`` without a peak).
+    """
+    factor = int(downsample)
+    bx0, by0, bx1, by1 = box_t
+    sx0, sy0, sx1, sy1 = search_roi
+    tw, th = (bx1 - bx0) // factor, (by1 - by0) // factor
+    sw, sh = (sx1 - sx0) // factor, (sy1 - sy0) // factor
+    if min(tw, th) < 6 or sw <= tw or sh <= th:
+        return None, float("nan")
+
+    def reduce(image, x0, y0, width, height):
+        patch = image[y0 : y0 + height * factor, x0 : x0 + width * factor]
+        if factor == 1:
+            return np.ascontiguousarray(patch, np.float32)
+        return cv2.resize(patch.astype(np.float32), (width, height), interpolation=cv2.INTER_AREA)
+
+    template = reduce(image_t, bx0, by0, tw, th)
+    weights = reduce(box_mask.astype(np.float32) * 255.0, 0, 0, tw, th) > 127.0
+    if weights.sum() < 16:
+        return None, float("nan")
+    search = reduce(image_t1, sx0, sy0, sw, sh)
+    # Zero-mean normalised correlation over the mask only (mean and norm of the template taken
+    # over the mask; the search window's mean is removed by the masked TM_CCOEFF_NORMED).
+    score_map = cv2.matchTemplate(
+        search, template, cv2.TM_CCOEFF_NORMED, mask=weights.astype(np.float32)
+    )
+    score_map = np.nan_to_num(score_map, nan=-1.0, posinf=-1.0, neginf=-1.0)
+    row, col = np.unravel_index(int(np.argmax(score_map)), score_map.shape)
+    best = float(score_map[row, col])
+
+    def vertex(left, centre, right):
+        denominator = left - 2.0 * centre + right
+        return 0.5 * (left - right) / denominator if denominator < 0 else 0.0
+
+    fine_x = col + (
+        vertex(score_map[row, col - 1], best, score_map[row, col + 1])
+        if 0 < col < score_map.shape[1] - 1
+        else 0.0
+    )
+    fine_y = row + (
+        vertex(score_map[row - 1, col], best, score_map[row + 1, col])
+        if 0 < row < score_map.shape[0] - 1
+        else 0.0
+    )
+    shift = np.array([sx0 + fine_x * factor - bx0, sy0 + fine_y * factor - by0], np.float64)
+    return shift, best
 
 
 def _restrict_features(
@@ -655,7 +793,9 @@ def match_sift(
     roi_t : (x0, y0, x1, y1), optional
         Region of the object in frame ``t`` (exclusive end); default the mask's bounding box.
     roi_t1 : (x0, y0, x1, y1), optional
-        Search region in frame ``t+1``; default ``roi_t`` enlarged by ``config.roi_margin_px``.
+        Search region in frame ``t+1``, used as given. Default: the bounding box of the
+        unoccluded mask enlarged by ``config.roi_margin_px``, narrowed by the template
+        translation of ``config.motion_prior``.
     config : SiftConfig, optional
     occluded_t : bool array, optional
         Occlusion map r of frame ``t`` (true = occluded), same geometry as ``mask_t``;
@@ -697,35 +837,92 @@ def match_sift(
         )
         stats["time_total_ms"] = (time.perf_counter() - start) * 1e3
         return SiftMatches.empty(stats)
-    roi_t1 = (
+    # The object's region: bounding box of its unoccluded mask, and the mask inside it.
+    box = mask_bounding_box(region_mask)
+    box_t = (roi_t[0] + box[0], roi_t[1] + box[1], roi_t[0] + box[2], roi_t[1] + box[3])
+    box_mask = region_mask[box[1] : box[3], box[0] : box[2]]
+    search_roi = (
         _check_roi(roi_t1, width, height, "roi_t1")
         if roi_t1 is not None
-        else _grow_roi(roi_t, config.roi_margin_px, width, height)
+        else _grow_roi(box_t, config.roi_margin_px, width, height)
     )
     detector = _detector(config)
 
     # Frame t: unoccluded object region only (cached features of the previous pair if possible).
     tick = time.perf_counter()
     cached = cache.get(key_t) if (cache is not None and key_t is not None) else None
-    if cached is not None and _roi_contains(cached.roi, roi_t):
-        features_t = _restrict_features(cached, roi_t, region_mask, config.max_keypoints)
+    if cached is not None and _roi_contains(cached.roi, box_t):
+        features_t = _restrict_features(cached, box_t, box_mask, config.max_keypoints)
         stats["cache_hit"] = True
     else:
-        features_t = detect_sift(grey_t, roi_t, config, region_mask, config.max_keypoints, detector)
+        features_t = detect_sift(grey_t, box_t, config, box_mask, config.max_keypoints, detector)
         stats["cache_hit"] = False
     stats["time_detect_t_ms"] = (time.perf_counter() - tick) * 1e3
 
-    # Frame t+1: the whole search region.
+    # Frame t+1: the object's region shifted by the template translation (when trusted) and
+    # enlarged by the residual margin, else the whole search region.
     tick = time.perf_counter()
-    features_t1 = detect_sift(grey_t1, roi_t1, config, None, 2 * config.max_keypoints, detector)
-    if cache is not None and key_t1 is not None:
-        cache.put(key_t1, features_t1)
+    region_t1 = search_roi
+    stats["prior_used"] = False
+    if config.motion_prior == "template" and roi_t1 is None and len(features_t):
+        shift, score = predict_translation(
+            grey_t, grey_t1, box_t, box_mask, search_roi, config.prior_downsample
+        )
+        stats["prior_score"] = score
+        if shift is not None and score >= config.prior_min_score:
+            margin = config.prior_margin_px + config.prior_margin_fraction * max(
+                box_t[2] - box_t[0], box_t[3] - box_t[1]
+            )
+            dx, dy = shift
+            shifted = (
+                math.floor(box_t[0] + dx - margin),
+                math.floor(box_t[1] + dy - margin),
+                math.ceil(box_t[2] + dx + margin),
+                math.ceil(box_t[3] + dy + margin),
+            )
+            shifted = (
+                max(shifted[0], 0),
+                max(shifted[1], 0),
+                min(shifted[2], width),
+                min(shifted[3], height),
+            )
+            if shifted[2] > shifted[0] and shifted[3] > shifted[1]:
+                region_t1 = shifted
+                stats["prior_used"] = True
+                stats["prior_shift_px"] = (float(dx), float(dy))
+    stats["time_prior_ms"] = (time.perf_counter() - tick) * 1e3
+    features_t1 = detect_sift(grey_t1, region_t1, config, None, 2 * config.max_keypoints, detector)
     stats["time_detect_t1_ms"] = (time.perf_counter() - tick) * 1e3
     stats["keypoints_t"] = len(features_t)
     stats["keypoints_t1"] = len(features_t1)
+    stats["region_t1"] = region_t1
 
-    # Distance-ratio matching, then conflicting matches deleted.
+    stats["prior_retry"] = False
     tick = time.perf_counter()
+    matches = _match_features(features_t, features_t1, stats, config)
+    if stats["prior_used"] and len(matches) < config.prior_min_matches:
+        # Too few matches in the shifted region (a wrong translation, or a weak texture): the
+        # whole search region once more.
+        features_t1 = detect_sift(
+            grey_t1, search_roi, config, None, 2 * config.max_keypoints, detector
+        )
+        stats["prior_retry"] = True
+        stats["keypoints_t1"] = len(features_t1)
+        stats["region_t1"] = search_roi
+        matches = _match_features(features_t, features_t1, stats, config)
+    if cache is not None and key_t1 is not None:
+        cache.put(key_t1, features_t1)
+    stats = dict(matches.stats)
+    stats["time_match_ms"] = (time.perf_counter() - tick) * 1e3 - stats["time_filter_ms"]
+    stats["time_total_ms"] = (time.perf_counter() - start) * 1e3
+    return replace(matches, stats=stats)
+
+
+def _match_features(
+    features_t: SiftFeatures, features_t1: SiftFeatures, stats: dict, config: SiftConfig
+) -> SiftMatches:
+    """Ratio test, conflict removal, motion filters and the pose-free geometric check."""
+    stats = dict(stats)
     index_t, index_t1, ratios = ratio_test_matches(
         features_t.descriptors, features_t1.descriptors, config.ratio
     )
@@ -744,8 +941,6 @@ def match_sift(
         # Conflicting matches (several keypoints on one target) are all deleted.
         matches = matches.subset(conflict_free(target_ids, int(target_ids.max()) + 1))
     stats["unique"] = len(matches)
-    stats["time_match_ms"] = (time.perf_counter() - tick) * 1e3
-
     tick = time.perf_counter()
     matches = filter_by_motion(replace(matches, stats=stats), config)
     matches = filter_by_reprojection(
@@ -757,7 +952,6 @@ def match_sift(
     )
     stats = dict(matches.stats)
     stats["time_filter_ms"] = (time.perf_counter() - tick) * 1e3
-    stats["time_total_ms"] = (time.perf_counter() - start) * 1e3
     return replace(matches, stats=stats)
 
 
