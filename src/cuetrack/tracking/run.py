@@ -141,7 +141,8 @@ def track_sequence(
         initial = pose_from_record(done[-1], joint_names)
         tracker.start(sequence.images(first - 1), initial, frame=first - 1)
     else:
-        initial = sequence.initial_pose if first == 0 or not gt else gt[first]
+        # A range that starts later begins at the ground-truth pose of its first frame, if known.
+        initial = gt[first] if first > 0 and gt and first in gt else sequence.initial_pose
         result = tracker.start(sequence.images(first), initial, frame=first)
         _json_line(poses_file, pose_record(first, result.pose, joint_names))
         _json_line(diag_file, {"frame": first, "status": "initial"})
@@ -159,6 +160,7 @@ def track_sequence(
     stage_times: dict[str, list[float]] = {}
     for frame in iterator:
         t0 = time.perf_counter()
+        images = None
         try:
             images = sequence.images(frame)
         except InputError as exc:
@@ -179,7 +181,7 @@ def track_sequence(
                 num_failed += 1
         _json_line(poses_file, pose_record(frame, result.pose, joint_names))
         _json_line(diag_file, diag)
-        if diag.get("failed"):
+        if diag.get("failed") and images is not None:
             tracker.reset(images, gt[frame], frame)
         if result.status != "bad_frame":
             frame_ms.append(elapsed)
