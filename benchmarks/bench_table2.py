@@ -24,6 +24,24 @@ homography check (``geometric_model="none"``: one homography cannot describe art
 region cue on grey values for the grey-scale sequence, flow correspondences at the visible
 vertices as in the paper (``flow_sampling="vertices"``; see ``--flow-sampling``).
 
+Two options try changes beyond the paper:
+
+* ``--prediction-passes N`` iterates the motion-cue prediction (paper Fig. 2, step 4): the
+  flow is recomputed N-1 more times, each time started from the projected motion of the model
+  at the pose the previous pass predicted (shallow pyramid), so the flow only has to find the
+  residual motion. :class:`PredictionTracker` prototypes this on top of
+  :class:`~cuetrack.tracking.tracker.Tracker`; 1 is the tracker as it is.
+* ``--flow-weight F`` sets ``FusionConfig.flow_weight_factor`` (the flow's weight against the
+  contour in the refinement; paper: 1).
+
+Measured (320x240, 4 cameras, all cues, knees / elbows in deg), the effect depends on the
+version of the cue modules (flow, region, SIFT). On one version: at 24 fps (12 frames)
+3 prediction passes took the knees from 24.2 to 2.8; at 120 fps (16 frames) they changed nothing; flow weight 3 took the 120 fps elbows
+from 6.5 to 2.4. On a later version (60 frames): prediction passes 1 -> 3 gave 3.0 / 13.1 ->
+3.1 / 15.9 at 120 fps and 11.0 / 26.4 -> 11.8 / 33.5 at 24 fps (joint error 72.5 -> 43.9 mm);
+with flow weight 3 as well, 2.9 / 11.0 and 9.9 / 40.1. On two cameras at 200x150 flow weight 3
+made the knees worse (1.9 -> 4.9). Neither is the default.
+
 Usage::
 
     python benchmarks/bench_table2.py --quick            # 320x240, 12 frames, 2 cameras
@@ -43,6 +61,7 @@ import numpy as np
 
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.sift import SiftConfig
+from cuetrack.fusion import FusionConfig
 from cuetrack.model.body import ELBOW_JOINTS, KNEE_JOINTS
 from cuetrack.synth import build_preset
 from cuetrack.synth.scenes import render_frame
@@ -69,7 +88,9 @@ LIMBS = {
 }
 
 
-def articulated_config(cues, *, grey: bool, flow_sampling: str = "vertices") -> TrackerConfig:
+def articulated_config(
+    cues, *, grey: bool, flow_sampling: str = "vertices", flow_weight: float = 1.0
+) -> TrackerConfig:
     """The tracker configuration for articulated models (see the module docstring)."""
     config = TrackerConfig().with_cues(",".join(cues))
     return dataclasses.replace(
@@ -78,7 +99,37 @@ def articulated_config(cues, *, grey: bool, flow_sampling: str = "vertices") -> 
         sift=SiftConfig(geometric_model="none"),
         region_grey=grey,
         flow_sampling=flow_sampling,
+        fusion=FusionConfig(flow_weight_factor=flow_weight),
     )
+
+
+class PredictionTracker(Tracker):
+    """:class:`Tracker` with an iterated motion-cue prediction (see the module docstring).
+
+    After the flow of the first pass, the pose is predicted from the flow alone
+    (``Tracker._robust_solve``) and the flow recomputed from the projected motion of the model
+    at that pose (``Tracker._flow_correspondences(grey, guess)``, which already serves the
+    SIFT-seeded start); ``prediction_passes`` passes in all.
+    """
+
+    def __init__(self, model, cameras, config=None, *, prediction_passes: int = 1):
+        super().__init__(model, cameras, config)
+        if prediction_passes < 1:
+            raise ValueError(f"expected prediction_passes >= 1, got {prediction_passes}")
+        self.prediction_passes = int(prediction_passes)
+
+    def _flow_correspondences(self, grey, guess=None):
+        corrs = super()._flow_correspondences(grey, guess)
+        start = guess if guess is not None else self.pose
+        for _ in range(self.prediction_passes - 1):
+            if not corrs:
+                break
+            result, _ = self._robust_solve([], corrs, [], start)
+            if result is None or not result.pose_estimated:
+                break
+            start = result.pose
+            corrs = super()._flow_correspondences(grey, start)
+        return corrs
 
 
 def render_sequence(scene, num_cameras: int | None = None):
@@ -99,12 +150,12 @@ def limb_vertex_errors(model, estimate, truth) -> dict:
     return out
 
 
-def track(scene, images, cameras, config, *, every: int) -> dict:
+def track(scene, images, cameras, config, *, every: int, prediction_passes: int = 1) -> dict:
     """Track the rendered ``images``; per-frame errors, the failure frame and timings."""
     model = scene.target.model
     tree = model.tree
     limb_index = [tree.joint_index(n) for n in LIMB_JOINTS]
-    tracker = Tracker(model, cameras, config)
+    tracker = PredictionTracker(model, cameras, config, prediction_passes=prediction_passes)
     tracker.start(images[0], scene.target.poses[0])
     angle_errors, joint_mm, estimates, times = [], [], [scene.target.poses[0]], []
     bad_run, failure, failure_cause = 0, None, None
@@ -195,6 +246,14 @@ def main(argv=None) -> int:
     parser.add_argument("--rates", default="120,40,30,24")
     parser.add_argument("--combinations", default=",".join(COMBINATIONS))
     parser.add_argument("--flow-sampling", default="vertices", choices=("vertices", "pixels"))
+    parser.add_argument(
+        "--prediction-passes", type=int, default=1,
+        help="flow passes of the motion-cue prediction (1: the tracker as it is)",
+    )
+    parser.add_argument(
+        "--flow-weight", type=float, default=1.0,
+        help="FusionConfig.flow_weight_factor (paper: 1)",
+    )
     parser.add_argument("--out", type=Path, default=Path("table2_out"), help="folder for the plot")
     parser.add_argument("--no-timing", action="store_true", help="skip the per-frame timing runs")
     args = parser.parse_args(argv)
@@ -213,7 +272,8 @@ def main(argv=None) -> int:
 
     print(
         f"# Table II analogue: running-4cam, {size}, {num_cameras} cameras, {frames} source frames "
-        f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling}\n"
+        f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling}, "
+        f"prediction passes {args.prediction_passes}, flow weight {args.flow_weight:g}\n"
     )
     scenes, results = {}, {}
     for rate in rates:
@@ -230,10 +290,14 @@ def main(argv=None) -> int:
         )
         for combination in combinations:
             config = articulated_config(
-                COMBINATIONS[combination], grey=True, flow_sampling=args.flow_sampling
+                COMBINATIONS[combination], grey=True, flow_sampling=args.flow_sampling,
+                flow_weight=args.flow_weight,
             )
             t0 = time.perf_counter()
-            results[(rate, combination)] = track(scene, images, cameras, config, every=every)
+            results[(rate, combination)] = track(
+                scene, images, cameras, config, every=every,
+                prediction_passes=args.prediction_passes,
+            )
             print(
                 f"  {combination}: {_cell(results[(rate, combination)])} "
                 f"[{time.perf_counter() - t0:.0f} s]",
@@ -308,7 +372,8 @@ def main(argv=None) -> int:
         else:
             scene = build_preset("running-4cam", seed=args.seed, frames=timing_frames, size=size)
             config = articulated_config(
-                COMBINATIONS["all"], grey=True, flow_sampling=args.flow_sampling
+                COMBINATIONS["all"], grey=True, flow_sampling=args.flow_sampling,
+                flow_weight=args.flow_weight,
             )
             full = track(
                 scene,
@@ -316,13 +381,18 @@ def main(argv=None) -> int:
                 list(scene.cameras)[:num_cameras],
                 config,
                 every=1,
+                prediction_passes=args.prediction_passes,
             )["median_s"]
         print(f"| running-4cam (full body) | {num_cameras} | {size} | {full:.2f} |")
         scene = build_preset("waving-2cam", seed=args.seed, frames=timing_frames, size=size)
         config = articulated_config(
-            COMBINATIONS["all"], grey=False, flow_sampling=args.flow_sampling
+            COMBINATIONS["all"], grey=False, flow_sampling=args.flow_sampling,
+            flow_weight=args.flow_weight,
         )
-        upper = track(scene, render_sequence(scene), list(scene.cameras), config, every=1)
+        upper = track(
+            scene, render_sequence(scene), list(scene.cameras), config, every=1,
+            prediction_passes=args.prediction_passes,
+        )
         print(f"| waving-2cam (upper body) | 2 | {size} | {upper['median_s']:.2f} |")
         print("\nPaper: 4 min/frame full body 4 views, 80 s/frame upper body 2 views.")
     return 0

@@ -39,3 +39,46 @@ def test_config_and_record_validation():
         Correspondences(0, [[np.nan, 0]], [[0, 0, 0]], 0, 1.0)
     with pytest.raises(ShapeError, match="non-negative"):
         Correspondences(0, [[0, 0]], [[0, 0, 0]], 0, -1.0)
+
+
+def test_flow_weight_factor_only_against_the_contour():
+    config = FusionConfig(flow_weight_factor=3.0)
+    # Prediction step: no contour, flow weights are the confidences c_i.
+    flow, sift = fuse([], [_corr(50, "flow", 0.4)], [_corr(4, "sift")], config)
+    assert np.allclose(flow.weights, 0.4)
+    assert np.allclose(sift.weights, 0.002 * 50)
+    # Refinement: the factor scales the flow against the contour.
+    out = {c.cue: c for c in fuse([_corr(100, "contour")], [_corr(50, "flow", 0.4)], [], config)}
+    assert np.allclose(out["flow"].weights, 0.4 * 3.0 * 100 / 50)
+
+
+def _segment_corr(segments, cue, weights, camera=0):
+    segments = np.asarray(segments)
+    n = segments.size
+    return Correspondences(camera, np.zeros((n, 2)), np.zeros((n, 3)), segments, weights, cue)
+
+
+def test_segment_normalisation():
+    contour = [_segment_corr([0] * 30 + [1] * 10, "contour", 1.0)]
+    confidences = np.array([0.5] * 20 + [0.1, 0.3] * 5 + [0.8] * 4)
+    flow = [
+        _segment_corr([0] * 20 + [1] * 10, "flow", confidences[:30]),
+        _segment_corr([2] * 4, "flow", confidences[30:], camera=1),
+    ]
+    config = FusionConfig(flow_normalisation="segment", flow_weight_factor=2.0)
+    out = fuse(contour, flow, [], config)
+    weights = np.concatenate([c.weights for c in out if c.cue == "flow"])
+    segments = np.concatenate([c.segment_ids for c in out if c.cue == "flow"])
+    # Each segment's flow weighs factor * n_C,k; relative confidences are kept.
+    assert weights[segments == 0].sum() == pytest.approx(2.0 * 30)
+    assert weights[segments == 1].sum() == pytest.approx(2.0 * 10)
+    assert weights[segments == 1][1] / weights[segments == 1][0] == pytest.approx(3.0)
+    # A segment without contour keeps the global weights c_i * factor * n_C / n_OF.
+    assert np.allclose(weights[segments == 2], 0.8 * 2.0 * 40 / 34)
+    # The prediction step is unaffected by the mode.
+    plain = fuse([], flow, [], FusionConfig())
+    segmented = fuse([], flow, [], config)
+    for a, b in zip(plain, segmented):
+        np.testing.assert_array_equal(a.weights, b.weights)
+    with pytest.raises(ConfigError, match="flow_normalisation"):
+        FusionConfig(flow_normalisation="limb")

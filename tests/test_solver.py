@@ -637,3 +637,70 @@ def test_config_validation(kwargs, field):
 def test_solver_rejects_wrong_config_type():
     with pytest.raises(ConfigError, match="SolverConfig"):
         GaussNewtonSolver({"max_num_iter": 3})
+
+
+# -- joint-angle prior (SolverConfig.joint_prior_weight) -------------------------------------
+def _prior_problem(seed=31, num_joints=8):
+    rng = np.random.default_rng(seed)
+    tree = random_tree(rng, num_joints)
+    points, segments = scatter_points(rng, tree, 12)
+    cameras = ring_cameras(2)
+    truth = random_pose(rng, tree)
+    start = perturb(rng, truth, translation=0.02, rotation=0.05, angles=0.15)
+    return tree, cameras, truth, start, observe(tree, cameras, truth, points, segments)
+
+
+def test_joint_prior_zero_is_plain_least_squares():
+    tree, cameras, truth, start, corrs = _prior_problem()
+    plain = solve_pose(tree, cameras, corrs, start)
+    anchored = solve_pose(tree, cameras, corrs, start, SolverConfig(joint_prior_weight=0.0))
+    np.testing.assert_array_equal(plain.pose.joint_angles, anchored.pose.joint_angles)
+    # Data and prior agree: the prior does not move the exact solution.
+    agree = GaussNewtonSolver(SolverConfig(joint_prior_weight=0.5)).solve(
+        tree, cameras, corrs, start, prior_pose=truth
+    )
+    assert max(pose_error(truth, agree.pose)) < 1e-6
+
+
+def test_joint_prior_result_minimises_the_augmented_cost():
+    tree, cameras, truth, start, corrs = _prior_problem()
+    mu = 0.3
+    result = GaussNewtonSolver(SolverConfig(joint_prior_weight=mu)).solve(
+        tree, cameras, corrs, start
+    )
+    assert result.converged and result.pose_estimated
+    arrays = stacked_arrays(tree, cameras, corrs)
+    strength = mu * np.diag(normal_equations(tree, *arrays, start)[0])[6:]
+
+    def total(angles):
+        data = normal_equations(tree, *arrays, Pose(result.pose.object2world, angles))[2]
+        return data + strength @ (angles - start.joint_angles) ** 2
+
+    angles = result.pose.joint_angles
+    best = total(angles)
+    for j in range(tree.num_joints):
+        for sign in (1.0, -1.0):
+            moved = angles.copy()
+            moved[j] += sign * 1e-3
+            assert total(moved) >= best
+    # Between the anchor and the data's optimum, and the reported cost is the data term.
+    error_start = np.abs(start.joint_angles - truth.joint_angles).max()
+    error = np.abs(angles - truth.joint_angles).max()
+    assert 1e-4 < error < error_start
+    assert result.final_cost == pytest.approx(normal_equations(tree, *arrays, result.pose)[2])
+
+
+def test_strong_joint_prior_holds_angles_and_estimates_the_rest():
+    tree, cameras, truth, start, corrs = _prior_problem(seed=32)
+    rigid_start = Pose(start.object2world, truth.joint_angles)
+    result = GaussNewtonSolver(SolverConfig(joint_prior_weight=1e8)).solve(
+        tree, cameras, corrs, rigid_start, prior_pose=truth
+    )
+    np.testing.assert_allclose(result.pose.joint_angles, truth.joint_angles, atol=1e-6)
+    assert max(pose_error(truth, result.pose)[:2]) < 1e-6
+    with pytest.raises(InputError, match="prior_pose"):
+        GaussNewtonSolver(SolverConfig(joint_prior_weight=1.0)).solve(
+            tree, cameras, corrs, start, prior_pose=truth.joint_angles
+        )
+    with pytest.raises(ConfigError, match="joint_prior_weight"):
+        SolverConfig(joint_prior_weight=-1.0)

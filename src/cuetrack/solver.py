@@ -93,6 +93,19 @@ class SolverConfig:
         all cameras alike. ``"reprojection"``: each residual rescaled by ``f / z`` (focal
         length over depth at the initial pose), which makes Eq. (4) approximate the pixel
         reprojection error, as the paper notes.
+    joint_prior_weight : float
+        mu of a Tikhonov prior on the joint angles toward an anchor (``prior_pose`` of
+        :meth:`GaussNewtonSolver.solve`, by default the initial pose): the cost gains
+        ``sum_j mu H_jj^0 (theta_j - theta_j^anchor)^2``, ``H_jj^0`` the joint's diagonal of the
+        normal equations at the initial pose. In the Jacobi-scaled system this adds ``mu`` to
+        the diagonal of the joint block, so it barely moves well-observed joint combinations
+        (eigenvalues >> mu) and holds weakly observed ones (a shoulder/elbow combination along
+        which the silhouette hardly changes) near the anchor. ``cost_history`` includes the
+        prior; ``final_cost`` and ``rms_residual`` are the data term alone. Not in the paper;
+        0 (default) is the paper's plain least squares. Measured on running-4cam (320x240,
+        4 cameras, all cues, 16 frames at 120 fps, refinement anchored at the motion-cue
+        prediction), knee/elbow error in deg: mu = 0 0.60/6.45, 0.01 0.68/6.81, 0.03 1.13/5.42,
+        0.1 3.07/3.10, 1 fails: the prior holds the knees as much as the elbows.
     """
 
     max_num_iter: int = 30
@@ -105,13 +118,16 @@ class SolverConfig:
     max_condition_number: float = 1e12
     collinearity_tol: float = 1e-10
     error_metric: str = "distance"
+    joint_prior_weight: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.max_num_iter, (int, np.integer)) or self.max_num_iter < 1:
             raise ConfigError(
                 f"expected an integer >= 1 for `max_num_iter`, got {self.max_num_iter!r}"
             )
-        for name in ("tol_translation", "tol_rotation", "tol_cost_decrease", "damping"):
+        for name in (
+            "tol_translation", "tol_rotation", "tol_cost_decrease", "damping", "joint_prior_weight"
+        ):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
                 raise ConfigError(f"expected a finite value >= 0 for `{name}`, got {value!r}")
@@ -685,7 +701,9 @@ class GaussNewtonSolver:
             raise ConfigError(f"expected a SolverConfig for `config`, got {type(config).__name__}")
         self.config = config
 
-    def solve(self, model_or_tree, cameras, correspondences, initial_pose: Pose) -> SolverResult:
+    def solve(
+        self, model_or_tree, cameras, correspondences, initial_pose: Pose, prior_pose=None
+    ) -> SolverResult:
         """Estimate the pose from correspondences.
 
         Parameters
@@ -696,6 +714,10 @@ class GaussNewtonSolver:
             Any number of cameras and cues; all enter the same sum of Eq. (4).
         initial_pose : Pose
             Start of the iteration (the previous frame's or the predicted pose).
+        prior_pose : Pose, optional
+            Anchor of the joint-angle prior (``SolverConfig.joint_prior_weight``), e.g. the
+            pose predicted from the motion cues; default ``initial_pose``. Only its joint
+            angles are used.
 
         Returns
         -------
@@ -718,7 +740,14 @@ class GaussNewtonSolver:
         )
         # RMS normaliser: the weights before any rescaling (so "reprojection" reports pixels).
         problem.reference_weight = total_weight
-        return self._solve_problem(problem, pose)
+        anchor = None
+        if prior_pose is not None and not isinstance(prior_pose, Pose):
+            raise InputError(
+                f"expected a Pose or None for `prior_pose`, got {type(prior_pose).__name__}"
+            )
+        if self.config.joint_prior_weight > 0 and tree.num_joints:
+            anchor = angles if prior_pose is None else tree.clip_to_limits(prior_pose.joint_angles)
+        return self._solve_problem(problem, pose, anchor)
 
     # -- internals -----------------------------------------------------------------------
     def _degenerate_result(self, problem: _Problem, pose: Pose, reason: str) -> SolverResult:
@@ -743,7 +772,7 @@ class GaussNewtonSolver:
             joints_at_limit=_joints_at_limit(problem.tree, pose),
         )
 
-    def _solve_problem(self, problem: _Problem, pose: Pose) -> SolverResult:
+    def _solve_problem(self, problem: _Problem, pose: Pose, anchor=None) -> SolverResult:
         config = self.config
         tree = problem.tree
         if problem.num_points == 0:
@@ -782,6 +811,28 @@ class GaussNewtonSolver:
                 frozen |= unobserved
         frozen_names = tuple(tree.joint_names[j] for j in np.flatnonzero(frozen))
 
+        # Joint-angle prior (SolverConfig.joint_prior_weight): fixed per-joint strengths from
+        # the first linearisation, so that the augmented cost is one function of the pose.
+        prior_strength = None
+        if anchor is not None:
+            prior_strength = config.joint_prior_weight * np.where(frozen, 0.0, np.diag(h)[6:])
+
+            def with_prior(h, g, cost, pose):
+                offset = pose.joint_angles - anchor
+                h = h.copy()
+                h[6:, 6:] += np.diag(prior_strength)
+                g = g.copy()
+                g[6:] += prior_strength * offset
+                return h, g, cost + float(prior_strength @ offset**2)
+
+            h, g, cost = with_prior(h, g, cost, pose)
+
+        def total_cost(pose):
+            value = problem.cost(pose)
+            if prior_strength is not None:
+                value += float(prior_strength @ (pose.joint_angles - anchor) ** 2)
+            return value
+
         cost_history = [cost]
         damping = config.damping
         converged = False
@@ -802,11 +853,13 @@ class GaussNewtonSolver:
             )
             if small:
                 pose = new_pose
-                cost = problem.cost(pose)
+                cost = total_cost(pose)
                 cost_history.append(cost)
                 converged = True
                 break
             new_h, new_g, new_cost, new_center = problem.normal_equations(new_pose)
+            if prior_strength is not None:
+                new_h, new_g, new_cost = with_prior(new_h, new_g, new_cost, new_pose)
             if new_cost <= cost * (1.0 + 1e-12) or not config.adaptive_damping:
                 decrease = (cost - new_cost) / cost if cost > 0 else 0.0
                 pose, h, g, center = new_pose, new_h, new_g, new_center
@@ -831,6 +884,9 @@ class GaussNewtonSolver:
                 f"ill-conditioned normal equations (condition number {condition_number:.3g}, "
                 f"limit {config.max_condition_number:.3g}): minimum-norm steps"
             )
+        if prior_strength is not None:
+            # Report the data term of Eq. (4) alone.
+            cost = problem.cost(pose)
         rms = float(np.sqrt(max(cost, 0.0) / problem.reference_weight))
         # Project the rotation back onto SO(3) once per solve (no drift over long sequences).
         u, _, vt = np.linalg.svd(pose.object2world[:3, :3])
