@@ -38,7 +38,7 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     # Tolerances at 320x240 for a 0.21 m box ~1.2 m away: measured 1.4 deg / 1.7 mm mean.
     assert rot.max() < 4.0 and trans.max() < 6.0
     track_sequence(sequence, tmp_path / "region", TrackerConfig().with_cues("region"), overlays=False, progress=False)
-    rot_region, trans_region = _errors(tmp_path / "region")
+    _, trans_region = _errors(tmp_path / "region")
     # Region cues alone cannot follow ~14 px per frame (paper Fig. 5): measured > 80 mm at frame 1.
     assert trans_region.max() > 30.0
 

@@ -9,7 +9,8 @@ Data flow: cues (region, flow, SIFT) -> :class:`Correspondences` -> fusion weigh
 
 __version__ = "0.1.0"
 
-from cuetrack.errors import (  # noqa: E402
+from cuetrack.correspondences import Correspondences
+from cuetrack.errors import (
     ConfigError,
     CuetrackError,
     FileFormatError,
@@ -17,15 +18,14 @@ from cuetrack.errors import (  # noqa: E402
     ModelError,
     ShapeError,
 )
-from cuetrack.correspondences import Correspondences  # noqa: E402
 
 __all__ = [
-    "__version__",
+    "ConfigError",
     "Correspondences",
     "CuetrackError",
-    "ConfigError",
     "FileFormatError",
     "InputError",
     "ModelError",
     "ShapeError",
+    "__version__",
 ]

@@ -136,7 +136,7 @@ class Camera:
         """(N, 2) pixels -> (N, 6) Plücker lines (n, m) in the world frame (Eq. 3)."""
         return lines_from_rays(self.center_world, self.rays_world(pixels))
 
-    def with_size(self, width: int, height: int) -> "Camera":
+    def with_size(self, width: int, height: int) -> Camera:
         """The same camera for an image resized to ``width`` x ``height``."""
         sx, sy = width / self.width, height / self.height
         k = self.K.copy()
@@ -160,7 +160,7 @@ class Camera:
         }
 
     @staticmethod
-    def from_dict(data: dict, path="<dict>", index: int = 0) -> "Camera":
+    def from_dict(data: dict, path="<dict>", index: int = 0) -> Camera:
         if not isinstance(data, dict):
             raise FileFormatError(path, f"expected an object for camera {index}, got {type(data).__name__}")
         prefix = f"cameras[{index}]."
@@ -229,7 +229,7 @@ class CameraRig(list):
                 return i
         raise InputError(f"expected a camera name in {[c.name for c in self]}, got `{name}`")
 
-    def select(self, names_or_indices) -> "CameraRig":
+    def select(self, names_or_indices) -> CameraRig:
         out = []
         for item in names_or_indices:
             out.append(self[item] if isinstance(item, int) else self[self.index(item)])

@@ -122,7 +122,6 @@ def main(argv: list[str] | None = None) -> int:
             return track_command(args)
         if args.command == "eval":
             from cuetrack.eval import evaluate_run, write_report
-
             from cuetrack.eval.report import markdown_summary
 
             evaluation = evaluate_run(args.run, args.sequence)

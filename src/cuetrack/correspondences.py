@@ -71,11 +71,11 @@ class Correspondences:
     def total_weight(self) -> float:
         return float(self.weights.sum())
 
-    def with_weights(self, weights) -> "Correspondences":
+    def with_weights(self, weights) -> Correspondences:
         """A copy with new weights (scalar or (N,))."""
         return replace(self, weights=np.broadcast_to(np.asarray(weights, float), (len(self),)).copy())
 
-    def subset(self, index) -> "Correspondences":
+    def subset(self, index) -> Correspondences:
         """A copy keeping the rows selected by a boolean mask or index array."""
         return replace(
             self,
@@ -86,5 +86,5 @@ class Correspondences:
         )
 
     @staticmethod
-    def empty(camera_index: int = 0, cue: str = "unknown") -> "Correspondences":
+    def empty(camera_index: int = 0, cue: str = "unknown") -> Correspondences:
         return Correspondences(camera_index, np.zeros((0, 2)), np.zeros((0, 3)), np.zeros(0, int), np.zeros(0), cue)

@@ -69,7 +69,7 @@ class Pose:
         object.__setattr__(self, "object2world", t)
         object.__setattr__(self, "joint_angles", angles)
 
-    def copy(self) -> "Pose":
+    def copy(self) -> Pose:
         return Pose(self.object2world.copy(), self.joint_angles.copy())
 
 

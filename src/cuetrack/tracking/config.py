@@ -148,7 +148,7 @@ class TrackerConfig:
         if not self.refinement_tol > 0:
             raise ConfigError(f"expected refinement_tol > 0, got {self.refinement_tol}")
 
-    def with_cues(self, cues) -> "TrackerConfig":
+    def with_cues(self, cues) -> TrackerConfig:
         if isinstance(cues, str):
             cues = [c.strip() for c in cues.split(",") if c.strip()]
         return replace(self, cues=tuple(cues))

@@ -24,7 +24,6 @@ from cuetrack.tracking.config import TrackerConfig
 from cuetrack.tracking.config_io import (
     apply_overrides,
     config_from_dict,
-    config_to_dict,
     dump_config,
     load_config_file,
 )
