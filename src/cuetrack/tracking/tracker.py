@@ -262,8 +262,9 @@ class Tracker:
         # Occlusion at the predicted pose in the new frame: contour correspondences under an
         # occluder describe the occluder's outline, not the object's, and are left out.
         occluded_full = None
+        renders = self._render_all(pose) if "region" in cfg.cues else None
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
-            occluded_full = self._occluded_pixels(pose, grey)
+            occluded_full = self._occluded_pixels(renders, grey)
 
         # Step 5: refinement with region cues.
         t0 = time.perf_counter()
@@ -271,7 +272,6 @@ class Tracker:
         region_diag = {}
         last_solve = prediction
         contour_corrs: list[Correspondences] = []
-        renders = None
         if "region" in cfg.cues:
             regions = self._cues["region"]
             for region in regions:
@@ -285,8 +285,9 @@ class Tracker:
                 regions[c].config = self._region_config(render)
                 return regions[c].step(c, region_images[c], render)
 
-            for _ in range(cfg.max_refinement_iter):
-                renders = self._render_all(pose)
+            for round_index in range(cfg.max_refinement_iter):
+                if round_index > 0:
+                    renders = self._render_all(pose)
                 contour_corrs = []
                 for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
                     if out is not None:
@@ -440,12 +441,12 @@ class Tracker:
         rho = float(np.clip(cfg.region_window_relative * size, low, high))
         return replace(cfg.region, window_sigma=round(rho, 1))
 
-    def _occluded_pixels(self, pose: Pose, grey) -> list[np.ndarray | None]:
-        """Per camera, a full-image bool map of object pixels found occluded at ``pose`` (Eq. 9),
+    def _occluded_pixels(self, renders: list[TrackingRender], grey) -> list[np.ndarray | None]:
+        """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
         grown by a few pixels; None where nothing is occluded. The appearance model is not updated."""
         appearance = self._cues["occlusion"]
         out = []
-        for c, render in enumerate(self._render_all(pose)):
+        for c, render in enumerate(renders):
             if not render.mask.any():
                 out.append(None)
                 continue
