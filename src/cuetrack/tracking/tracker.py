@@ -4,7 +4,8 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 
 1. SIFT matches t -> t+1 in the unoccluded object region (III-D); each keypoint p -> p' gives
    the correspondence (round(p) + p' - p, X) with X the rendered surface point at round(p)
-   (Fig. 3 at pixel scale). Their pose, if enough matches agree with it, seeds step 2.
+   (Fig. 3 at pixel scale); for rigid models the first frame's keypoints are matched too
+   (drift-free anchors). Their pose, if enough matches agree with it, seeds step 2.
 2. Optical flow I_t -> I_{t+1} inside the object region (III-A), data term off where the
    occlusion map r(x) of frame t says occluded (Eq. 7), started from the model motion of the
    SIFT pose when there is one; flow correspondences (x + w(x), X) at interior pixels (rigid)
@@ -19,8 +20,8 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 5. Occlusion detection and appearance update at the final pose (Eqs. 9-10); r(x) for the
    next frame.
 
-Deviations from the paper (SIFT seeding the flow, outlier rejection for flow too, pixel
-sampling, occlusion-aware contour, a size-scaled density window) are measured and documented
+Deviations from the paper (SIFT seeding the flow, first-frame SIFT anchors, outlier rejection
+for flow too, pixel sampling, occlusion-aware contour, a size-scaled density window) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
@@ -122,6 +123,10 @@ class Tracker:
             from cuetrack.cues.sift import SiftFeatureCache
 
             self._sift_caches = [SiftFeatureCache(max_entries=2) for _ in self.cameras]
+        self._use_keyframes = (
+            "sift" in self.config.cues and self.config.sift_keyframe and not self.model.is_articulated
+        )
+        self._keyframes = None
         threads = self.config.num_threads or min(len(self.cameras), os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 and len(self.cameras) > 1 else None
 
@@ -196,6 +201,7 @@ class Tracker:
             region.reset()
         self._occluded_vertices = [np.zeros(self.model.vertices.shape[0], bool) for _ in self.cameras]
         self._keep_maps = [None] * len(self.cameras)
+        self._keyframes = self._keyframe_features(self._renders) if self._use_keyframes else None
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
@@ -534,13 +540,60 @@ class Tracker:
                 key_t=self.frame, key_t1=self.frame + 1,
             )
             if cfg.sift_transfer == "pixels":
-                return self._sift_pixel_correspondences(matches, render, c)
+                corr = self._sift_pixel_correspondences(matches, render, c)
+                if self._keyframes is not None:
+                    corr = _concat(corr, self._keyframe_correspondences(c, grey_u8[c]))
+                return corr
             visible = render.visible_vertices & ~self._occluded_vertices[c]
             return sift_correspondences(matches, render.vertices_pixels, visible, points, segments, c, cfg.sift)
 
         out = self._map(one_camera, range(len(self._renders)), self._renders)
         # Too few matches in a camera escape the cue's geometric check (RANSAC needs 4 or more).
         return [c for c in out if c is not None and len(c) >= cfg.sift_min_matches_per_camera]
+
+    def _keyframe_features(self, renders: list[TrackingRender]) -> list:
+        """SIFT keypoints of the first frame with their surface points (rigid models): matched
+        against every later frame they give drift-free correspondences. Not in the paper."""
+        from cuetrack.cues.sift import detect_sift
+
+        out = []
+        for c, render in enumerate(renders):
+            if not render.mask.any():
+                out.append(None)
+                continue
+            features = detect_sift(self._previous_u8[c], render.roi, self.config.sift, region_mask=render.mask)
+            q = np.round(features.points)
+            points, segments, valid = render.lookup(q)
+            out.append((features.descriptors[valid], points[valid], segments[valid], (q - features.points)[valid]))
+        return out
+
+    def _keyframe_correspondences(self, c: int, image_u8: np.ndarray) -> Correspondences:
+        """First-frame keypoints matched into the current frame (ratio test, conflicts, PnP RANSAC)."""
+        from cuetrack.cues.sift import conflict_free, ratio_test_matches
+
+        key = self._keyframes[c]
+        current = self._sift_caches[c].get(self.frame + 1)
+        if key is None or current is None or len(key[0]) < 6 or len(current.points) < 6:
+            return Correspondences.empty(c, "sift")
+        index_key, index_now, _ = ratio_test_matches(key[0], current.descriptors, self.config.sift.ratio)
+        keep = conflict_free(index_now, len(current.points))
+        index_key, index_now = index_key[keep], index_now[keep]
+        if len(index_key) < 6:
+            return Correspondences.empty(c, "sift")
+        camera = self.cameras[c]
+        pixels = current.points[index_now] + key[3][index_key]
+        points = key[1][index_key]
+        object2camera = camera.world2camera @ self.pose.object2world
+        rvec, _ = cv2.Rodrigues(object2camera[:3, :3])
+        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+            points.astype(np.float64), pixels.astype(np.float64), camera.K,
+            camera.dist if camera.dist.size else None, rvec.copy(), object2camera[:3, 3].copy().reshape(3, 1),
+            useExtrinsicGuess=True, reprojectionError=float(self.config.outlier_threshold_px), iterationsCount=200,
+        )
+        if not ok or inliers is None or len(inliers) < 6:
+            return Correspondences.empty(c, "sift")
+        inliers = inliers.ravel()
+        return Correspondences(c, pixels[inliers], points[inliers], key[2][index_key][inliers], 1.0, "sift")
 
     @staticmethod
     def _sift_pixel_correspondences(matches, render: TrackingRender, camera_index: int) -> Correspondences:
@@ -554,6 +607,17 @@ class Tracker:
         return Correspondences(
             camera_index, (q + p1 - p)[valid], points[valid], segments[valid], np.ones(int(valid.sum())), "sift"
         )
+
+
+def _concat(a: Correspondences, b: Correspondences) -> Correspondences:
+    if not len(b):
+        return a
+    if not len(a):
+        return b
+    return Correspondences(
+        a.camera_index, np.vstack([a.pixels, b.pixels]), np.vstack([a.points_model, b.points_model]),
+        np.concatenate([a.segment_ids, b.segment_ids]), np.concatenate([a.weights, b.weights]), a.cue,
+    )
 
 
 def _pose_change(model: Model, a: Pose, b: Pose) -> float:
