@@ -156,3 +156,19 @@ def test_printed_config_documents_every_key_and_round_trips(tmp_path):
     assert undocumented(TrackerConfig()) == []
     (tmp_path / "c.yaml").write_text(dump_config(TrackerConfig()))
     assert build_config(tmp_path / "c.yaml") == TrackerConfig()
+
+
+def test_first_frame_sift_anchors_agree_with_ground_truth(teabox):
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig().with_cues("sift"))
+    tracker.start(sequence.images(0), gt[0])
+    tracker.step(sequence.images(1))
+    # The features of frame 1 are cached under key 1; ask for the anchors of that frame.
+    tracker.frame = 0
+    anchors = tracker._keyframe_correspondences(0)
+    assert len(anchors) >= 10 and anchors.cue == "sift"
+    camera = sequence.cameras[0]
+    expected = camera.project(sequence.model.tree.posed_points(gt[1], anchors.points_model, anchors.segment_ids))
+    errors = np.linalg.norm(anchors.pixels - expected, axis=1)
+    assert np.median(errors) < 1.0 and errors.max() < 3.5

@@ -542,7 +542,7 @@ class Tracker:
             if cfg.sift_transfer == "pixels":
                 corr = self._sift_pixel_correspondences(matches, render, c)
                 if self._keyframes is not None:
-                    corr = _concat(corr, self._keyframe_correspondences(c, grey_u8[c]))
+                    corr = _concat(corr, self._keyframe_correspondences(c))
                 return corr
             visible = render.visible_vertices & ~self._occluded_vertices[c]
             return sift_correspondences(matches, render.vertices_pixels, visible, points, segments, c, cfg.sift)
@@ -567,7 +567,7 @@ class Tracker:
             out.append((features.descriptors[valid], points[valid], segments[valid], (q - features.points)[valid]))
         return out
 
-    def _keyframe_correspondences(self, c: int, image_u8: np.ndarray) -> Correspondences:
+    def _keyframe_correspondences(self, c: int) -> Correspondences:
         """First-frame keypoints matched into the current frame (ratio test, conflicts, PnP RANSAC)."""
         from cuetrack.cues.sift import conflict_free, ratio_test_matches
 
