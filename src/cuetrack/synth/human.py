@@ -47,7 +47,7 @@ from cuetrack.model.mesh import Model
 from cuetrack.synth import objects as objs
 from cuetrack.synth.degradations import Degradations
 from cuetrack.synth.motion import motion_sequence, waving_motion
-from cuetrack.synth.rigs import ring_rig
+from cuetrack.synth.rigs import pixels_in_image, ring_rig
 from cuetrack.synth.scenes import Scene, SceneObject
 
 __all__ = [
@@ -190,13 +190,7 @@ def articulated_in_view(
         if np.any(camera.world_to_camera(world)[:, 2] < 0.05):
             return False
         px = camera.project(world)
-        mx, my = margin_fraction * camera.width, margin_fraction * camera.height
-        if (
-            px[:, 0].min() < mx
-            or px[:, 0].max() > camera.width - 1 - mx
-            or px[:, 1].min() < my
-            or px[:, 1].max() > camera.height - 1 - my
-        ):
+        if not pixels_in_image(camera, px, margin_fraction):
             return False
     return True
 

@@ -49,7 +49,7 @@ from cuetrack.errors import ConfigError, InputError
 from cuetrack.geometry.chain import Pose
 from cuetrack.synth import objects as objs
 from cuetrack.synth.degradations import Degradations, dynamic_light_directions
-from cuetrack.synth.rigs import single_camera, stereo_rig
+from cuetrack.synth.rigs import pixels_in_image, single_camera, stereo_rig
 from cuetrack.synth.scenes import BackgroundPlane, Scene, SceneObject, write_scene
 from cuetrack.synth.trajectories import (
     compose,
@@ -143,13 +143,7 @@ def _in_view(model, poses, cameras, margin_fraction=0.04, camera_paths=None) -> 
         if np.any(p[..., 2] < 0.05):
             return False
         px = camera.project_camera_points(p.reshape(-1, 3))
-        mx, my = margin_fraction * camera.width, margin_fraction * camera.height
-        if (
-            px[:, 0].min() < mx
-            or px[:, 0].max() > camera.width - 1 - mx
-            or px[:, 1].min() < my
-            or px[:, 1].max() > camera.height - 1 - my
-        ):
+        if not pixels_in_image(camera, px, margin_fraction):
             return False
     return True
 

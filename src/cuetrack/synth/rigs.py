@@ -13,6 +13,18 @@ from cuetrack.camera import Camera, CameraRig, intrinsics_from_fov, look_at
 from cuetrack.errors import InputError
 
 
+def pixels_in_image(camera: Camera, pixels: np.ndarray, margin_fraction: float) -> bool:
+    """True when all (N, 2) ``pixels`` lie inside ``camera``'s image, ``margin_fraction`` of its
+    size away from every border."""
+    mx, my = margin_fraction * camera.width, margin_fraction * camera.height
+    return bool(
+        pixels[:, 0].min() >= mx
+        and pixels[:, 0].max() <= camera.width - 1 - mx
+        and pixels[:, 1].min() >= my
+        and pixels[:, 1].max() <= camera.height - 1 - my
+    )
+
+
 def _eye(target, distance, azimuth_deg, elevation_deg):
     a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
     return np.asarray(target, float) + distance * np.array(
