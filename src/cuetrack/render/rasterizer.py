@@ -181,6 +181,36 @@ def _raster_kernel(fixed_x, fixed_y, z, faces, x0, y0, x1, y1, z_near, triangle_
                     triangle_ids[row, col] = f
 
 
+@njit(cache=True, nogil=True, inline="always")
+def perspective_barycentrics(faces, f, vx, vy, inverse_z, px, py):
+    """Perspective-correct barycentrics and depth of triangle ``f`` at pixel ``(px, py)``:
+    screen-space weights l_i / z_i, renormalised (1/z is linear on screen)."""
+    ia = faces[f, 0]
+    ib = faces[f, 1]
+    ic = faces[f, 2]
+    ax = vx[ia]
+    ay = vy[ia]
+    bx = vx[ib]
+    by = vy[ib]
+    cx = vx[ic]
+    cy = vy[ic]
+    area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+    if area == 0.0:
+        l0 = 1.0 / 3.0
+        l1 = 1.0 / 3.0
+        l2 = 1.0 / 3.0
+    else:
+        inv_area = 1.0 / area
+        l0 = ((cx - bx) * (py - by) - (cy - by) * (px - bx)) * inv_area
+        l1 = ((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) * inv_area
+        l2 = 1.0 - l0 - l1
+    q0 = l0 * inverse_z[ia]
+    q1 = l1 * inverse_z[ib]
+    q2 = l2 * inverse_z[ic]
+    depth_value = 1.0 / (q0 + q1 + q2)
+    return q0 * depth_value, q1 * depth_value, q2 * depth_value, depth_value
+
+
 @njit(cache=True, nogil=True)
 def _resolve_kernel(
     triangle_ids, x0, y0, vx, vy, inverse_z, faces, sample_x, sample_y, barycentrics, depth
@@ -209,34 +239,10 @@ def _resolve_kernel(
             else:
                 px = float(col + x0)
                 py = float(row + y0)
-            ia = faces[f, 0]
-            ib = faces[f, 1]
-            ic = faces[f, 2]
-            ax = vx[ia]
-            ay = vy[ia]
-            bx = vx[ib]
-            by = vy[ib]
-            cx = vx[ic]
-            cy = vy[ic]
-            area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-            if area == 0.0:
-                l0 = 1.0 / 3.0
-                l1 = 1.0 / 3.0
-                l2 = 1.0 / 3.0
-            else:
-                inv_area = 1.0 / area
-                l0 = ((cx - bx) * (py - by) - (cy - by) * (px - bx)) * inv_area
-                l1 = ((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) * inv_area
-                l2 = 1.0 - l0 - l1
-            # Perspective correction: weights l_i / z_i, renormalised; 1/z is linear on screen.
-            q0 = l0 * inverse_z[ia]
-            q1 = l1 * inverse_z[ib]
-            q2 = l2 * inverse_z[ic]
-            total = q0 + q1 + q2
-            depth_value = 1.0 / total
-            barycentrics[row, col, 0] = q0 * depth_value
-            barycentrics[row, col, 1] = q1 * depth_value
-            barycentrics[row, col, 2] = q2 * depth_value
+            b0, b1, b2, depth_value = perspective_barycentrics(faces, f, vx, vy, inverse_z, px, py)
+            barycentrics[row, col, 0] = b0
+            barycentrics[row, col, 1] = b1
+            barycentrics[row, col, 2] = b2
             depth[row, col] = depth_value
 
 

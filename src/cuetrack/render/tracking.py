@@ -28,7 +28,7 @@ from cuetrack.errors import InputError, ShapeError, check_array
 from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import invert_transform
 from cuetrack.model.mesh import Model
-from cuetrack.render.rasterizer import _raster_pass, check_roi
+from cuetrack.render.rasterizer import _raster_pass, check_roi, perspective_barycentrics
 
 __all__ = [
     "TrackingRender",
@@ -269,33 +269,7 @@ def _resolve_surface_kernel(
             else:
                 px = float(col + x0)
                 py = float(row + y0)
-            ia = faces[f, 0]
-            ib = faces[f, 1]
-            ic = faces[f, 2]
-            ax = vx[ia]
-            ay = vy[ia]
-            bx = vx[ib]
-            by = vy[ib]
-            cx = vx[ic]
-            cy = vy[ic]
-            area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-            if area == 0.0:
-                l0 = 1.0 / 3.0
-                l1 = 1.0 / 3.0
-                l2 = 1.0 / 3.0
-            else:
-                inv_area = 1.0 / area
-                l0 = ((cx - bx) * (py - by) - (cy - by) * (px - bx)) * inv_area
-                l1 = ((ax - cx) * (py - cy) - (ay - cy) * (px - cx)) * inv_area
-                l2 = 1.0 - l0 - l1
-            q0 = l0 * inverse_z[ia]
-            q1 = l1 * inverse_z[ib]
-            q2 = l2 * inverse_z[ic]
-            total = q0 + q1 + q2
-            depth_value = 1.0 / total
-            b0 = q0 * depth_value
-            b1 = q1 * depth_value
-            b2 = q2 * depth_value
+            b0, b1, b2, depth_value = perspective_barycentrics(faces, f, vx, vy, inverse_z, px, py)
             if f >= num_faces:
                 # near-plane sub-triangle -> parent barycentrics (3D-linear, so exact)
                 local = f - num_faces
