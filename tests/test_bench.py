@@ -24,6 +24,7 @@ from cuetrack.eval.experiments import (
     rbot_experiments,
 )
 from cuetrack.eval.html import Document
+from cuetrack.model.mesh import Model
 
 # One run per experiment at 160x120 and 4-6 frames keeps the whole suite to seconds.
 TINY = replace(SCALES["tiny"], subset=1)
@@ -44,7 +45,17 @@ def tiny_bench(tmp_path_factory):
 # -- registry -------------------------------------------------------------------------------
 def test_paper_registry_covers_the_experiments():
     experiments = {e.key: e for e in paper_experiments("full")}
-    for key in ("fig5", "fig6", "fig7", "table1", "turntable", "occlusion", "table2", "fig14"):
+    for key in (
+        "fig5",
+        "fig6",
+        "fig7",
+        "table1",
+        "turntable",
+        "occlusion",
+        "table2",
+        "fig14",
+        "scaling",
+    ):
         assert key in experiments
     assert {s.group["cues"] for s in experiments["fig5"].runs} == {
         "region",
@@ -68,9 +79,25 @@ def test_paper_registry_covers_the_experiments():
     assert occlusion == {True, False}
     # articulated experiments follow the presets that exist
     assert experiments["table2"].available == ("running-4cam" in available_presets())
-    # run ids are unique within the suite
-    ids = [s.run_id for e in experiments.values() for s in e.runs]
+    # run ids are unique within the suite, except the points the scaling sweeps share
+    ids = [s.run_id for e in experiments.values() if e.key != "scaling" for s in e.runs]
     assert len(ids) == len(set(ids))
+    scaling = experiments["scaling"].runs
+    assert {s.group["sweep"] for s in scaling} == {"size", "cameras", "faces", "dof"}
+    assert all(s.kind == "scaling" and s.cues == ("region", "flow", "sift") for s in scaling)
+    computations = {}
+    for s in scaling:
+        assert computations.setdefault(s.run_id, s.computation()) == s.computation()
+    assert len(computations) < len(scaling)  # the base rigid point runs once
+    sizes = [s.synth["size"] for s in scaling if s.group["sweep"] == "size"]
+    assert sizes == ["320x240", "640x480", "1280x960"]
+    assert [s.params["faces"] for s in scaling if s.group["sweep"] == "faces"] == [
+        None,
+        1000,
+        5000,
+        20000,
+        80000,
+    ]
 
 
 def test_run_id_and_sequence_key_follow_the_computation():
@@ -97,6 +124,61 @@ def test_quick_scale_is_smaller_than_full():
     full = {s.run_id: s for e in paper_experiments("full") for s in e.runs}
     assert all(s.synth["size"] == "320x240" for s in quick.values() if s.kind == "track")
     assert sum(s.cost for s in quick.values()) < 0.2 * sum(s.cost for s in full.values())
+
+
+def test_subdivided_model_keeps_the_surface():
+    import trimesh
+
+    from cuetrack.eval.scaling import subdivide_model, subdivisions_for
+    from cuetrack.synth.objects import tea_box
+
+    model = tea_box(0)
+    assert subdivisions_for(len(model.faces), None) == 1
+    assert subdivisions_for(len(model.faces), 20000) == 7  # 432 * 49 = 21168 faces
+    finer = subdivide_model(model, 3)
+    assert len(finer.faces) == 9 * len(model.faces)
+    coarse = trimesh.Trimesh(model.vertices, model.faces, process=False)
+    fine = trimesh.Trimesh(finer.vertices, finer.faces, process=False)
+    assert fine.area == pytest.approx(coarse.area, rel=1e-12)
+    assert fine.volume == pytest.approx(coarse.volume, rel=1e-12)
+    half = 0.5 * np.ptp(model.vertices, axis=0)  # every new vertex on the box's surface
+    on_face = np.isclose(np.abs(finer.vertices - model.center), half, atol=1e-12).any(axis=1)
+    assert on_face.all() and np.all(np.abs(finer.vertices - model.center) <= half + 1e-12)
+    parents = np.repeat(np.arange(len(model.faces)), 9)  # same orientation as the parent
+    np.testing.assert_allclose(fine.face_normals, coarse.face_normals[parents], atol=1e-9)
+    assert finer.uv.min() >= model.uv.min() and finer.uv.max() <= model.uv.max()
+    assert finer.diameter == model.diameter and finer.texture is model.texture
+    sphere = trimesh.creation.icosphere(1)  # shared edges stay shared: still watertight
+    split = subdivide_model(Model(sphere.vertices, sphere.faces), 4)
+    closed = trimesh.Trimesh(split.vertices, split.faces, process=False)
+    assert closed.is_watertight and closed.volume == pytest.approx(sphere.volume, rel=1e-12)
+
+
+def test_frozen_joints_move_like_the_full_model():
+    from cuetrack.eval.scaling import freeze_joints, joint_set, loglog_slope
+    from cuetrack.geometry.chain import Pose
+    from cuetrack.model.body import build_body_model
+
+    body = build_body_model(resolution="low", colors=False)
+    upper = joint_set(body, "upper")
+    assert len(upper) == 14 and joint_set(body, "none") == []
+    reduced = freeze_joints(body, upper)
+    assert reduced.tree.joint_names == upper and reduced.tree.num_segments == body.tree.num_segments
+    rng = np.random.default_rng(0)
+    angles = np.zeros(body.tree.num_joints)
+    index = [body.tree.joint_index(n) for n in upper]
+    angles[index] = rng.uniform(-0.4, 0.4, len(index))
+    place = np.eye(4)
+    place[:3, 3] = (0.1, -0.2, 1.0)
+    np.testing.assert_allclose(
+        reduced.posed_vertices(Pose(place, angles[index])),
+        body.posed_vertices(Pose(place, angles)),
+        atol=1e-12,
+    )
+    rigid = freeze_joints(body, [])
+    assert not rigid.is_articulated and rigid.tree.num_segments == 1
+    assert loglog_slope([1, 2, 4], [3.0, 3.0 * 2**1.5, 3.0 * 4**1.5]) == pytest.approx(1.5)
+    assert loglog_slope([2, 2], [1.0, 5.0]) is None
 
 
 def test_perturbation_twist_matches_the_paper():
@@ -171,12 +253,23 @@ def test_tiny_paper_suite_end_to_end(tiny_bench):
     # each table next to the paper's numbers
     assert "paper (Fig. 5)" in report and "/ 194" in report and "paper: mean angle error" in report
     assert "## Performance" in report and "ms / frame" in report and "## Machine" in report
+    # the scaling part: a table and the slopes per sweep, one log-log plot
+    for sweep in ("image size", "number of cameras", "mesh size", "degrees of freedom"):
+        assert f"### Scaling: {sweep}" in report and f"Scaling: {sweep}" in page
+    assert report.count("| series | points | slope k (ms / frame) |") == 4
+    assert "| teabox-fast, 1 camera | 160x120 (19 k) |" in report
+    assert "plots/scaling.png" in report and (out / "plots" / "scaling.png").exists()
     assert "data:image/png;base64," in page
     for outcome in result.outcomes.values():
         r = outcome.result
         run_dir = out / "runs" / outcome.spec.run_id
         assert (run_dir / "result.json").exists()
-        if r["kind"] == "track":
+        if r["kind"] == "scaling":
+            assert r["frames_timed"] >= 1 and r["ms_per_frame_median"] > 0
+            assert r["frames_tracked"] == r["frames_timed"] + r["warmup"]
+            joints = {"all": 26, "upper": 14, "none": 0}[r["joints"]]
+            assert r["dof"] == (6 + joints if "waving" in r["sequence"] else 6)
+        elif r["kind"] == "track":
             assert (run_dir / "poses.jsonl").exists() and (run_dir / "diagnostics.jsonl").exists()
             assert r["num_frames"] >= 4 and r["ms_per_frame_median"] > 0
             assert len(r["curves"]["rotation_deg"]) == r["num_frames"]

@@ -943,6 +943,17 @@ def _section_rbot(doc, result, experiment):
     )
 
 
+def _section_scaling(doc, result, experiment):
+    """The scaling sweeps (:mod:`cuetrack.eval.scaling`): a table and slopes per sweep, a plot."""
+    from cuetrack.eval.scaling import scaling_section
+
+    pairs = []
+    for spec in experiment.runs:  # a shared point appears in each of its sweeps
+        outcome = result.outcomes.get(spec.run_id)
+        pairs.append((spec, outcome.result if outcome is not None else None))
+    scaling_section(doc, pairs)
+
+
 SECTIONS = {
     "fig5": _section_fig5,
     "fig6": _section_fig6,
@@ -953,6 +964,7 @@ SECTIONS = {
     "table2": _section_table2,
     "fig14": _section_fig14,
     "rbot": _section_rbot,
+    "scaling": _section_scaling,
 }
 
 

@@ -20,7 +20,9 @@ Paper experiments (synthetic analogues, :mod:`cuetrack.synth.presets`): Fig. 5 (
 every cue combination), Fig. 7 (``puncher-noise``), Table I (``stereo-noise`` at σ = 0..80),
 Figs. 10–11 (turntables), Figs. 12–13 (``occluders`` with and without occlusion detection),
 Fig. 6 (region-only refinement from perturbed poses, see :func:`perturbation_twist`) and, when
-the articulated presets exist, Table II / Figs. 14 and 17. RBOT protocol (Tjaden et al.):
+the articulated presets exist, Table II / Figs. 14 and 17; the run-time sweeps ``scaling`` (ms per
+frame against image size, cameras, mesh size and DOF, :mod:`cuetrack.eval.scaling`), whose
+runs are short timed tracking runs (``kind="scaling"``). RBOT protocol (Tjaden et al.):
 tracking with a reset to the ground truth after every failure (rotation error > 5° or
 translation error > 5 cm) and the success rate per object and variant, at frame steps S.
 """
@@ -74,6 +76,7 @@ TIMING_KEYS = (
     "ms_per_iteration_median",
     "host",
     "pid",
+    "frame_ms",
 )
 
 
@@ -107,7 +110,8 @@ class RunSpec:
         Human-readable name of the run within the experiment (e.g. ``"sigma=20 region+flow"``).
     kind : str
         ``"track"`` (track a sequence), ``"refine"`` (Fig. 6: region-only refinement of one frame
-        from a perturbed pose).
+        from a perturbed pose), ``"scaling"`` (a short timed tracking run, one point of a scaling
+        sweep: :func:`scaling_experiment`).
     preset : str or None
         Synthetic preset (:func:`cuetrack.synth.list_presets`); None with ``data`` (real RBOT).
     synth : dict
@@ -129,7 +133,11 @@ class RunSpec:
     step : int
         Track every ``step``-th frame (RBOT's frame step S); 1 = every frame.
     params : dict
-        Kind-specific parameters (``refine``: ``theta``, ``frame``, ``max_num_iter``).
+        Kind-specific parameters (``refine``: ``theta``, ``frame``, ``max_num_iter``;
+        ``scaling``: ``cameras`` (the first N cameras), ``faces`` (target face count of the
+        subdivided tracking model, None: the sequence's own), ``joints`` (``"all"``, ``"upper"``,
+        ``"none"``: the free joints), ``frames`` (tracked range 0..frames-1), ``warmup`` (tracked
+        frames not timed)).
     group : dict
         Coordinates of the run in its experiment's table (e.g. ``{"noise": 20}``).
     """
@@ -151,8 +159,10 @@ class RunSpec:
     group: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.kind not in ("track", "refine"):
-            raise ConfigError(f"expected kind 'track' or 'refine' for `kind`, got {self.kind!r}")
+        if self.kind not in ("track", "refine", "scaling"):
+            raise ConfigError(
+                f"expected kind 'track', 'refine' or 'scaling' for `kind`, got {self.kind!r}"
+            )
         if self.preset is None and self.data is None:
             raise ConfigError(f"expected a `preset` or `data` for run {self.label!r}, got neither")
         if int(self.step) < 1:
@@ -241,6 +251,13 @@ class Scale:
     it); ``articulated_size``, ``refine_size`` and ``rbot_size`` override ``size`` for the
     articulated presets, the Fig. 6 refinement and the RBOT-style set (None: ``size`` for the
     articulated presets, the preset's own size for the other two).
+
+    The ``scaling_*`` fields size the ``scaling`` experiment (:func:`scaling_experiment`): frames
+    per run (``scaling_frames``, frame 0 included) of which the first ``scaling_warmup`` tracked
+    ones are not timed, the rigid sweeps' base size ``scaling_size``, the image sizes, camera
+    counts, target face counts (None: the model's own mesh) and joint sets of the sweeps, the
+    image size of the body presets (``scaling_body_size``) and whether ``running-4cam`` is in it
+    (``scaling_body``). ``subset`` does not thin this experiment (a sweep needs its points).
     """
 
     name: str
@@ -260,6 +277,15 @@ class Scale:
     articulated_every: tuple = (1, 3, 4, 5)
     articulated_size: str | None = None
     refine_size: str | None = None
+    scaling_frames: int = 10
+    scaling_warmup: int = 2
+    scaling_size: str = "640x480"
+    scaling_sizes: tuple = ("320x240", "640x480", "1280x960")
+    scaling_cameras: tuple = (1, 2, 4)
+    scaling_faces: tuple = (None, 1000, 5000, 20000, 80000)
+    scaling_joints: tuple = ("none", "upper", "all")
+    scaling_body_size: str = "320x240"
+    scaling_body: bool = True
 
 
 SCALES = {
@@ -291,6 +317,11 @@ SCALES = {
         rbot_real_objects=2,
         rbot_size="320x256",
         articulated_every=(5,),
+        scaling_frames=6,
+        scaling_warmup=1,
+        scaling_size="320x240",
+        scaling_sizes=("160x120", "320x240", "640x480"),
+        scaling_faces=(None, 1000, 5000, 20000),
     ),
     "tiny": Scale(
         "tiny",
@@ -318,6 +349,15 @@ SCALES = {
         refine_size="160x120",
         subset=2,
         articulated_every=(5,),
+        scaling_frames=5,
+        scaling_warmup=1,
+        scaling_size="160x120",
+        scaling_sizes=("160x120", "320x240"),
+        scaling_cameras=(1, 2),
+        scaling_faces=(None, 1000),
+        scaling_joints=("upper", "all"),
+        scaling_body_size="160x120",
+        scaling_body=False,
     ),
 }
 
@@ -358,8 +398,9 @@ def paper_experiments(scale="full", *, seed: int = 0) -> list[Experiment]:
     Returns
     -------
     list of Experiment
-        ``fig5``, ``fig6``, ``fig7``, ``table1``, ``turntable``, ``occlusion`` and the articulated
-        ``table2`` / ``fig14`` (``available=False`` when their presets do not exist).
+        ``fig5``, ``fig6``, ``fig7``, ``table1``, ``turntable``, ``occlusion``, the articulated
+        ``table2`` / ``fig14`` (``available=False`` when their presets do not exist) and the
+        run-time sweeps ``scaling``.
     """
     scale = get_scale(scale)
     experiments = []
@@ -529,6 +570,7 @@ def paper_experiments(scale="full", *, seed: int = 0) -> list[Experiment]:
     if scale.subset is not None:
         for experiment in experiments:
             experiment.runs = _spread(experiment.runs, scale.subset)
+    experiments.append(scaling_experiment(scale, seed=seed))
     return experiments
 
 
@@ -612,6 +654,100 @@ def articulated_experiments(scale="full", *, seed: int = 0) -> list[Experiment]:
         )
     )
     return out
+
+
+# -- run time against image size, cameras, mesh size and DOF -------------------------------
+#: Cameras of the rigid preset of the scaling sweeps (``teabox-fast`` is a stereo preset).
+SCALING_RIGID = ("teabox-fast", 2)
+
+
+def scaling_experiment(scale="full", *, seed: int = 0) -> Experiment:
+    """Run time against image size, number of cameras, mesh size and DOF (:mod:`cuetrack.eval.scaling`).
+
+    Each run is one short tracking run (``kind="scaling"``, all cues, one core) with one
+    parameter changed; ``group`` holds its ``sweep``, ``series`` and ``value``. Points that are
+    the same computation in several sweeps (the base rigid run, for instance) share one run id
+    and run once. The sweeps (sizes from ``scale.scaling_*``):
+
+    - ``size``: ``teabox-fast``, camera 0, at ``scaling_sizes``;
+    - ``cameras``: the first 1, 2 cameras of ``teabox-fast`` (``scaling_size``) and, with
+      ``scaling_body``, the first 1, 2, 4 of ``running-4cam`` (``scaling_body_size``);
+    - ``faces``: ``teabox-fast``, camera 0, its model subdivided to about ``scaling_faces``;
+    - ``dof``: ``waving-2cam`` (legs still) with the free joints ``scaling_joints`` (``"none"``
+      6 DOF, ``"upper"`` 20, ``"all"`` 32) on the same images, and the presets ``teabox-fast``
+      (camera 0, 6 DOF), ``waving-2cam`` (upper body, 20) and ``running-4cam`` (32) at
+      ``scaling_body_size``.
+    """
+    scale = get_scale(scale)
+    presets = available_presets()
+    rigid, rigid_cameras = SCALING_RIGID
+    frames = int(scale.scaling_frames)
+    runs = []
+
+    def point(sweep, series, value, preset, size, cameras, faces=None, joints="all"):
+        label = f"{preset} {size} {cameras}cam"
+        if faces is not None:
+            label += f" {faces}faces"
+        if joints != "all":
+            label += f" joints={joints}"
+        runs.append(
+            RunSpec(
+                "scaling",
+                label,
+                kind="scaling",
+                preset=preset,
+                synth=_synth(scale, preset, seed, frames=frames, size=size),
+                params={
+                    "cameras": int(cameras),
+                    "faces": faces,
+                    "joints": joints,
+                    "frames": frames,
+                    "warmup": int(scale.scaling_warmup),
+                },
+                group={"sweep": sweep, "series": series, "value": value},
+            )
+        )
+
+    base = scale.scaling_size
+    for size in scale.scaling_sizes:
+        point("size", f"{rigid}, 1 camera", size, rigid, size, 1)
+    for count in scale.scaling_cameras:
+        if count <= rigid_cameras:
+            point("cameras", f"{rigid} (rigid, {base})", count, rigid, base, count)
+    body = scale.scaling_body_size
+    if scale.scaling_body and "running-4cam" in presets:
+        for count in scale.scaling_cameras:
+            point("cameras", f"running-4cam (body, {body})", count, "running-4cam", body, count)
+    for faces in scale.scaling_faces:
+        point("faces", f"{rigid}, 1 camera, {base}", faces or "model", rigid, base, 1, faces=faces)
+    if "waving-2cam" in presets:
+        for joints in scale.scaling_joints:
+            point(
+                "dof",
+                f"waving-2cam, joints frozen ({body})",
+                joints,
+                "waving-2cam",
+                body,
+                2,
+                joints=joints,
+            )
+    series = f"presets ({body})"
+    point("dof", series, "rigid", rigid, body, 1)
+    if "waving-2cam" in presets:
+        point("dof", series, "upper body", "waving-2cam", body, 2, joints="upper")
+    if scale.scaling_body and "running-4cam" in presets:
+        point("dof", series, "full body", "running-4cam", body, 4)
+    return Experiment(
+        "scaling",
+        "Scaling — ms per frame against image size, cameras, mesh size and DOF",
+        "The paper reports no run-time measurements; these sweeps time this implementation.",
+        runs,
+        note="Mesh size: the rendered images stay the same, only the tracking model is split into "
+        "n² triangles per face (the same surface). Cameras: the first N cameras of each preset. "
+        "DOF: waving-2cam keeps its legs still, so freezing the leg joints (20 DOF) loses nothing; "
+        "with every joint frozen (6 DOF) the rigid model cannot follow the arms. The presets series "
+        "changes cameras and mesh with the DOF.",
+    )
 
 
 # -- RBOT ----------------------------------------------------------------------------------
@@ -920,6 +1056,8 @@ def run_task(spec, out_dir, cache_dir=None, sequence_dir=None) -> dict:
             sequence_dir = prepare_sequence(spec.preset, spec.synth, cache_dir)
         if spec.kind == "refine":
             result = _refine_run(spec, run_dir, sequence_dir)
+        elif spec.kind == "scaling":
+            result = _scaling_run(spec, run_dir, sequence_dir)
         else:
             result = _track_run(spec, run_dir, sequence_dir)
     except BaseException as exc:
@@ -1054,6 +1192,78 @@ def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
             result["knee_elbow_deg_std"] = float(values.std()) if values.size else None
         result["joint_deg_mean"] = summary.get("all_joints_deg", {}).get("mean")
     return result
+
+
+def _scaling_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
+    """One scaling point: track the first ``frames`` frames with the edited model and cameras."""
+    from cuetrack.eval.scaling import (
+        freeze_joints,
+        joint_set,
+        subdivide_model,
+        subdivisions_for,
+        with_model,
+    )
+    from cuetrack.tracking.config import TrackerConfig
+    from cuetrack.tracking.run import track_sequence
+
+    params = spec.params
+    sequence = open_run_sequence(spec, sequence_dir)
+    cameras = int(params.get("cameras") or len(sequence.cameras))
+    if not 1 <= cameras <= len(sequence.cameras):
+        raise ConfigError(
+            f"expected 1..{len(sequence.cameras)} cameras for `cameras` of run {spec.label!r}, "
+            f"got {cameras}"
+        )
+    if cameras < len(sequence.cameras):
+        sequence = sequence.select_cameras([c.name for c in sequence.cameras][:cameras])
+    model = sequence.model
+    model = freeze_joints(model, joint_set(model, params.get("joints") or "all"))
+    subdivisions = subdivisions_for(len(model.faces), params.get("faces"))
+    model = subdivide_model(model, subdivisions)
+    if model is not sequence.model:
+        sequence = with_model(sequence, model)
+    frames = min(int(params.get("frames") or sequence.num_frames), sequence.num_frames)
+    warmup = int(params.get("warmup", 1))
+    config = replace(
+        TrackerConfig().with_cues(spec.cues), occlusion_detection=bool(spec.occlusion_detection)
+    )
+    track_sequence(sequence, run_dir, config, frames=(0, frames), overlays=False, progress=False)
+    records = [
+        r for r in _read_jsonl(run_dir / "diagnostics.jsonl") if r.get("status") != "initial"
+    ]
+    timed = [r for r in records[warmup:] if r.get("status") != "bad_frame"]
+    frame_ms = [float(r["ms_per_frame"]) for r in timed if "ms_per_frame" in r]
+    stages: dict = {}
+    for r in timed:
+        for k, v in (r.get("timings_ms") or {}).items():
+            if isinstance(v, (int, float)):
+                stages.setdefault(k, []).append(float(v))
+    last = records[-1] if records else {}
+    camera = sequence.cameras[0]
+    return {
+        "sequence": sequence.name,
+        "num_frames": frames,
+        "frames_tracked": len(records),
+        "frames_timed": len(frame_ms),
+        "warmup": warmup,
+        "num_cameras": len(sequence.cameras),
+        "image_size": [int(camera.width), int(camera.height)],
+        "pixels": int(camera.width) * int(camera.height),
+        "num_faces": len(model.faces),
+        "num_vertices": len(model.vertices),
+        "subdivisions": subdivisions,
+        "joints": params.get("joints") or "all",
+        "dof": 6 + int(model.tree.num_joints),
+        "ms_per_frame_median": float(np.median(frame_ms)) if frame_ms else None,
+        "stage_ms_median": {k: float(np.median(v)) for k, v in stages.items()},
+        "frame_ms": frame_ms,
+        "refinements_mean": float(np.mean([r.get("refinement_iterations", 0) for r in timed]))
+        if timed
+        else None,
+        "num_lost": sum(1 for r in records if r.get("status") == "lost"),
+        "rotation_deg_last": last.get("rotation_error_deg"),
+        "translation_mm_last": last.get("translation_error_mm"),
+    }
 
 
 # -- Fig. 6: refinement from perturbed poses ------------------------------------------------
