@@ -178,7 +178,8 @@ def test_confidence_is_eq8_of_energy(translation_pair):
         energy = result.energy_density[inside]
         assert np.all(np.isfinite(energy)) and np.all(energy > 0)
         np.testing.assert_allclose(
-            result.confidence[inside], config.confidence_scale / (1.0 + energy)
+            result.confidence[inside],
+            config.confidence_scale / (1.0 + energy) * result.texture_weight[inside],
         )
         assert np.all(np.isnan(result.energy_density[~inside]))
         assert np.all(result.confidence[~inside] == 0.0)
@@ -189,6 +190,27 @@ def test_confidence_is_eq8_of_energy(translation_pair):
         CONFIGS["quadratic"].smoothness_weight == 800.0
         and CONFIGS["robust"].smoothness_weight == 50.0
     )
+
+
+def test_texture_factor_discounts_flat_regions(rng):
+    # left half textured, right half a smooth ramp (no structure in two directions): the flow
+    # there is the smoothness fill-in, and its weight drops to ~0; off, Eq. (8) alone.
+    texture = smooth_texture(rng, (SIZE, SIZE))
+    ramp = 100.0 + 0.3 * np.arange(SIZE)[None, :] + np.zeros((SIZE, 1))
+    image = np.where(np.arange(SIZE)[None, :] < SIZE // 2, texture, ramp)
+    image1 = moved(image, lambda x, y: (x - 1.5, y))
+    mask = np.ones((SIZE, SIZE), bool)
+    result = compute_flow(image, image1, mask=mask)
+    tau = result.texture_weight
+    assert np.median(tau[:, 10 : SIZE // 2 - 10]) > 0.5
+    assert np.max(tau[:, SIZE // 2 + 10 : SIZE - 10]) < 0.02
+    off = compute_flow(image, image1, mask=mask, config=FlowConfig(texture_weight_scale=0.0))
+    assert off.texture_weight is None
+    np.testing.assert_allclose(off.confidence, 12.0 / (1.0 + off.energy_density))
+    with pytest.raises(ConfigError):
+        FlowConfig(texture_weight_scale=-1.0)
+    with pytest.raises(ConfigError):
+        FlowConfig(texture_weight_sigma=0.0)
 
 
 def test_out_of_frame_motion_gets_zero_confidence(rng):
