@@ -17,6 +17,7 @@ from cuetrack.cues.flow import (
     flow_correspondences,
     reference_flow,
     to_grey,
+    translation_search,
 )
 from cuetrack.errors import ConfigError, InputError, ShapeError
 
@@ -476,3 +477,30 @@ def test_extension_band_validation():
     with pytest.raises(ConfigError, match="extension_band"):
         FlowConfig(extension_band=True)
     assert FlowConfig(extension_band=None).extension_band is None
+
+
+def test_translation_search_finds_large_object_motion(rng):
+    # a homogeneous disc with a textured background that stays put: the disc moves (37, -21) px,
+    # far beyond the flow's coarse-to-fine reach; the match follows its outline
+    size = 240
+    background = smooth_texture(rng, (size, size), sigma=3.0)
+    centre0 = np.array([90.0, 130.0])
+    shift = np.array([37.0, -21.0])
+    ys, xs = np.mgrid[0:size, 0:size]
+
+    def frame(centre):
+        inside = (xs - centre[0]) ** 2 + (ys - centre[1]) ** 2 <= 30.0**2
+        return np.where(inside, 200.0, background), inside
+
+    image0, mask0 = frame(centre0)
+    image1, _ = frame(centre0 + shift)
+    roi = (50, 90, 131, 171)
+    found = translation_search(image0, image1, mask0[90:171, 50:131], roi, search_radius=60)
+    assert found is not None
+    assert np.hypot(found[0] - shift[0], found[1] - shift[1]) < 1.5
+    assert found[2] >= 0.3
+    # beyond the search radius the peak lies on the border: no answer rather than a wrong one
+    assert translation_search(image0, image1, mask0[90:171, 50:131], roi, search_radius=20) is None
+    # a featureless template has nothing to match
+    flat = np.full((size, size), 128.0)
+    assert translation_search(flat, flat, mask0[90:171, 50:131], roi, search_radius=60) is None

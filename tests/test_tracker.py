@@ -1,5 +1,6 @@
 """End-to-end tracking on small rendered sequences, the CLI, and bad input (issue: combined tracker)."""
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -41,6 +42,21 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     _, trans_region = _errors(tmp_path / "region")
     # Region cues alone cannot follow ~14 px per frame (paper Fig. 5): measured > 80 mm at frame 1.
     assert trans_region.max() > 30.0
+
+
+def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):
+    # region + flow, no SIFT pose to seed the flow: the template-matched translation does, so
+    # the ~14-26 px motions of this sequence are followed; without it the flow loses the box
+    sequence = open_sequence(teabox)
+    config = TrackerConfig().with_cues("region,flow")
+    track_sequence(sequence, tmp_path / "search", config, overlays=False, progress=False)
+    rot, trans = _errors(tmp_path / "search")
+    # measured 1.6 deg / 2.2 mm mean, 3.7 deg / 4.7 mm at most
+    assert rot.max() < 6.0 and trans.max() < 8.0
+    off = dataclasses.replace(config, flow_translation_search=0.0)
+    track_sequence(sequence, tmp_path / "off", off, overlays=False, progress=False)
+    _, trans_off = _errors(tmp_path / "off")
+    assert trans_off.max() > 30.0  # measured > 50 mm from frame 1
 
 
 def test_run_folder_overlays_resume_and_report(teabox, tmp_path):

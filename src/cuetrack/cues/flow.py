@@ -72,6 +72,7 @@ __all__ = [
     "flow_correspondences",
     "reference_flow",
     "to_grey",
+    "translation_search",
 ]
 
 # 5-point central difference, applied as a correlation.
@@ -771,6 +772,95 @@ def compute_flow(
         },
         num_levels=len(levels),
     )
+
+
+def translation_search(
+    image0, image1, mask, roi, search_radius: float, max_template_px: int = 64,
+    min_score: float = 0.3,
+):
+    """The object's dominant image translation from frame t to t+1, by template matching.
+
+    Not in the paper: a start value for the variational flow (``compute_flow(initial_flow=...)``)
+    when motions exceed its coarse-to-fine reach and no SIFT pose is available (homogeneous
+    objects). The region of interest of frame t, masked by the object region grown by 3 px (its
+    outline carries the information on a homogeneous object), is matched by zero-mean normalised
+    cross-correlation (``cv2.matchTemplate``, ``TM_CCOEFF_NORMED`` with mask) within
+    ``search_radius`` pixels in frame t+1, on images downsampled so that the template is at most
+    ``max_template_px`` wide; the peak is refined to sub-pixel by a parabola per axis (the
+    variational flow removes the remaining error of up to about one downsampled pixel).
+
+    Parameters
+    ----------
+    image0, image1 : (H, W) or (H, W, C) array
+        Frames on the 0–255 scale.
+    mask : (h, w) bool
+        Object region in ``roi`` of frame t.
+    roi : (x0, y0, x1, y1)
+        Region of interest of ``mask`` (end exclusive).
+    search_radius : float
+        Largest displacement searched, pixels.
+    max_template_px : int
+        Longer side of the downsampled template.
+    min_score : float
+        Correlation peaks below this are rejected.
+
+    Returns
+    -------
+    (dx, dy, score) or None
+        Displacement in pixels and the correlation peak; None when the template has no
+        structure, the peak is below ``min_score`` or lies on the search border.
+    """
+    image0, image1 = np.asarray(image0), np.asarray(image1)
+    height, width = _check_images(image0, image1)
+    x0, y0, x1, y1 = _check_roi(roi, (height, width))
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape != (y1 - y0, x1 - x0):
+        raise ShapeError(f"expected shape {(y1 - y0, x1 - x0)} for `mask`, got {mask.shape}")
+    if not mask.any():
+        return None
+    factor = max(1, int(math.ceil(max(x1 - x0, y1 - y0) / float(max_template_px))))
+    radius = int(math.ceil(search_radius))
+    sx0, sy0 = max(x0 - radius, 0), max(y0 - radius, 0)
+    sx1, sy1 = min(x1 + radius, width), min(y1 + radius, height)
+
+    def shrink(image):
+        if factor == 1:
+            return np.ascontiguousarray(image, np.float32)
+        size = (max(1, image.shape[1] // factor), max(1, image.shape[0] // factor))
+        return cv2.resize(np.asarray(image, np.float32), size, interpolation=cv2.INTER_AREA)
+
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((7, 7), np.uint8))
+    template = shrink(to_grey(image0[y0:y1, x0:x1], "image0"))
+    template_mask = (shrink(grown) > 0.5).astype(np.float32)
+    search = shrink(to_grey(image1[sy0:sy1, sx0:sx1], "image1"))
+    if (
+        search.shape[0] < template.shape[0]
+        or search.shape[1] < template.shape[1]
+        or template_mask.sum() < 16
+        or float(np.std(template[template_mask > 0])) < 1.0
+    ):
+        return None
+    scores = cv2.matchTemplate(search, template, cv2.TM_CCOEFF_NORMED, mask=template_mask)
+    scores = np.nan_to_num(scores, nan=-1.0, posinf=-1.0, neginf=-1.0)
+    _, peak, _, (px, py) = cv2.minMaxLoc(scores)
+    if peak < min_score:
+        return None
+    rows, cols = scores.shape
+    if (px in (0, cols - 1) and cols > 1 and (sx0 > 0 if px == 0 else sx1 < width)) or (
+        py in (0, rows - 1) and rows > 1 and (sy0 > 0 if py == 0 else sy1 < height)
+    ):
+        return None  # the best match lies on the search border: the motion may be larger
+
+    def vertex(a, b, c):
+        denominator = a - 2.0 * b + c
+        return 0.0 if denominator >= 0 else float(np.clip(0.5 * (a - c) / denominator, -0.5, 0.5))
+
+    fx = vertex(scores[py, px - 1], peak, scores[py, px + 1]) if 0 < px < cols - 1 else 0.0
+    fy = vertex(scores[py - 1, px], peak, scores[py + 1, px]) if 0 < py < rows - 1 else 0.0
+    # template origin x0 maps to (sx0 + factor * position) in frame t+1
+    dx = sx0 + factor * (px + fx) - x0
+    dy = sy0 + factor * (py + fy) - y0
+    return float(dx), float(dy), float(peak)
 
 
 def _texture_weight(image_x, image_y, sigma: float, scale: float) -> np.ndarray:

@@ -69,6 +69,12 @@ class TrackerConfig:
         With at least this many SIFT matches, their pose seeds the optical flow (the projected
         model motion is the flow's initial value). Not in the paper; it extends the flow's reach
         to motions beyond its coarse-to-fine capture range.
+    flow_translation_search : float
+        Rigid models, when no SIFT pose seeds the flow: the object's image translation, found by
+        template matching (:func:`cuetrack.cues.flow.translation_search`) within this many times
+        sqrt(silhouette area) pixels, seeds it instead (a constant initial flow, then
+        ``flow_levels_with_guess`` levels). 0 switches it off. Not in the paper; it extends the
+        flow's reach where SIFT finds nothing (homogeneous objects), see Notes of the tracker.
     flow_levels_with_guess : int
         Pyramid levels of the flow when it starts from the SIFT pose's projected motion (measured on
         teabox-fast 320x240: the full pyramid left 11.7 px median error from an exact start, 3 levels
@@ -126,6 +132,7 @@ class TrackerConfig:
     sift_keyframe: bool = True
     sift_min_matches_per_camera: int = 5
     min_sift_for_flow_guess: int = 8
+    flow_translation_search: float = 1.5
     flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
     region_window_relative: float = 0.09
@@ -155,6 +162,8 @@ class TrackerConfig:
             raise ConfigError(f"expected max_refinement_iter >= 1, got {self.max_refinement_iter}")
         if not self.refinement_tol > 0:
             raise ConfigError(f"expected refinement_tol > 0, got {self.refinement_tol}")
+        if not (isinstance(self.flow_translation_search, (int, float)) and self.flow_translation_search >= 0):
+            raise ConfigError(f"expected a number >= 0 for `flow_translation_search`, got {self.flow_translation_search!r}")
 
     def with_cues(self, cues) -> TrackerConfig:
         if isinstance(cues, str):

@@ -8,8 +8,10 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    (drift-free anchors). Their pose, if enough matches agree with it, seeds step 2.
 2. Optical flow I_t -> I_{t+1} inside the object region (III-A), data term off where the
    occlusion map r(x) of frame t says occluded (Eq. 7), started from the model motion of the
-   SIFT pose when there is one; flow correspondences (x + w(x), X) at interior pixels (rigid)
-   or visible vertices (articulated), weighted by the confidence c(x) (Eq. 8).
+   SIFT pose when there is one, otherwise (rigid models) from the object's image translation
+   found by template matching; flow correspondences (x + w(x), X) at interior pixels (rigid)
+   or visible vertices (articulated), weighted by the confidence c(x) (Eq. 8, times a texture
+   factor that discounts the smoothness fill-in of flat regions).
 3. Prediction: pose from flow + SIFT (Section V with n_C := n_OF), then correspondences whose
    reprojection error is an outlier are dropped and the pose re-solved; a prediction the
    remaining matches do not agree with is rejected (the last pose is kept).
@@ -22,7 +24,19 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 
 Deviations from the paper (SIFT seeding the flow, first-frame SIFT anchors, outlier rejection
 for flow too, pixel sampling, occlusion-aware contour, a size-scaled density window) are measured and documented
-on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`.
+on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow's texture factor on
+:class:`~cuetrack.cues.flow.FlowConfig`.
+
+Notes
+-----
+Translation search (``flow_translation_search``): the variational flow's coarse-to-fine scheme
+captures motions up to roughly its search margin and a few pixels at its coarsest level, which
+on a small object means ~15-20 px. Without SIFT (homogeneous objects, or cues region + flow) a
+template match of the object region, searched within 1.5 sqrt(silhouette area) pixels, seeds
+the flow instead. Measured: teabox-fast 320x240 (14-26 px per frame), region + flow, mean
+rotation error 81.6 deg (lost at frame 1) -> 1.6 deg; puncher-noise 640x480, 40 frames (motions
+up to 130 px, noise sigma 60), all cues: lost at frame 5 -> tracked, 7.3 deg / 6.1 mm mean; ~10 ms
+per camera where it runs. Sequences where SIFT seeds the flow are unchanged.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
@@ -381,7 +395,7 @@ class Tracker:
         return self.model.vertices, self.model.vertex_segments
 
     def _flow_correspondences(self, grey, guess: Pose | None = None) -> list[Correspondences]:
-        from cuetrack.cues.flow import compute_flow, flow_correspondences
+        from cuetrack.cues.flow import compute_flow, flow_correspondences, translation_search
 
         cfg = self.config
 
@@ -389,6 +403,12 @@ class Tracker:
             if not render.mask.any():
                 return None
             initial_flow = None if guess is None else self._model_flow(render, guess)
+            if initial_flow is None and cfg.flow_translation_search > 0 and not self.model.is_articulated:
+                radius = max(cfg.flow.search_margin, cfg.flow_translation_search * np.sqrt(render.mask.sum()))
+                shift = translation_search(self._previous_grey[c], grey[c], render.mask, render.roi, radius)
+                if shift is not None:
+                    initial_flow = np.empty(render.mask.shape + (2,), np.float32)
+                    initial_flow[...] = shift[:2]
             flow_config = cfg.flow
             if initial_flow is not None:
                 # Only the residual motion is left: a shallow pyramid keeps the coarse levels, where
