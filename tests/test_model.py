@@ -23,6 +23,18 @@ def test_box_model_diameter_and_center():
     assert not model.is_articulated
 
 
+def test_diameter_is_exact_on_large_meshes():
+    # 40k vertices, one far spike: a vertex sample would miss it, the hull does not
+    sphere = trimesh.creation.icosphere(subdivisions=6, radius=0.1)
+    vertices = sphere.vertices.copy()
+    tip = int(np.argmax(vertices[:, 0]))
+    vertices[tip] *= 1.5
+    model = Model(vertices, sphere.faces, name="spiky sphere")
+    assert vertices.shape[0] > 40000
+    far = np.linalg.norm(vertices - vertices[tip], axis=1).max()
+    assert model.diameter == pytest.approx(far, rel=1e-9)
+
+
 @pytest.mark.parametrize("suffix", ["obj", "ply", "stl", "glb"])
 def test_load_mesh_formats_round_trip(tmp_path, suffix):
     box = trimesh.creation.box((0.1, 0.2, 0.3))

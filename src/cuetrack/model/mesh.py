@@ -104,12 +104,35 @@ class Model:
 
     @cached_property
     def diameter(self) -> float:
-        """Largest distance between two rest-pose vertices (bounding-box diagonal bound), metres."""
+        """Largest distance between two rest-pose vertices, metres.
+
+        The farthest pair lies on the convex hull, so only the hull's vertices are compared:
+        exactly up to 4000 of them; for larger hulls the best of all pairs in a 4000-vertex
+        sample and of farthest-point walks from the six axis-extreme vertices (each walk
+        jumps to the vertex farthest from the current one until the distance stops growing),
+        which catches isolated far vertices that a sample misses.
+        """
         v = self.vertices
-        if v.shape[0] > 4000:
-            v = v[np.random.default_rng(0).choice(v.shape[0], 4000, replace=False)]
-        d2 = (v * v).sum(1)
-        return float(np.sqrt(max((d2[:, None] + d2[None, :] - 2 * v @ v.T).max(), 0.0)))
+        if v.shape[0] > 64:
+            try:
+                from scipy.spatial import ConvexHull
+
+                v = v[ConvexHull(v).vertices]
+            except Exception:  # flat or degenerate point sets: every vertex is a candidate
+                pass
+        if v.shape[0] <= 4000:
+            return _max_pairwise_distance(v)
+        best = _max_pairwise_distance(v[np.random.default_rng(0).choice(v.shape[0], 4000, replace=False)])
+        for start in np.concatenate([v.argmin(0), v.argmax(0)]):
+            current, reach = int(start), 0.0
+            for _ in range(16):
+                distances = np.linalg.norm(v - v[current], axis=1)
+                farthest = int(np.argmax(distances))
+                if distances[farthest] <= reach:
+                    break
+                current, reach = farthest, float(distances[farthest])
+            best = max(best, reach)
+        return best
 
     @cached_property
     def center(self) -> np.ndarray:
@@ -350,3 +373,9 @@ def save_model(folder, model: Model, mesh_name: str = "model.obj") -> Path:
     if model.is_articulated:
         save_skeleton(folder / "skeleton.json", model.tree, model.vertex_segments)
     return path
+
+
+def _max_pairwise_distance(points: np.ndarray) -> float:
+    """Largest distance between two of the points (all pairs)."""
+    d2 = (points * points).sum(1)
+    return float(np.sqrt(max((d2[:, None] + d2[None, :] - 2 * points @ points.T).max(), 0.0)))
