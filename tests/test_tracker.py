@@ -137,6 +137,9 @@ def test_config_file_and_overrides(tmp_path):
     config = build_config(tmp_path / "c.yaml", ["solver.max_num_iter=7"], None, no_occlusion=True)
     assert config.cues == ("region", "flow") and config.flow.smoothness_weight == 400.0
     assert config.solver.max_num_iter == 7 and not config.occlusion_detection
+    # a section given in part keeps the rest of the tracker's default for it (texture off)
+    partial = build_config(None, ["region.num_iter=5"], None)
+    assert partial.region.num_iter == 5 and partial.region == dataclasses.replace(TrackerConfig().region, num_iter=5)
     with pytest.raises(ConfigError, match="unknown key `config.flow.nope`"):
         build_config(None, ["flow.nope=1"])
     with pytest.raises(ConfigError, match="cues"):

@@ -35,20 +35,25 @@ def _field_types(cls) -> dict:
     return {f.name: hints.get(f.name) for f in dataclasses.fields(cls)}
 
 
-def config_from_dict(cls, data: dict | None, where: str = "config"):
-    """Build ``cls`` from a (partial) nested dict; missing keys keep their defaults."""
+def config_from_dict(cls, data: dict | None, where: str = "config", base=None):
+    """Build ``cls`` from a (partial) nested dict; missing keys keep their defaults.
+
+    ``base`` is the instance whose values the missing keys keep (default ``cls()``); nested
+    sections start from the enclosing default's value, so a section given in part keeps the
+    rest of that default (e.g. the tracker's region config, which differs from ``RegionConfig()``).
+    """
     data = data or {}
     if not isinstance(data, dict):
         raise ConfigError(f"expected a mapping for `{where}`, got {type(data).__name__}")
     types = _field_types(cls)
-    defaults = cls()
+    defaults = cls() if base is None else base
     kwargs = {}
     for key, value in data.items():
         if key not in types:
             raise ConfigError(f"unknown key `{where}.{key}`; expected one of {sorted(types)}")
         default = getattr(defaults, key)
         if dataclasses.is_dataclass(default):
-            kwargs[key] = config_from_dict(type(default), value, f"{where}.{key}")
+            kwargs[key] = config_from_dict(type(default), value, f"{where}.{key}", base=default)
         elif isinstance(default, tuple):
             if isinstance(value, str):
                 value = [v.strip() for v in value.split(",") if v.strip()]
