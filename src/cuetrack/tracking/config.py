@@ -34,7 +34,10 @@ class TrackerConfig:
         Upper bound on render -> level set -> match -> solve rounds per frame (step 5).
     refinement_tol : float
         Stop refining when the mean vertex motion of one round is below this fraction of the
-        model's diameter.
+        model's diameter. Default 0.002 (0.4 mm on a 20 cm object): against 0.0005, the mean
+        rotation errors of five sequences (teapot and car turntables, teabox-fast, stereo-noise
+        sigma 60, rbot-style) moved by -0.2..+0.06 deg, 15-20 % less time per frame; one camera
+        rarely settles below 0.0005 (teabox-fast: 6.4 of at most 8 rounds).
     roi_margin_px : int
         Margin around the projected model for every region of interest.
     region_grey : bool
@@ -122,7 +125,7 @@ class TrackerConfig:
     cues: tuple = CUES
     occlusion_detection: bool = True
     max_refinement_iter: int = 8
-    refinement_tol: float = 5e-4
+    refinement_tol: float = 2e-3
     roi_margin_px: int = 24
     region_grey: bool = False
     flow_sampling: str = "auto"
