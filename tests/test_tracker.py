@@ -155,6 +155,15 @@ def test_demo_runs_in_clean_directory(tmp_path, monkeypatch, capsys):
     run = tmp_path / "cuetrack-demo" / "run"
     assert (run / "poses.jsonl").exists() and (run / "report.md").exists()
     assert any((run / "overlays").rglob("*.png"))
+    # a second demo in the same folder replaces its own earlier output
+    assert main(["demo", "--frames", "3", "--size", "160x120"]) == 0
+    assert "replacing the earlier demo output" in capsys.readouterr().out
+    assert len((run / "poses.jsonl").read_text().splitlines()) == 3
+    # but never deletes foreign files
+    (run / "poses.jsonl").unlink()
+    (run / "notes.txt").write_text("mine")
+    assert main(["demo", "--frames", "3", "--size", "160x120"]) != 0
+    assert (run / "notes.txt").exists()
 
 
 def test_printed_config_documents_every_key_and_round_trips(tmp_path):

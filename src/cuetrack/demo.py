@@ -26,10 +26,11 @@ def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int
     out = Path(out)
     frames = frames or DEMO_FRAMES
     sequence_dir = out / "sequence"
+    run_dir = out / "run"
+    _clear_previous_demo(sequence_dir, run_dir)
     print(f"[1/3] synthesising `{preset}` ({frames} frames) into {sequence_dir}")
     write_preset(preset, sequence_dir, seed=0, frames=frames, size=size)
     sequence = open_sequence(sequence_dir)
-    run_dir = out / "run"
     print(f"[2/3] tracking with region + flow + SIFT cues into {run_dir}")
     summary = track_sequence(sequence, run_dir, TrackerConfig(), overlays=True, video=True)
     print("[3/3] evaluating against ground truth")
@@ -54,3 +55,28 @@ def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int
     for p in (paths.values() if isinstance(paths, dict) else paths):
         print(f"wrote {p}")
     return 0
+
+
+def _clear_previous_demo(sequence_dir: Path, run_dir: Path) -> None:
+    """Remove the outputs of an earlier demo in the same folder, and nothing else.
+
+    Only folders the demo writes are removed: a ``sequence`` folder holding a synthetic sequence
+    (``sequence.json`` with ground truth under ``gt/``) and a ``run`` folder holding a run's
+    ``poses.jsonl``. Anything else in their place is an error, not deleted.
+    """
+    import shutil
+
+    from cuetrack.errors import InputError
+
+    for folder, marker in ((sequence_dir, "sequence.json"), (run_dir, "poses.jsonl")):
+        if not folder.exists():
+            continue
+        if folder.is_dir() and not any(folder.iterdir()):
+            continue
+        if not (folder / marker).is_file():
+            raise InputError(
+                f"expected the folder `{folder}` to be absent or an earlier demo's output, got "
+                f"other files there; move them or run the demo elsewhere"
+            )
+        print(f"replacing the earlier demo output in {folder}")
+        shutil.rmtree(folder)
