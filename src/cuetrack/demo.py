@@ -60,9 +60,9 @@ def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int
 def _clear_previous_demo(sequence_dir: Path, run_dir: Path) -> None:
     """Remove the outputs of an earlier demo in the same folder, and nothing else.
 
-    Only folders the demo writes are removed: a ``sequence`` folder holding a synthetic sequence
-    (``sequence.json`` with ground truth under ``gt/``) and a ``run`` folder holding a run's
-    ``poses.jsonl``. Anything else in their place is an error, not deleted.
+    Only folders the demo writes are removed: a ``sequence`` folder holding a ``sequence.json``
+    and a ``run`` folder holding a ``poses.jsonl``. Anything else in their place is an error,
+    not deleted (empty folders are left as they are).
     """
     import shutil
 
