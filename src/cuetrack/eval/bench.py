@@ -554,7 +554,8 @@ def _add_plot(doc: Document, png, name: str, caption: str) -> None:
         doc.image(png, name, caption)
 
 
-def _section_fig5(doc, result, experiment):
+def _cue_runs_section(doc, result, experiment, tracked_header, error_key, error_header, paper, figure):
+    """One row per cue combination: frames tracked, failure, mean errors, the paper's result."""
     rows = _by_group(result, experiment.key)
     table = []
     for spec, r, _ in rows:
@@ -566,55 +567,35 @@ def _section_fig5(doc, result, experiment):
                 f"{r['frames_tracked']} / {n - 1}" if r else "crashed",
                 _failure_text(r),
                 _fmt(r and r.get("rotation_deg_mean")),
-                _fmt(r and r.get("translation_mm_mean")),
-                PAPER_FIG5.get(cues, "–"),
+                _fmt(r and r.get(error_key)),
+                paper.get(cues, "–"),
             ]
         )
-    doc.table(
-        [
-            "cues",
-            "frames tracked / after frame 0",
-            "failure frame",
-            "mean rotation error (°)",
-            "mean translation error (mm)",
-            "paper (Fig. 5)",
-        ],
-        table,
-    )
+    headers = [
+        "cues",
+        tracked_header,
+        "failure frame",
+        "mean rotation error (°)",
+        error_header,
+        f"paper ({figure})",
+    ]
+    doc.table(headers, table)
     _add_plot(
         doc, _error_curves(rows), f"{experiment.key}.png", f"{experiment.title}: error per frame"
+    )
+
+
+def _section_fig5(doc, result, experiment):
+    _cue_runs_section(
+        doc, result, experiment, "frames tracked / after frame 0", "translation_mm_mean",
+        "mean translation error (mm)", PAPER_FIG5, "Fig. 5",
     )
 
 
 def _section_fig7(doc, result, experiment):
-    rows = _by_group(result, experiment.key)
-    table = []
-    for spec, r, _ in rows:
-        cues = spec.group.get("cues")
-        n = r.get("num_frames") if r else None
-        table.append(
-            [
-                cues,
-                f"{r['frames_tracked']} / {n - 1}" if r else "crashed",
-                _failure_text(r),
-                _fmt(r and r.get("rotation_deg_mean")),
-                _fmt(r and r.get("vertex_mm_mean")),
-                PAPER_FIG7.get(cues, "–"),
-            ]
-        )
-    doc.table(
-        [
-            "cues",
-            "frames tracked",
-            "failure frame",
-            "mean rotation error (°)",
-            "mean vertex error (mm)",
-            "paper (Fig. 7)",
-        ],
-        table,
-    )
-    _add_plot(
-        doc, _error_curves(rows), f"{experiment.key}.png", f"{experiment.title}: error per frame"
+    _cue_runs_section(
+        doc, result, experiment, "frames tracked", "vertex_mm_mean", "mean vertex error (mm)",
+        PAPER_FIG7, "Fig. 7",
     )
 
 
