@@ -344,7 +344,9 @@ def run_occlusion(sequence, config: OcclusionConfig):
             0, frame["image"], frame["vertices"], visible, mask=frame["mask"]
         )
         dense = occlusion_map(frame["vertices"], visible, occluded, frame["mask"])
-        model.update(0, frame["image"], frame["vertices"], visible & ~occluded, mask=frame["mask"])
+        model.update(
+            0, frame["image"], frame["vertices"], visible & ~occluded, mask=frame["mask"], occluded_vertices=occluded
+        )
         vertex_times.append((time.perf_counter() - start) * 1e3)
         truth = frame["truth"]
         true_positive += int((dense & truth).sum())

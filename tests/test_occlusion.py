@@ -14,6 +14,7 @@ from cuetrack.cues.occlusion import (
     histogram_distance,
     occlusion_map,
     patch_histograms,
+    shifted_histogram_distance,
     to_grey,
 )
 from cuetrack.errors import ConfigError, InputError, ShapeError
@@ -111,6 +112,69 @@ def test_histogram_distance_bounds():
     np.testing.assert_allclose(soft[0, [7, 8]], [0.125, 0.125])
 
 
+def test_shifted_histogram_distance():
+    a = np.zeros((3, 16))
+    a[0, 5] = 1.0  # a flat patch
+    a[1, [2, 12]] = 0.5  # a two-tone patch
+    a[2, 15] = 1.0  # at the top of the range
+    brighter = np.roll(a, 1, axis=1)
+    brighter[2] = 0.0
+    brighter[2, 14] = 1.0  # row 2: one bin darker instead
+    np.testing.assert_allclose(histogram_distance(a, brighter), [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(shifted_histogram_distance(a, brighter, 0), [1.0, 1.0, 1.0])
+    np.testing.assert_allclose(shifted_histogram_distance(a, brighter, 1), [0.0, 0.0, 0.0], atol=1e-12)
+    # a shift of three bins is not a brightness change of up to two
+    np.testing.assert_allclose(shifted_histogram_distance(a[:2], np.roll(a[:2], 3, axis=1), 2), [1.0, 1.0])
+    # mass pushed past the end of the range counts as a mismatch
+    half = np.zeros((1, 16))
+    half[0, [0, 15]] = 0.5
+    np.testing.assert_allclose(shifted_histogram_distance(half, half, 3), [0.0])
+    assert shifted_histogram_distance(half, np.roll(half, 1, axis=1), 1)[0] == pytest.approx(0.5)
+
+
+def test_effective_threshold_rises_with_a_global_change():
+    rng = np.random.default_rng(3)
+    config = OcclusionConfig(threshold=0.5, outlier_mads=3.0, max_threshold=0.8)
+    model = AppearanceModel(10, 1, config=config)
+    # most vertices look as before, a quarter are covered: the fixed threshold stays
+    partly_covered = np.concatenate([rng.uniform(0.02, 0.15, 300), rng.uniform(0.7, 1.0, 100)])
+    assert model.effective_threshold(partly_covered) == pytest.approx(0.5)
+    # the whole object changed (it turned under a fixed light): the threshold rises, capped
+    turned = rng.uniform(0.1, 0.9, 400)
+    assert model.effective_threshold(turned) == pytest.approx(0.8)
+    assert model.effective_threshold(turned[:5]) == 0.5  # too few vertices for statistics
+    fixed = AppearanceModel(10, 1, config=OcclusionConfig(threshold=0.5, outlier_mads=0.0))
+    assert fixed.effective_threshold(turned) == 0.5
+
+
+def test_long_occluded_vertices_take_the_current_view(scene):
+    model = _model(scene, max_occluded_frames=2)
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    image = scene["occluded_image"]
+    first, _ = model.detect(0, image, vertices_1, visible, mask=scene["mask_1"])
+    assert first.sum() > 50
+    for frame in range(3):
+        occluded, _ = model.detect(0, image, vertices_1, visible, mask=scene["mask_1"])
+        if frame < 2:
+            np.testing.assert_array_equal(occluded, first)  # frozen: still occluded
+        model.update(
+            0, image, vertices_1, visible & ~occluded, mask=scene["mask_1"], occluded_vertices=occluded
+        )
+    # occluded in three consecutive updates (> 2): the occluder is now their appearance
+    np.testing.assert_allclose(
+        model.patches[0, first], extract_patches(image, vertices_1[first], model.patch_size)
+    )
+    assert not model.occluded_frames[0].any()
+    assert not model.detect(0, image, vertices_1, visible, mask=scene["mask_1"])[0].any()
+    # without the option the appearance stays frozen for good
+    frozen = _model(scene, max_occluded_frames=0)
+    for _ in range(4):
+        occluded, _ = frozen.detect(0, image, vertices_1, visible, mask=scene["mask_1"])
+        frozen.update(0, image, vertices_1, visible & ~occluded, mask=scene["mask_1"], occluded_vertices=occluded)
+    np.testing.assert_array_equal(occluded, first)
+
+
 def test_extract_patches_bilinear():
     image = np.add.outer(np.arange(20.0) * 10, np.arange(30.0))  # value = 10 y + x
     patches = extract_patches(image, np.array([[5.5, 7.25]]), 3)
@@ -176,7 +240,8 @@ def test_silhouette_mask_ignores_background_near_contour(scene):
     visible = np.ones(len(vertices_0), bool)
     image_1 = scene["image_1"].copy()
     image_1[~scene["mask_1"]] = 0.0
-    config = OcclusionConfig(threshold=0.35)
+    # the paper's per-vertex rule: this test is about the masks alone
+    config = OcclusionConfig(threshold=0.35, outlier_mads=0.0)
     model = AppearanceModel(len(vertices_0), 1, config=config)
     model.initialise(0, scene["image_0"], vertices_0, visible, mask=scene["mask_0"])
     with_mask = model.detect(0, image_1, vertices_1, visible, mask=scene["mask_1"])[0]
@@ -273,3 +338,23 @@ def test_bad_input(scene):
             np.ones((5, 5), bool),
             (0, 0, 8, 8),
         )
+
+
+
+def test_global_appearance_change_is_no_occlusion(scene):
+    # the whole object loses contrast and brightens (a lighting change): every distance rises
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    changed = scene["image_1"] * 0.6 + 60
+    paper_rule = _model(scene, outlier_mads=0.0, max_occluded_frames=0)
+    assert paper_rule.detect(0, changed, vertices_1, visible, mask=scene["mask_1"])[0].mean() > 0.1
+    model = _model(scene)
+    assert model.detect(0, changed, vertices_1, visible, mask=scene["mask_1"])[0].mean() < 0.05
+    # the same change with an occluder in front: the occluder still stands out
+    image = scene["occluded_image"].copy()
+    free = scene["mask_1"] & ~scene["truth"]
+    image[free] = changed[free]
+    occluded, _ = model.detect(0, image, vertices_1, visible, mask=scene["mask_1"])
+    inside, outside = _vertex_truth(vertices_1, margin=model.patch_size // 2)
+    assert occluded[inside].mean() > 0.9
+    assert occluded[outside].mean() < 0.02

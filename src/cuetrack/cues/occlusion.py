@@ -14,6 +14,11 @@ their appearance, ``f_t = (1 − a) f_{t−1} + a I`` (Eq. 10); occluded ones ke
 
 The OCR of the paper lost the threshold and ``a``; the defaults of :class:`OcclusionConfig`
 come from the precision/recall experiment in ``benchmarks/bench_sift.py``.
+
+Two additions keep the detector from taking the object's own change of appearance for an
+occluder (both switchable, see :class:`OcclusionConfig`): the threshold rises with the spread
+of the frame's distances (``outlier_mads``, ``max_threshold``), and a vertex occluded for more
+than ``max_occluded_frames`` updates takes the current view as its appearance.
 """
 
 from __future__ import annotations
@@ -87,6 +92,33 @@ class OcclusionConfig:
         With a silhouette mask, patch pixels count only where they are inside the silhouette in
         both the stored and the current view; a vertex with less than this fraction of its
         patch left is not tested (left unoccluded). Default 0.25.
+    outlier_mads : float
+        Not in the paper. A vertex is occluded only when ``d`` also stands out from the
+        object's own change: the effective threshold is
+        ``max(threshold, min(median + outlier_mads · σ, max_threshold))``, with the median and
+        σ = 1.4826 × the median absolute deviation of this frame's distances at the vertices
+        that were unoccluded in the last update. An occluder covers part of the object and
+        stands out from the rest; a change of the whole object's appearance (turning under a
+        fixed light, foreshortening, a lighting change, a pose error) raises every distance
+        and is no occlusion. Default 3; 0 gives the paper's fixed threshold.
+    max_threshold : float
+        Cap of the effective threshold: a distance above it is an occlusion however much of the
+        object changed (histograms overlapping by less than ``1 − max_threshold``).
+        Default 0.8.
+    min_outlier_vertices : int
+        Fewest vertices for those statistics; with fewer the fixed threshold is used.
+    max_occluded_frames : int
+        Not in the paper. A vertex found occluded in more than this many consecutive updates
+        takes the current view as its appearance again (0: never). Eq. (10) freezes the
+        appearance of occluded vertices; once the object has turned or the light has changed,
+        a frozen appearance differs from every later view, so a vertex once found occluded
+        (rightly or not) would stay occluded for good, and more join it frame by frame.
+        Default 5.
+    shift_tolerance_bins : int
+        Not in the paper. ``d`` is the smallest Eq. (9) distance over shifts of the current
+        histogram by up to this many bins (:func:`shifted_histogram_distance`): a brightness
+        change of the object's own surface then costs little. Default 0 (Eq. 9 as it is):
+        measured, 2 bins also hide real occluders (see Notes).
 
     Notes
     -----
@@ -97,7 +129,17 @@ class OcclusionConfig:
     0.874; 0.55 gave 0.873). Lower thresholds raise recall (0.96 at 0.3) at the cost of
     precision (0.60); a slow update (``a = 0.05``) cannot follow the lighting drift (precision
     0.75 at 0.5), a fast one (``a = 0.5``) lets missed occluder pixels leak into the model
-    (recall drops at high thresholds).
+    (recall drops at high thresholds). These numbers are for the paper's rule alone
+    (``outlier_mads = 0``, ``max_occluded_frames = 0``). With the defaults the same sweep gives
+    precision 0.96, recall 0.85, F1 0.899 at ``threshold = 0.5`` (0.905 at 0.4).
+
+    The additions were chosen on tracking, where the object turns under a fixed light and a
+    frame step of 3-4 moves it by 25-35 px (``cuetrack bench --suite rbot``; the RBOT-style
+    set, rotation and translation errors below 5° and 5 cm): with the paper's rule alone the
+    detector flagged 10 % of the visible vertices of an unoccluded object after one frame and
+    70 % after fifteen (frozen appearances), and the contour and flow lost those pixels.
+    ``shift_tolerance_bins = 2`` helped there as much but lowered the distances of real
+    occluders (median 0.89 to 0.75 on the ``occluders`` preset) and lost them.
     """
 
     threshold: float = 0.5
@@ -106,6 +148,11 @@ class OcclusionConfig:
     num_bins: int = 16
     soft_binning: bool = True
     min_patch_fraction: float = 0.25
+    outlier_mads: float = 3.0
+    max_threshold: float = 0.8
+    min_outlier_vertices: int = 20
+    max_occluded_frames: int = 5
+    shift_tolerance_bins: int = 0
 
     def __post_init__(self):
         if not 0.0 <= self.threshold <= 1.0:
@@ -129,6 +176,22 @@ class OcclusionConfig:
         if not 0.0 <= self.min_patch_fraction <= 1.0:
             raise ConfigError(
                 f"expected a value in [0, 1] for `min_patch_fraction`, got {self.min_patch_fraction}"
+            )
+        if not 0.0 <= self.max_threshold <= 1.0:
+            raise ConfigError(f"expected a value in [0, 1] for `max_threshold`, got {self.max_threshold}")
+        if not self.outlier_mads >= 0:
+            raise ConfigError(f"expected a non-negative number for `outlier_mads`, got {self.outlier_mads!r}")
+        if not isinstance(self.shift_tolerance_bins, (int, np.integer)) or self.shift_tolerance_bins < 0:
+            raise ConfigError(
+                f"expected a non-negative integer for `shift_tolerance_bins`, got {self.shift_tolerance_bins!r}"
+            )
+        if not isinstance(self.max_occluded_frames, (int, np.integer)) or self.max_occluded_frames < 0:
+            raise ConfigError(
+                f"expected a non-negative integer for `max_occluded_frames`, got {self.max_occluded_frames!r}"
+            )
+        if not isinstance(self.min_outlier_vertices, (int, np.integer)) or self.min_outlier_vertices < 1:
+            raise ConfigError(
+                f"expected a positive integer for `min_outlier_vertices`, got {self.min_outlier_vertices!r}"
             )
 
 
@@ -293,6 +356,36 @@ def histogram_distance(histograms_a: np.ndarray, histograms_b: np.ndarray) -> np
     return np.minimum(distance, 1.0)  # rounding of the normalisation
 
 
+def shifted_histogram_distance(histograms_a, histograms_b, max_shift: int) -> np.ndarray:
+    """Eq. (9) minimised over shifts of ``p_b`` by up to ``max_shift`` bins either way.
+
+    ``d_s = ½ Σ_b |p_a(b) − p_b(b + s)|``, mass shifted past either end counting as mismatch;
+    returns ``min_{|s| ≤ max_shift} d_s`` per row (``max_shift = 0``: Eq. 9). A change of
+    brightness by up to ``max_shift`` bin widths (shading as the object turns, a lighting
+    change) then costs only the blur it causes, while a different surface in front still
+    differs in every shift.
+
+    Parameters
+    ----------
+    histograms_a, histograms_b : (N, B) float
+    max_shift : int
+
+    Returns
+    -------
+    (N,) float
+    """
+    a = np.asarray(histograms_a, dtype=np.float64)
+    b = np.asarray(histograms_b, dtype=np.float64)
+    best = histogram_distance(a, b)
+    mass_a, mass_b = a.sum(axis=-1), b.sum(axis=-1)
+    for shift in range(1, min(int(max_shift), a.shape[-1] - 1) + 1):
+        for kept_a, kept_b in ((a[:, shift:], b[:, :-shift]), (a[:, :-shift], b[:, shift:])):
+            lost = (mass_a - kept_a.sum(axis=-1)) + (mass_b - kept_b.sum(axis=-1))
+            distance = 0.5 * (np.abs(kept_a - kept_b).sum(axis=-1) + lost)
+            best = np.minimum(best, distance)
+    return np.minimum(best, 1.0)
+
+
 def _mask_geometry(mask, roi, height: int, width: int, name: str):
     """Return (mask float32, offset) for a full-image or ROI-shaped silhouette."""
     if mask is None:
@@ -371,6 +464,8 @@ class AppearanceModel:
         self.patches = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
         self.patch_weights = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
         self.valid = np.zeros((self.num_cameras, self.num_vertices), bool)
+        self.occluded_frames = np.zeros((self.num_cameras, self.num_vertices), np.int64)
+        self.last_occluded = np.zeros((self.num_cameras, self.num_vertices), bool)
 
     @property
     def patch_size(self) -> int:
@@ -439,6 +534,8 @@ class AppearanceModel:
             camera_index, image, vertices_pixels, visible, "visible"
         )
         self.valid[camera] = False
+        self.occluded_frames[camera] = 0
+        self.last_occluded[camera] = False
         values, weights = self._sample(grey, pixels, index, mask, roi)
         self.patches[camera, index] = values
         self.patch_weights[camera, index] = weights
@@ -481,19 +578,70 @@ class AppearanceModel:
             self.patches[camera, index], weights, config.num_bins, config.soft_binning
         )
         tested = totals >= config.min_patch_fraction * values.shape[1]
-        d = histogram_distance(hist_a, hist_b)  # Eq. (9)
-        distances[index[tested]] = d[tested]
-        occluded[index[tested]] = d[tested] > config.threshold
+        d = shifted_histogram_distance(hist_a, hist_b, config.shift_tolerance_bins)[tested]  # Eq. (9)
+        index = index[tested]
+        distances[index] = d
+        # the robust statistics of the object's own change come from the vertices that were
+        # unoccluded in the last update: an occluder moving in does not shift them
+        reference = ~self.last_occluded[camera, index]
+        if np.count_nonzero(reference) < config.min_outlier_vertices:
+            reference = np.ones(index.size, bool)
+        occluded[index] = d > self.effective_threshold(d[reference])
         return occluded, distances
 
+    def effective_threshold(self, distances: np.ndarray) -> float:
+        """``max(threshold, min(median + outlier_mads · 1.4826 · MAD, max_threshold))`` of one
+        frame's distances."""
+        config = self.config
+        distances = np.asarray(distances, dtype=np.float64)
+        if config.outlier_mads <= 0 or distances.size < config.min_outlier_vertices:
+            return float(config.threshold)
+        median = float(np.median(distances))
+        spread = 1.4826 * float(np.median(np.abs(distances - median)))
+        relative = min(median + config.outlier_mads * spread, float(config.max_threshold))
+        return max(float(config.threshold), relative)
+
     def update(
-        self, camera_index: int, image, vertices_pixels, update_vertices, *, mask=None, roi=None
+        self,
+        camera_index: int,
+        image,
+        vertices_pixels,
+        update_vertices,
+        *,
+        mask=None,
+        roi=None,
+        occluded_vertices=None,
     ) -> None:
         """Eq. (10): ``f_t = (1 − a) f_{t−1} + a I`` at the selected vertices.
 
         Pass ``visible & ~occluded``: occluded vertices keep their appearance. Vertices without
-        a stored appearance take the current patch.
+        a stored appearance take the current patch. ``occluded_vertices`` (V,) bool, the
+        vertices found occluded in this frame, counts their consecutive occluded frames; past
+        ``config.max_occluded_frames`` they take the current patch (and count from 0 again).
         """
+        update_vertices = np.asarray(update_vertices).astype(bool)
+        if occluded_vertices is not None:
+            occluded_vertices = np.asarray(occluded_vertices).astype(bool)
+            if occluded_vertices.shape != (self.num_vertices,):
+                raise ShapeError(
+                    f"expected shape ({self.num_vertices},) for `occluded_vertices`, got "
+                    f"{occluded_vertices.shape}"
+                )
+            camera = int(camera_index)
+            if not 0 <= camera < self.num_cameras:
+                raise InputError(
+                    f"expected a camera index in [0, {self.num_cameras}) for `camera_index`, got {camera_index}"
+                )
+            self.last_occluded[camera] = occluded_vertices
+        if occluded_vertices is not None and self.config.max_occluded_frames > 0:
+            counts = self.occluded_frames[camera]
+            counts[occluded_vertices] += 1
+            counts[update_vertices & ~occluded_vertices] = 0
+            expired = counts > self.config.max_occluded_frames
+            if expired.any():
+                self.valid[camera, expired] = False  # taken fresh below
+                counts[expired] = 0
+                update_vertices = update_vertices | expired
         camera, grey, pixels, index = self._inputs(
             camera_index, image, vertices_pixels, update_vertices, "update_vertices"
         )

@@ -346,7 +346,7 @@ class Tracker:
                                                 mask=render.mask, roi=render.roi)
                 self._occluded_vertices[c] = occluded
                 appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded,
-                                  mask=render.mask, roi=render.roi)
+                                  mask=render.mask, roi=render.roi, occluded_vertices=occluded & render.visible_vertices)
                 visible = max(int(render.visible_vertices.sum()), 1)
                 occluded_fraction.append(float((occluded & render.visible_vertices).sum()) / visible)
                 # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
