@@ -14,7 +14,7 @@ from cuetrack.io.sequence import open_sequence
 from cuetrack.synth import write_preset
 from cuetrack.tracking.config import TrackerConfig
 from cuetrack.tracking.run import build_config, track_sequence
-from cuetrack.tracking.tracker import Tracker, pose_error
+from cuetrack.tracking.tracker import Tracker, pose_error, to_grey
 
 
 @pytest.fixture(scope="module")
@@ -200,3 +200,16 @@ def test_first_frame_sift_anchors_agree_with_ground_truth(teabox):
     expected = camera.project(sequence.model.tree.posed_points(gt[1], anchors.points_model, anchors.segment_ids))
     errors = np.linalg.norm(anchors.pixels - expected, axis=1)
     assert np.median(errors) < 1.0 and errors.max() < 3.5
+
+
+def test_arbitration_prefers_the_pose_the_new_image_shows(teabox):
+    # When the motion cues' prediction fails its consistency check the tracker keeps it only if
+    # the object/background colours of the previous frame agree with it in the new frame.
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig())
+    tracker.start(sequence.images(0), gt[0])
+    images = tracker._check_images(sequence.images(1))
+    grey = [to_grey(im) for im in images]
+    assert tracker._explains_image_better(gt[1], gt[0], images, grey)
+    assert not tracker._explains_image_better(gt[0], gt[1], images, grey)

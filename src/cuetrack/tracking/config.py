@@ -104,6 +104,13 @@ class TrackerConfig:
         Not in the paper, which applies r(x) to the motion cues only.
     occlusion_contour_margin_px : float
         The occluded area is grown by this before masking contour pixels.
+    arbitrate_predictions : bool
+        Not in the paper. When the motion cues' prediction fails its consistency check (median
+        residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
+        explain the new images better than the last pose's, by object and background colour
+        histograms of the previous frame (:mod:`cuetrack.cues.colour_model`). False: always
+        fall back to the last pose, which guards against motion cues that followed an
+        occluder but gives up the motion cues in noisy frames with large motion.
     num_threads : int
         Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
         number of cores; 1: sequential).
@@ -142,6 +149,7 @@ class TrackerConfig:
     region_window_range_px: tuple = (4.0, 24.0)
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
+    arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.5
     region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False))
