@@ -515,8 +515,11 @@ class Tracker:
             return result, fused
         errors = [self._reprojection_errors(c, result.pose) for c in fused]
         all_errors = np.concatenate(errors)
-        median = float(np.median(all_errors))
-        mad = float(np.median(np.abs(all_errors - median))) * 1.4826
+        finite = all_errors[np.isfinite(all_errors)]  # points behind the camera are inf
+        if finite.size == 0:
+            return result, fused
+        median = float(np.median(finite))
+        mad = float(np.median(np.abs(finite - median))) * 1.4826
         threshold = max(self.config.outlier_threshold_px, median + 3.0 * mad)
         kept = [c.subset(e <= threshold) for c, e in zip(fused, errors)]
         kept = [c for c in kept if len(c)]
