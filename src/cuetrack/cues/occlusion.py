@@ -616,17 +616,16 @@ class AppearanceModel:
 
         Pass ``visible & ~occluded``: occluded vertices keep their appearance. Vertices without
         a stored appearance take the current patch. ``occluded_vertices`` (V,) bool, the
-        vertices found occluded in this frame, counts their consecutive occluded frames; past
+        vertices found occluded in this frame: they are left out of the next frame's threshold
+        statistics (``outlier_mads``), and their consecutive occluded frames are counted; past
         ``config.max_occluded_frames`` they take the current patch (and count from 0 again).
         """
         update_vertices = np.asarray(update_vertices).astype(bool)
         if occluded_vertices is not None:
             occluded_vertices = np.asarray(occluded_vertices).astype(bool)
-            if occluded_vertices.shape != (self.num_vertices,):
-                raise ShapeError(
-                    f"expected shape ({self.num_vertices},) for `occluded_vertices`, got "
-                    f"{occluded_vertices.shape}"
-                )
+            for value, name in ((update_vertices, "update_vertices"), (occluded_vertices, "occluded_vertices")):
+                if value.shape != (self.num_vertices,):
+                    raise ShapeError(f"expected shape ({self.num_vertices},) for `{name}`, got {value.shape}")
             camera = int(camera_index)
             if not 0 <= camera < self.num_cameras:
                 raise InputError(

@@ -14,7 +14,9 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    factor that discounts the smoothness fill-in of flat regions).
 3. Prediction: pose from flow + SIFT (Section V with n_C := n_OF), then correspondences whose
    reprojection error is an outlier are dropped and the pose re-solved; a prediction the
-   remaining matches do not agree with is rejected (the last pose is kept).
+   remaining matches do not agree with is kept only when the new image agrees with it better
+   than with the last pose (object and background colours of frame t,
+   :mod:`cuetrack.cues.colour_model`), otherwise the last pose is kept.
 4. Refinement: render at the current pose, level-set segmentation with the shape prior
    (Eq. 13), contour matching (IV-B), solve with contour + flow + SIFT (Section V); repeat until
    the pose stops changing. Contour pixels the occlusion detector finds hidden at the
@@ -23,7 +25,8 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    next frame.
 
 Deviations from the paper (SIFT seeding the flow, first-frame SIFT anchors, outlier rejection
-for flow too, pixel sampling, occlusion-aware contour, a size-scaled density window) are measured and documented
+for flow too, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
+size-scaled density window) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow's texture factor on
 :class:`~cuetrack.cues.flow.FlowConfig`.
 
