@@ -209,7 +209,8 @@ def test_arbitration_prefers_the_pose_the_new_image_shows(teabox):
     gt = sequence.gt_poses
     tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig())
     tracker.start(sequence.images(0), gt[0])
-    images = tracker._check_images(sequence.images(1))
-    grey = [to_grey(im) for im in images]
-    assert tracker._explains_image_better(gt[1], gt[0], images, grey)
-    assert not tracker._explains_image_better(gt[0], gt[1], images, grey)
+    moved = tracker._check_images(sequence.images(1))
+    assert tracker._explains_image_better(gt[1], moved, [to_grey(im) for im in moved])
+    # the object did not move (frame 0 again): the same candidate is worse than the last pose
+    still = tracker._check_images(sequence.images(0))
+    assert not tracker._explains_image_better(gt[1], still, [to_grey(im) for im in still])

@@ -273,7 +273,7 @@ class Tracker:
             consistent = self._consistent(prediction, kept)
             if not consistent and prediction is not None and prediction.pose_estimated and cfg.arbitrate_predictions:
                 # the motion cues disagree: keep their pose only if the new image agrees with it
-                consistent = self._explains_image_better(prediction.pose, pose, images, grey)
+                consistent = self._explains_image_better(prediction.pose, images, grey)
                 diagnostics["prediction_arbitrated"] = "prediction" if consistent else "last pose"
             if consistent:
                 pose = prediction.pose
@@ -539,24 +539,22 @@ class Tracker:
         errors = np.concatenate([self._reprojection_errors(c, result.pose) for c in corrs]) if corrs else np.zeros(0)
         return errors.size >= self.config.min_sift_for_flow_guess and float(np.median(errors)) <= 0.5 * self.config.outlier_threshold_px
 
-    def _explains_image_better(self, candidate: Pose, current: Pose, images, grey) -> bool:
-        """Whether ``candidate``'s silhouettes explain the new images better than ``current``'s,
-        by colour histograms of object and background learnt from the previous frame at its
-        final pose (:mod:`cuetrack.cues.colour_model`), summed over the cameras."""
+    def _explains_image_better(self, candidate: Pose, images, grey) -> bool:
+        """Whether ``candidate``'s silhouettes explain the new images better than those of the
+        last pose, by colour histograms of object and background learnt from the previous frame
+        at that pose (:mod:`cuetrack.cues.colour_model`), summed over the cameras."""
         from cuetrack.cues.colour_model import ColourHistograms, silhouette_log_likelihood
 
         previous = self._previous_grey if self.config.region_grey else self._previous_images
         now = grey if self.config.region_grey else images
-        renders_a, renders_b = self._render_all(candidate), self._render_all(current)
         score = 0.0
-        for c, learnt in enumerate(self._renders):
-            if not learnt.mask.any():
+        for c, (a, b) in enumerate(zip(self._render_all(candidate), self._renders)):
+            if not b.mask.any():
                 continue
-            histograms = ColourHistograms.from_silhouette(previous[c], learnt.mask, learnt.roi)
+            histograms = ColourHistograms.from_silhouette(previous[c], b.mask, b.roi)
             if histograms is None:
                 continue
-            a, b = renders_a[c], renders_b[c]
-            boxes = [r.roi for r in (a, b, learnt) if r.mask.any()]
+            boxes = [r.roi for r in (a, b) if r.mask.any()]
             region = (min(r[0] for r in boxes), min(r[1] for r in boxes), max(r[2] for r in boxes), max(r[3] for r in boxes))
             score += silhouette_log_likelihood(now[c], histograms, a.mask, a.roi, region)
             score -= silhouette_log_likelihood(now[c], histograms, b.mask, b.roi, region)
