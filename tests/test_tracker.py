@@ -214,3 +214,25 @@ def test_arbitration_prefers_the_pose_the_new_image_shows(teabox):
     # the object did not move (frame 0 again): the same candidate is worse than the last pose
     still = tracker._check_images(sequence.images(0))
     assert not tracker._explains_image_better(gt[1], still, [to_grey(im) for im in still])
+
+
+def test_runaway_estimate_keeps_the_last_pose(teabox):
+    # A solve that throws the object out of every view (here: 1 km to the side) is not taken:
+    # the frame keeps the last pose and is flagged lost.
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig().with_cues("region"))
+    tracker.start(sequence.images(0), gt[0])
+    solve = tracker.solver.solve
+
+    def runaway(*args, **kwargs):
+        result = solve(*args, **kwargs)
+        moved = np.array(result.pose.object2world, dtype=float)
+        moved[0, 3] += 1000.0
+        return dataclasses.replace(result, pose=Pose(moved, result.pose.joint_angles))
+
+    tracker.solver.solve = runaway
+    result = tracker.step(sequence.images(1))
+    assert result.status == "lost" and result.diagnostics["pose_reverted"]
+    np.testing.assert_array_equal(np.asarray(result.pose.object2world), np.asarray(gt[0].object2world))
+    assert any(r.mask.any() for r in result.renders)

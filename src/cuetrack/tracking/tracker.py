@@ -43,7 +43,9 @@ per camera where it runs. Sequences where SIFT seeds the flow are unchanged.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
-when no pose could be estimated and no contour was found, or when the model leaves every view.
+when no pose could be estimated and no contour was found, or when the model leaves every view;
+in the last case the frame keeps the last pose (``pose_reverted`` in the diagnostics), since an
+object seen in the last frame does not leave every view in one frame.
 
 Only this module wires the stages together: cues never call the solver.
 """
@@ -346,6 +348,12 @@ class Tracker:
         # Step 6: renders at the final pose, occlusion detection and appearance update.
         t0 = time.perf_counter()
         renders = self._render_all(pose)
+        left_every_view = not any(r.mask.any() for r in renders) and any(r.mask.any() for r in self._renders)
+        if left_every_view:
+            # an object seen in the last frame cannot have left every view in one frame: the
+            # estimate has run away (behind a camera, far off); keep the last pose, flag the frame
+            pose, renders = previous_pose, self._renders
+            diagnostics["pose_reverted"] = True
         occluded_fraction = []
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
@@ -368,7 +376,7 @@ class Tracker:
             status = "lost"
         if last_solve is not None and not last_solve.pose_estimated and not contour_corrs:
             status = "lost"
-        if not any(r.mask.any() for r in renders):
+        if left_every_view or not any(r.mask.any() for r in renders):
             status = "lost"
 
         diagnostics.update(
