@@ -236,3 +236,30 @@ def test_runaway_estimate_keeps_the_last_pose(teabox):
     assert result.status == "lost" and result.diagnostics["pose_reverted"]
     np.testing.assert_array_equal(np.asarray(result.pose.object2world), np.asarray(gt[0].object2world))
     assert any(r.mask.any() for r in result.renders)
+
+
+def test_impulse_noise_is_filtered_before_the_cues(teabox, tmp_path):
+    # Half the pixels replaced by uniform noise (paper Figs. 10-11): with the median filter the
+    # tea box stays tracked; without it the error keeps growing.
+    import shutil
+
+    import cv2
+
+    from cuetrack.synth.degradations import uniform_noise_pixels
+
+    noisy = tmp_path / "noisy"
+    shutil.copytree(teabox, noisy)
+    rng = np.random.default_rng(1)
+    for path in sorted((noisy / "images").rglob("*.png")):
+        cv2.imwrite(str(path), uniform_noise_pixels(cv2.imread(str(path)), 0.5, rng))
+    sequence = open_sequence(noisy)
+    errors = {}
+    for mode in ("auto", "never"):
+        track_sequence(sequence, tmp_path / mode, build_config(None, [f"impulse_noise.mode={mode}"]),
+                       overlays=False, progress=False)
+        errors[mode] = _errors(tmp_path / mode)
+    rows = [json.loads(line) for line in (tmp_path / "auto" / "diagnostics.jsonl").read_text().splitlines()[1:]]
+    assert all(set(r["median_filter"]) == {5} for r in rows)
+    rotation, translation = errors["auto"]
+    assert rotation.mean() < 7.0 and rotation[-1] < 6.0 and translation[-1] < 15.0
+    assert errors["never"][0].mean() > 2 * rotation.mean()

@@ -2,6 +2,8 @@
 
 For each new frame t+1, given the pose at t (and tracking renders of it in every camera):
 
+0. Frames whose noise is impulse-like are median-filtered (:mod:`cuetrack.cues.impulse_noise`).
+
 1. SIFT matches t -> t+1 in the unoccluded object region (III-D); each keypoint p -> p' gives
    the correspondence (round(p) + p' - p, X) with X the rendered surface point at round(p)
    (Fig. 3 at pixel scale); for rigid models the first frame's keypoints are matched too
@@ -24,7 +26,7 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 5. Occlusion detection and appearance update at the final pose (Eqs. 9-10); r(x) for the
    next frame.
 
-Deviations from the paper (SIFT seeding the flow, first-frame SIFT anchors, outlier rejection
+Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, outlier rejection
 for flow too, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
 size-scaled density window) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow's texture factor on
@@ -192,6 +194,15 @@ class Tracker:
             out.append(image)
         return out
 
+    def _condition(self, images: list[np.ndarray], diagnostics: dict | None) -> list[np.ndarray]:
+        """Median-filter frames whose noise is impulse-like (:mod:`cuetrack.cues.impulse_noise`)."""
+        from cuetrack.cues.impulse_noise import median_filter, median_kernel
+
+        kernels = [median_kernel(image, self.config.impulse_noise) for image in images]
+        if diagnostics is not None and any(kernels):
+            diagnostics["median_filter"] = kernels
+        return [median_filter(image, k) if k else image for image, k in zip(images, kernels)]
+
     def _render_all(self, pose: Pose) -> list[TrackingRender]:
         margin = self.config.roi_margin_px
         return self._map(lambda camera: render_tracking(self.model, pose, camera, margin=margin), self.cameras)
@@ -209,7 +220,7 @@ class Tracker:
     # -- public API -----------------------------------------------------------------------
     def start(self, images, pose: Pose, frame: int = 0) -> FrameResult:
         """Initialise on the first frame with a known pose."""
-        images = self._check_images(images)
+        images = self._condition(self._check_images(images), None)
         self._renders = self._check_pose(pose)
         self.frame = frame
         self.pose = pose
@@ -236,10 +247,10 @@ class Tracker:
         """Track one new frame; returns its pose and diagnostics."""
         if self.pose is None:
             raise InputError("expected start() before step()")
-        images = self._check_images(images)
         cfg = self.config
         timings: dict[str, float] = {}
         diagnostics: dict = {"frame": self.frame + 1}
+        images = self._condition(self._check_images(images), diagnostics)
         grey = [to_grey(im) for im in images]
         previous_pose = self.pose
 
