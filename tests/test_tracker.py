@@ -263,3 +263,33 @@ def test_impulse_noise_is_filtered_before_the_cues(teabox, tmp_path):
     rotation, translation = errors["auto"]
     assert rotation.mean() < 7.0 and rotation[-1] < 6.0 and translation[-1] < 15.0
     assert errors["never"][0].mean() > 2 * rotation.mean()
+
+
+def test_reset_keeps_the_appearance_model(teabox):
+    # A reset (RBOT protocol) happens where tracking failed, often under an occluder: the
+    # appearance model learnt before is kept, so the occluder is still found at the reset frame.
+    from cuetrack.render.tracking import render_tracking
+
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig())
+    tracker.start(sequence.images(0), gt[0])
+    tracker.step(sequence.images(1))
+    images = [im.copy() for im in sequence.images(2)]
+    covered = []
+    for c, (camera, image) in enumerate(zip(sequence.cameras, images)):
+        render = render_tracking(sequence.model, gt[2], camera)
+        x0, y0, x1, y1 = render.roi
+        ys, xs = np.nonzero(render.mask)
+        middle = int(np.median(xs)) + x0
+        stripes = (np.arange(image.shape[0])[:, None] // 4 % 2 * 255).astype(np.uint8)
+        image[:, :middle] = np.broadcast_to(stripes[..., None] if image.ndim == 3 else stripes, image[:, :middle].shape)
+        pixels = render.vertices_pixels
+        covered.append(render.visible_vertices & (pixels[:, 0] < middle - 6))
+    tracker.reset(images, gt[2], 2)
+    for c, cover in enumerate(covered):
+        found = tracker._occluded_vertices[c]
+        assert found[cover].mean() > 0.7 and found[~cover].mean() < 0.1
+    # a fresh start takes the occluded view as the object's appearance: nothing is found
+    tracker.start(images, gt[2], 2)
+    assert not any(v.any() for v in tracker._occluded_vertices)

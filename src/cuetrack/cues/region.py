@@ -660,27 +660,79 @@ def _estimate_densities(features, phi, config, roi) -> RegionDensities:
     filtered = cv2.GaussianBlur(
         stack, (ksize, ksize), sigma, sigmaY=sigma, borderType=cv2.BORDER_REFLECT_101
     ).reshape(stack.shape)
-    k_in = filtered[..., :1]
-    k_out = np.maximum(1.0 - k_in, 0.0)
-    k_s = filtered[..., 1 : 1 + c]
-    k_ss = filtered[..., 1 + c : 1 + 2 * c]
-    k_hs = filtered[..., 1 + 2 * c : 1 + 3 * c]
-    k_hss = filtered[..., 1 + 3 * c :]
     kappa = config.density_prior_weight
-    weight_in = k_in + (kappa + tiny)
-    weight_out = k_out + (kappa + tiny)
-    mean_in = (k_hs + kappa * g_mean_in) / weight_in
-    sq_in = (k_hss + kappa * g_sq_in) / weight_in
-    mean_out = (k_s - k_hs + kappa * g_mean_out) / weight_out
-    sq_out = (k_ss - k_hss + kappa * g_sq_out) / weight_out
-    floor = config.variance_floor
-    var_in = np.maximum(sq_in - mean_in * mean_in, floor)
-    var_out = np.maximum(sq_out - mean_out * mean_out, floor)
+    shape = filtered.shape[:2] + (c,)
+    mean_in = np.empty(shape, np.float32)
+    var_in = np.empty(shape, np.float32)
+    mean_out = np.empty(shape, np.float32)
+    var_out = np.empty(shape, np.float32)
+    packed = np.empty(filtered.shape[:2] + (5 * c,), np.float32)
+    _density_fields(
+        np.ascontiguousarray(filtered),
+        np.float32(kappa + tiny),
+        kappa * g_mean_in,
+        kappa * g_sq_in,
+        kappa * g_mean_out,
+        kappa * g_sq_out,
+        float(config.variance_floor),
+        mean_in,
+        var_in,
+        mean_out,
+        var_out,
+        packed,
+    )
     # grid point [0, 0] sits at the centre of the first cell
     offset = 0.5 * (factor - 1)
-    return RegionDensities(
+    densities = RegionDensities(
         (roi[0] + offset, roi[1] + offset), float(factor), mean_in, var_in, mean_out, var_out
     )
+    if densities.mean_inside is mean_in and densities.variance_inside is var_in:
+        # the fields _grid_args would pack, computed with them
+        object.__setattr__(densities, "_packed", packed)
+    return densities
+
+
+@njit(cache=True, nogil=True)
+def _density_fields(
+    filtered, prior, prior_mean_in, prior_sq_in, prior_mean_out, prior_sq_out, floor,
+    mean_in, var_in, mean_out, var_out, packed,
+):
+    """Local means and variances from the filtered sums (:func:`estimate_densities`), and the
+    packed fields of :meth:`RegionDensities._grid_args` (μ1, 1/σ1², μ2, 1/σ2², log σ2²/σ1²).
+
+    Same arithmetic as the array expressions it replaces: window masses in float32, the
+    moments in float64, the results rounded to float32."""
+    gh, gw, _ = filtered.shape
+    c = mean_in.shape[2]
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    for y in range(gh):
+        for x in range(gw):
+            k_in = filtered[y, x, 0]
+            k_out = max(one - k_in, zero)
+            weight_in = np.float64(k_in + prior)
+            weight_out = np.float64(k_out + prior)
+            for k in range(c):
+                k_s = filtered[y, x, 1 + k]
+                k_ss = filtered[y, x, 1 + c + k]
+                k_hs = filtered[y, x, 1 + 2 * c + k]
+                k_hss = filtered[y, x, 1 + 3 * c + k]
+                m_in = (np.float64(k_hs) + prior_mean_in[k]) / weight_in
+                q_in = (np.float64(k_hss) + prior_sq_in[k]) / weight_in
+                # outside sums: differences of float32 sums, in float32
+                m_out = (np.float64(k_s - k_hs) + prior_mean_out[k]) / weight_out
+                q_out = (np.float64(k_ss - k_hss) + prior_sq_out[k]) / weight_out
+                v_in = np.float32(max(q_in - m_in * m_in, floor))
+                v_out = np.float32(max(q_out - m_out * m_out, floor))
+                mean_in[y, x, k] = m_in
+                var_in[y, x, k] = v_in
+                mean_out[y, x, k] = m_out
+                var_out[y, x, k] = v_out
+                packed[y, x, k] = m_in
+                packed[y, x, c + k] = one / v_in
+                packed[y, x, 2 * c + k] = m_out
+                packed[y, x, 3 * c + k] = one / v_out
+                packed[y, x, 4 * c + k] = np.log(v_out / v_in)
 
 
 # --------------------------------------------------------------------------- Eq. (13)
@@ -747,6 +799,13 @@ def _band_iterations(
     nxt = phi.copy()
     inv_pi = np.float32(1.0 / np.pi)
     eps2 = width * width
+    half = np.float32(0.5)
+    quarter = np.float32(0.25)
+    one = np.float32(1.0)
+    two = np.float32(2.0)
+    tiny = np.float32(1e-8)
+    width_over_pi = width * inv_pi
+    two_shape = two * shape_weight
     for _ in range(num_iter):
         for r in range(num_runs):
             y = run_y[r]
@@ -776,27 +835,27 @@ def _band_iterations(
                     curvature_weight,
                     shape_weight,
                 )
-            # interior columns: the same arithmetic without clamping (vectorisable)
+            # interior columns: the same arithmetic without clamping (vectorisable, float32)
             for x in range(lo, hi):
                 c = current[y, x]
-                px = np.float32(0.5) * (current[y, x + 1] - current[y, x - 1])
-                py = np.float32(0.5) * (current[yp, x] - current[ym, x])
-                pxx = current[y, x + 1] - 2 * c + current[y, x - 1]
-                pyy = current[yp, x] - 2 * c + current[ym, x]
-                pxy = np.float32(0.25) * (
+                px = half * (current[y, x + 1] - current[y, x - 1])
+                py = half * (current[yp, x] - current[ym, x])
+                pxx = current[y, x + 1] - two * c + current[y, x - 1]
+                pyy = current[yp, x] - two * c + current[ym, x]
+                pxy = quarter * (
                     current[yp, x + 1]
                     - current[yp, x - 1]
                     - current[ym, x + 1]
                     + current[ym, x - 1]
                 )
-                inv_norm = 1.0 / np.sqrt(px * px + py * py + np.float32(1e-8))
-                curvature = (pxx * py * py - 2 * px * py * pxy + pyy * px * px) * (
+                inv_norm = one / np.sqrt(px * px + py * py + tiny)
+                curvature = (pxx * py * py - two * px * py * pxy + pyy * px * px) * (
                     inv_norm * inv_norm * inv_norm
                 )
-                curvature = min(max(curvature, -1.0), 1.0)
-                dirac = width * inv_pi / (eps2 + c * c)
+                curvature = min(max(curvature, -one), one)
+                dirac = width_over_pi / (eps2 + c * c)
                 speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
-                    2 * shape_weight * (phi0[y, x] - c)
+                    two_shape * (phi0[y, x] - c)
                 )
                 step = min(max(time_step * speed, -max_step), max_step)
                 nxt[y, x] = c + step
@@ -844,35 +903,68 @@ def _band_update(
     curvature_weight,
     shape_weight,
 ):
-    """One step of Eq. (13) at a pixel with the given (clamped) neighbours."""
+    """One step of Eq. (13) at a pixel with the given (clamped) neighbours (float32)."""
+    half = np.float32(0.5)
+    two = np.float32(2.0)
+    one = np.float32(1.0)
     c = current[y, x]
     # curvature div(grad phi / |grad phi|), central differences
-    px = np.float32(0.5) * (current[y, xp] - current[y, xm])
-    py = np.float32(0.5) * (current[yp, x] - current[ym, x])
-    pxx = current[y, xp] - 2 * c + current[y, xm]
-    pyy = current[yp, x] - 2 * c + current[ym, x]
+    px = half * (current[y, xp] - current[y, xm])
+    py = half * (current[yp, x] - current[ym, x])
+    pxx = current[y, xp] - two * c + current[y, xm]
+    pyy = current[yp, x] - two * c + current[ym, x]
     pxy = np.float32(0.25) * (current[yp, xp] - current[yp, xm] - current[ym, xp] + current[ym, xm])
-    inv_norm = 1.0 / np.sqrt(px * px + py * py + np.float32(1e-8))
-    curvature = (pxx * py * py - 2 * px * py * pxy + pyy * px * px) * (
+    inv_norm = one / np.sqrt(px * px + py * py + np.float32(1e-8))
+    curvature = (pxx * py * py - two * px * py * pxy + pyy * px * px) * (
         inv_norm * inv_norm * inv_norm
     )
-    curvature = min(max(curvature, -1.0), 1.0)
+    curvature = min(max(curvature, -one), one)
     # H'(phi) of H(s) = 1/2 + arctan(s / eps) / pi
     dirac = width * inv_pi / (eps2 + c * c)
     speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
-        2 * shape_weight * (phi0[y, x] - c)
+        two * shape_weight * (phi0[y, x] - c)
     )
     step = min(max(time_step * speed, -max_step), max_step)
     nxt[y, x] = c + step
 
 
-def _signed_distance_fast(mask: np.ndarray) -> np.ndarray:
-    # 5x5 chamfer distance (within about 2% of Euclidean, 3x faster) for re-initialisation
-    inside = np.ascontiguousarray(mask.astype(np.uint8))
+@njit(cache=True, nogil=True)
+def _inside_outside(phi, inside, outside):
+    """uint8 indicators of Φ > 0 and of its complement."""
+    h, w = phi.shape
+    for y in range(h):
+        for x in range(w):
+            if phi[y, x] > 0:
+                inside[y, x] = 1
+                outside[y, x] = 0
+            else:
+                inside[y, x] = 0
+                outside[y, x] = 1
+
+
+@njit(cache=True, nogil=True)
+def _combine_distances(inside, d_in, d_out, limit, out):
+    """``clip(where(inside, d_in - 0.5, 0.5 - d_out), -limit, limit)`` as float32."""
+    h, w = inside.shape
+    half = np.float32(0.5)
+    for y in range(h):
+        for x in range(w):
+            value = d_in[y, x] - half if inside[y, x] else half - d_out[y, x]
+            out[y, x] = min(max(value, -limit), limit)
+
+
+def _reinitialise(phi: np.ndarray) -> np.ndarray:
+    """Signed distance to the contour of Φ > 0 (positive inside), clipped to the diagonal:
+    5x5 chamfer distances (within about 2 % of Euclidean, 3x faster than exact)."""
+    h, w = phi.shape
+    inside = np.empty((h, w), np.uint8)
+    outside = np.empty((h, w), np.uint8)
+    _inside_outside(phi, inside, outside)
     d_in = cv2.distanceTransform(inside, cv2.DIST_L2, cv2.DIST_MASK_5)
-    d_out = cv2.distanceTransform(1 - inside, cv2.DIST_L2, cv2.DIST_MASK_5)
-    limit = float(np.hypot(*mask.shape))
-    return np.clip(np.where(mask, d_in - 0.5, 0.5 - d_out), -limit, limit).astype(np.float32)
+    d_out = cv2.distanceTransform(outside, cv2.DIST_L2, cv2.DIST_MASK_5)
+    out = np.empty((h, w), np.float32)
+    _combine_distances(inside, d_in, d_out, np.float32(np.hypot(h, w)), out)
+    return out
 
 
 def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=None, known=None):
@@ -906,7 +998,7 @@ def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=Non
         )
         remaining -= count
         # keep phi a signed distance
-        phi = _signed_distance_fast(phi > 0)
+        phi = _reinitialise(phi)
     return phi, log_ratio, known
 
 

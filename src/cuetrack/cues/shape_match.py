@@ -69,6 +69,26 @@ def inner_contour(mask: np.ndarray) -> np.ndarray:
     return mask & outside_neighbour
 
 
+@njit(cache=True, nogil=True)
+def _source_contour(mask, segment_ids):
+    """Row-major (ys, xs) of :func:`inner_contour` pixels of `mask` with a segment id >= 0."""
+    h, w = mask.shape
+    ys = np.empty(h * w, np.int64)
+    xs = np.empty(h * w, np.int64)
+    n = 0
+    for y in range(h):
+        ym = max(y - 1, 0)
+        yp = min(y + 1, h - 1)
+        for x in range(w):
+            if not mask[y, x] or segment_ids[y, x] < 0:
+                continue
+            if not (mask[ym, x] and mask[yp, x] and mask[y, max(x - 1, 0)] and mask[y, min(x + 1, w - 1)]):
+                ys[n] = y
+                xs[n] = x
+                n += 1
+    return ys[:n].copy(), xs[:n].copy()
+
+
 def closest_point_targets(source_pixels: np.ndarray, target_contour: np.ndarray) -> np.ndarray:
     """Closest target contour pixel for each source pixel, Eq. (14).
 
@@ -104,107 +124,163 @@ def closest_point_targets(source_pixels: np.ndarray, target_contour: np.ndarray)
 # --------------------------------------------------------------------------- Eq. (15)
 
 
-@njit(cache=True)
-def _bilinear(image, x, y):
-    h, w = image.shape
-    x = max(x, 0.0)
-    y = max(y, 0.0)
-    x = min(x, w - 1.0)
-    y = min(y, h - 1.0)
+@njit(cache=True, nogil=True, inline="always")
+def _bilinear3(grad_x, grad_y, target, x, y):
+    """Bilinear reads of three same-shape images at one position (clamped to the array)."""
+    h, w = target.shape
+    x = min(max(x, np.float32(0.0)), np.float32(w - 1.0))
+    y = min(max(y, np.float32(0.0)), np.float32(h - 1.0))
     x0 = int(x)
     y0 = int(y)
     x1 = min(x0 + 1, w - 1)
     y1 = min(y0 + 1, h - 1)
     ax = x - x0
     ay = y - y0
-    top = (1.0 - ax) * image[y0, x0] + ax * image[y0, x1]
-    bottom = (1.0 - ax) * image[y1, x0] + ax * image[y1, x1]
-    return (1.0 - ay) * top + ay * bottom
+    bx = np.float32(1.0) - ax
+    by = np.float32(1.0) - ay
+    gx = by * (bx * grad_x[y0, x0] + ax * grad_x[y0, x1]) + ay * (bx * grad_x[y1, x0] + ax * grad_x[y1, x1])
+    gy = by * (bx * grad_y[y0, x0] + ax * grad_y[y0, x1]) + ay * (bx * grad_y[y1, x0] + ax * grad_y[y1, x1])
+    gt = by * (bx * target[y0, x0] + ax * target[y0, x1]) + ay * (bx * target[y1, x0] + ax * target[y1, x1])
+    return gx, gy, gt
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _sor_pixel(du, dv, ku, kv, cu, cv_, bu, bv, one_minus, h, w, y, x):
+    """One over-relaxed Gauss-Seidel update of (du, dv) at a pixel, any neighbour count."""
+    nu = np.float32(0.0)
+    nv = np.float32(0.0)
+    if y > 0:
+        nu += du[y - 1, x]
+        nv += dv[y - 1, x]
+    if y < h - 1:
+        nu += du[y + 1, x]
+        nv += dv[y + 1, x]
+    if x < w - 1:
+        nu += du[y, x + 1]
+        nv += dv[y, x + 1]
+    if x > 0:
+        nu += du[y, x - 1]
+        nv += dv[y, x - 1]
+    new_du = one_minus * du[y, x] + bu[y, x] - cu[y, x] * dv[y, x] + ku[y, x] * nu
+    du[y, x] = new_du
+    dv[y, x] = one_minus * dv[y, x] + bv[y, x] + kv[y, x] * nv - cv_[y, x] * new_du
 
 
 @njit(cache=True, nogil=True)
 def _solve_level(
     reference, target, u, v, alpha, epsilon, num_warps, num_fixed_point, num_sor, omega
 ):
-    """One pyramid level: warping, lagged-Ψ' fixed point, SOR; updates u, v in place."""
+    """One pyramid level: warping, lagged-Ψ' fixed point, SOR; updates u, v in place.
+
+    float32 arithmetic throughout; the SOR sweeps are lexicographic Gauss-Seidel with
+    over-relaxation, the terms of each update precomputed per fixed-point iteration
+    (ω/(Ψ' g² + α n), the data terms) so that the sweep's dependency chain is short.
+    """
     h, w = reference.shape
+    f32 = np.float32
     grad_x = np.zeros((h, w), np.float32)
     grad_y = np.zeros((h, w), np.float32)
     for y in range(h):
+        ym = max(y - 1, 0)
+        yp = min(y + 1, h - 1)
+        dy = f32(max(yp - ym, 1))
         for x in range(w):
             xm = max(x - 1, 0)
             xp = min(x + 1, w - 1)
-            ym = max(y - 1, 0)
-            yp = min(y + 1, h - 1)
-            grad_x[y, x] = (target[y, xp] - target[y, xm]) / max(xp - xm, 1)
-            grad_y[y, x] = (target[yp, x] - target[ym, x]) / max(yp - ym, 1)
+            grad_x[y, x] = (target[y, xp] - target[y, xm]) / f32(max(xp - xm, 1))
+            grad_y[y, x] = (target[yp, x] - target[ym, x]) / dy
     tx = np.empty((h, w), np.float32)
     ty = np.empty((h, w), np.float32)
     tz = np.empty((h, w), np.float32)
-    a12 = np.empty((h, w), np.float32)
-    b1 = np.empty((h, w), np.float32)
-    b2 = np.empty((h, w), np.float32)
-    inv_u = np.empty((h, w), np.float32)
-    inv_v = np.empty((h, w), np.float32)
+    # per fixed point: ω a12 / diag, (α ω / diag), ω b / diag for u and v
+    cu = np.empty((h, w), np.float32)
+    cv_ = np.empty((h, w), np.float32)
+    ku = np.empty((h, w), np.float32)
+    kv = np.empty((h, w), np.float32)
+    bu = np.empty((h, w), np.float32)
+    bv = np.empty((h, w), np.float32)
+    # lap_u = Σ_neighbours (u_n - u_c): the part of the smoothness sum that does not change
+    # within a fixed point (u, v are fixed; only du, dv are solved for)
+    lap_u = np.empty((h, w), np.float32)
+    lap_v = np.empty((h, w), np.float32)
     du = np.zeros((h, w), np.float32)
     dv = np.zeros((h, w), np.float32)
+    one_minus = f32(1.0) - omega
+    eps2 = epsilon * epsilon
     for _ in range(num_warps):
+        # the smoothness sums of the current field
+        for y in range(h):
+            for x in range(w):
+                uc = u[y, x]
+                vc = v[y, x]
+                su = f32(0.0)
+                sv = f32(0.0)
+                if x > 0:
+                    su += u[y, x - 1] - uc
+                    sv += v[y, x - 1] - vc
+                if x < w - 1:
+                    su += u[y, x + 1] - uc
+                    sv += v[y, x + 1] - vc
+                if y > 0:
+                    su += u[y - 1, x] - uc
+                    sv += v[y - 1, x] - vc
+                if y < h - 1:
+                    su += u[y + 1, x] - uc
+                    sv += v[y + 1, x] - vc
+                lap_u[y, x] = su
+                lap_v[y, x] = sv
         # linearise target(x + w + dw) around the current field
         for y in range(h):
             for x in range(w):
-                px = x + u[y, x]
-                py = y + v[y, x]
-                tx[y, x] = _bilinear(grad_x, px, py)
-                ty[y, x] = _bilinear(grad_y, px, py)
-                tz[y, x] = _bilinear(target, px, py) - reference[y, x]
+                gx, gy, gt = _bilinear3(grad_x, grad_y, target, f32(x) + u[y, x], f32(y) + v[y, x])
+                tx[y, x] = gx
+                ty[y, x] = gy
+                tz[y, x] = gt - reference[y, x]
                 du[y, x] = 0.0
                 dv[y, x] = 0.0
         for _ in range(num_fixed_point):
             # lagged robust weights Ψ'(s²) = 1 / (2 sqrt(s² + ε²)) and the fixed parts of the
             # linear system of this fixed-point iteration
             for y in range(h):
+                ny = f32((y > 0) + (y < h - 1))
                 for x in range(w):
                     gx = tx[y, x]
                     gy = ty[y, x]
                     gz = tz[y, x]
                     r = gz + gx * du[y, x] + gy * dv[y, x]
-                    p = 0.5 / np.sqrt(r * r + epsilon * epsilon)
-                    n = (x > 0) + (x < w - 1) + (y > 0) + (y < h - 1)
-                    a12[y, x] = p * gx * gy
-                    b1[y, x] = p * gx * gz
-                    b2[y, x] = p * gy * gz
-                    inv_u[y, x] = 1.0 / (p * gx * gx + alpha * n)
-                    inv_v[y, x] = 1.0 / (p * gy * gy + alpha * n)
+                    p = f32(0.5) / np.sqrt(r * r + eps2)
+                    n = ny + f32((x > 0) + (x < w - 1))
+                    iu = omega / (p * gx * gx + alpha * n)
+                    iv = omega / (p * gy * gy + alpha * n)
+                    a12 = p * gx * gy
+                    ku[y, x] = alpha * iu
+                    kv[y, x] = alpha * iv
+                    cu[y, x] = a12 * iu
+                    cv_[y, x] = a12 * iv
+                    bu[y, x] = (alpha * lap_u[y, x] - p * gx * gz) * iu
+                    bv[y, x] = (alpha * lap_v[y, x] - p * gy * gz) * iv
             for _ in range(num_sor):
                 for y in range(h):
-                    for x in range(w):
-                        su = 0.0
-                        sv = 0.0
-                        uc = u[y, x]
-                        vc = v[y, x]
-                        if x > 0:
-                            su += u[y, x - 1] + du[y, x - 1] - uc
-                            sv += v[y, x - 1] + dv[y, x - 1] - vc
-                        if x < w - 1:
-                            su += u[y, x + 1] + du[y, x + 1] - uc
-                            sv += v[y, x + 1] + dv[y, x + 1] - vc
-                        if y > 0:
-                            su += u[y - 1, x] + du[y - 1, x] - uc
-                            sv += v[y - 1, x] + dv[y - 1, x] - vc
-                        if y < h - 1:
-                            su += u[y + 1, x] + du[y + 1, x] - uc
-                            sv += v[y + 1, x] + dv[y + 1, x] - vc
-                        new_du = (alpha * su - a12[y, x] * dv[y, x] - b1[y, x]) * inv_u[y, x]
-                        du[y, x] = (1.0 - omega) * du[y, x] + omega * new_du
-                        new_dv = (alpha * sv - a12[y, x] * du[y, x] - b2[y, x]) * inv_v[y, x]
-                        dv[y, x] = (1.0 - omega) * dv[y, x] + omega * new_dv
+                    if 0 < y < h - 1 and w > 2:
+                        _sor_pixel(du, dv, ku, kv, cu, cv_, bu, bv, one_minus, h, w, y, 0)
+                        for x in range(1, w - 1):
+                            # interior pixel: four neighbours, no border tests
+                            nu = (du[y - 1, x] + du[y + 1, x]) + du[y, x + 1]
+                            nv = (dv[y - 1, x] + dv[y + 1, x]) + dv[y, x + 1]
+                            new_du = one_minus * du[y, x] + bu[y, x] - cu[y, x] * dv[y, x] + ku[y, x] * (nu + du[y, x - 1])
+                            du[y, x] = new_du
+                            dv[y, x] = one_minus * dv[y, x] + bv[y, x] + kv[y, x] * (nv + dv[y, x - 1]) - cv_[y, x] * new_du
+                        _sor_pixel(du, dv, ku, kv, cu, cv_, bu, bv, one_minus, h, w, y, w - 1)
+                    else:
+                        for x in range(w):
+                            _sor_pixel(du, dv, ku, kv, cu, cv_, bu, bv, one_minus, h, w, y, x)
         for y in range(h):
             for x in range(w):
                 u[y, x] += du[y, x]
                 v[y, x] += dv[y, x]
 
 
-def regularised_displacement_field(
+def _coarse_displacement_field(
     reference_distance: np.ndarray,
     target_distance: np.ndarray,
     *,
@@ -217,51 +293,9 @@ def regularised_displacement_field(
     num_sor: int = 10,
     sor_omega: float = 1.8,
     distance_clip: float = 20.0,
-) -> np.ndarray:
-    """Dense displacement between two distance images, the regularised matching of Eq. (15).
-
-    Minimises ∫ Ψ((target(x + w) − reference(x))²) dx + α ∫ |∇u|² + |∇v|² dx with
-    Ψ(s²) = sqrt(s² + ε²), coarse to fine (factor 2 per level) with warping, a lagged-Ψ'
-    fixed point and SOR sweeps at each level.
-
-    Parameters
-    ----------
-    reference_distance : (h, w) float
-        Distance image whose pixels get a displacement (here Φ0 of the projected model), pixels.
-    target_distance : (h, w) float
-        Distance image matched to (here the segmentation Φ), pixels.
-    smoothness_weight : float
-        α, 10 in the paper's Fig. 4.
-    epsilon : float
-        ε of Ψ, 0.001 as in the flow (Eq. 6).
-    num_levels : int
-        Pyramid levels, finest included, factor 2 per level; levels smaller than 8 pixels
-        are not built. The coarse levels carry the tangential part of the displacement along
-        the contour (which the data term alone cannot fix, an aperture problem), so the
-        pyramid should reach a few pixels.
-    finest_level : int
-        Finest level solved (0 = full resolution, 1 = half, 2 = quarter); the field is
-        upsampled from it. The distance images and the field are smooth, so coarser levels
-        lose little (measured in ``benchmarks/bench_region.py``).
-    num_warps, num_fixed_point, num_sor : int
-        Warps per level, lagged-Ψ' fixed-point iterations per warp, SOR sweeps per fixed point.
-    sor_omega : float
-        SOR relaxation factor in (0, 2).
-    distance_clip : float
-        Both distance images are clipped to ±`distance_clip` pixels: far from the contours
-        only the smoothness term acts.
-
-    Returns
-    -------
-    (h, w, 2) float32
-        Displacement ``(u, v)``: pixel x of the reference matches x + (u, v) in the target.
-
-    Notes
-    -----
-    Eq. (15) displaces Φ onto Φ0; here the field lives on the model's side (Φ0) so that it can be
-    read at the model's contour pixels, which carry the 3D points. The energy is the same with
-    the roles of the two images swapped.
-    """
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`regularised_displacement_field` at its finest solved level: (u, v) there, in
+    pixels of that level (the parameters are those of that function)."""
     reference = check_array(reference_distance, (None, None), "reference_distance", np.float32)
     target = check_array(target_distance, reference.shape, "target_distance", np.float32)
     if smoothness_weight <= 0:
@@ -313,12 +347,105 @@ def regularised_displacement_field(
             num_sor,
             np.float32(sor_omega),
         )
+    return u, v
+
+
+def regularised_displacement_field(
+    reference_distance: np.ndarray,
+    target_distance: np.ndarray,
+    **solver_options,
+) -> np.ndarray:
+    """Dense displacement between two distance images, the regularised matching of Eq. (15).
+
+    Minimises ∫ Ψ((target(x + w) − reference(x))²) dx + α ∫ |∇u|² + |∇v|² dx with
+    Ψ(s²) = sqrt(s² + ε²), coarse to fine (factor 2 per level) with warping, a lagged-Ψ'
+    fixed point and SOR sweeps at each level.
+
+    Parameters
+    ----------
+    reference_distance : (h, w) float
+        Distance image whose pixels get a displacement (here Φ0 of the projected model), pixels.
+    target_distance : (h, w) float
+        Distance image matched to (here the segmentation Φ), pixels.
+    smoothness_weight : float
+        α, 10 in the paper's Fig. 4.
+    epsilon : float
+        ε of Ψ, 0.001 as in the flow (Eq. 6).
+    num_levels : int
+        Pyramid levels, finest included, factor 2 per level; levels smaller than 8 pixels
+        are not built. The coarse levels carry the tangential part of the displacement along
+        the contour (which the data term alone cannot fix, an aperture problem), so the
+        pyramid should reach a few pixels.
+    finest_level : int
+        Finest level solved (0 = full resolution, 1 = half, 2 = quarter); the field is
+        upsampled from it. The distance images and the field are smooth, so coarser levels
+        lose little (measured in ``benchmarks/bench_region.py``).
+    num_warps, num_fixed_point, num_sor : int
+        Warps per level, lagged-Ψ' fixed-point iterations per warp, SOR sweeps per fixed point.
+    sor_omega : float
+        SOR relaxation factor in (0, 2).
+    distance_clip : float
+        Both distance images are clipped to ±`distance_clip` pixels: far from the contours
+        only the smoothness term acts.
+
+    Returns
+    -------
+    (h, w, 2) float32
+        Displacement ``(u, v)``: pixel x of the reference matches x + (u, v) in the target.
+
+    Notes
+    -----
+    Eq. (15) displaces Φ onto Φ0; here the field lives on the model's side (Φ0) so that it can be
+    read at the model's contour pixels, which carry the 3D points. The energy is the same with
+    the roles of the two images swapped.
+    """
+    u, v = _coarse_displacement_field(reference_distance, target_distance, **solver_options)
+    h, w = np.shape(reference_distance)
     if u.shape != (h, w):
         scale_x = w / u.shape[1]
         scale_y = h / u.shape[0]
         u = cv2.resize(u, (w, h), interpolation=cv2.INTER_LINEAR) * scale_x
         v = cv2.resize(v, (w, h), interpolation=cv2.INTER_LINEAR) * scale_y
     return np.stack([u, v], axis=-1).astype(np.float32)
+
+
+@njit(cache=True, nogil=True)
+def _sample_upsampled(u, v, xs, ys, h, w, out):
+    """``out[i] = (xs[i], ys[i]) + (u, v)`` upsampled to (h, w) at that pixel: the values
+    ``cv2.resize(INTER_LINEAR)`` (half-pixel centres, clamped borders) times the scale
+    would give there, computed only at the requested pixels."""
+    sh, sw = u.shape
+    scale_x = sw / w
+    scale_y = sh / h
+    mult_x = np.float32(w / sw)
+    mult_y = np.float32(h / sh)
+    for i in range(xs.shape[0]):
+        fx = (xs[i] + 0.5) * scale_x - 0.5
+        fy = (ys[i] + 0.5) * scale_y - 0.5
+        sx = int(np.floor(fx))
+        sy = int(np.floor(fy))
+        ax = np.float32(fx - sx)
+        ay = np.float32(fy - sy)
+        if sx < 0:
+            ax = np.float32(0.0)
+            sx = 0
+        if sx >= sw - 1:
+            ax = np.float32(0.0)
+            sx = sw - 1
+        if sy < 0:
+            ay = np.float32(0.0)
+            sy = 0
+        if sy >= sh - 1:
+            ay = np.float32(0.0)
+            sy = sh - 1
+        sx1 = min(sx + 1, sw - 1)
+        sy1 = min(sy + 1, sh - 1)
+        bx = np.float32(1.0) - ax
+        by = np.float32(1.0) - ay
+        du = by * (bx * u[sy, sx] + ax * u[sy, sx1]) + ay * (bx * u[sy1, sx] + ax * u[sy1, sx1])
+        dv = by * (bx * v[sy, sx] + ax * v[sy, sx1]) + ay * (bx * v[sy1, sx] + ax * v[sy1, sx1])
+        out[i, 0] = xs[i] + np.float64(du * mult_x)
+        out[i, 1] = ys[i] + np.float64(dv * mult_y)
 
 
 def regularised_targets(
@@ -343,9 +470,15 @@ def regularised_targets(
     (N, 2) float
         ``(x, y)`` source position plus displacement.
     """
-    field = regularised_displacement_field(reference_distance, target_distance, **solver_options)
     source = np.asarray(source_pixels, dtype=np.int64).reshape(-1, 2)
-    return source + field[source[:, 1], source[:, 0]].astype(np.float64)
+    u, v = _coarse_displacement_field(reference_distance, target_distance, **solver_options)
+    h, w = np.shape(reference_distance)
+    if u.shape == (h, w):
+        return source + np.stack([u, v], axis=-1)[source[:, 1], source[:, 0]].astype(np.float64)
+    # the field is read only at the source pixels: upsample it there, not everywhere
+    out = np.empty(source.shape, np.float64)
+    _sample_upsampled(u, v, np.ascontiguousarray(source[:, 0]), np.ascontiguousarray(source[:, 1]), h, w, out)
+    return out
 
 
 def contour_correspondences(
@@ -406,14 +539,18 @@ def contour_correspondences(
     if segment_ids.dtype.kind not in "iu":
         segment_ids = check_array(segment_ids, (h, w), "segment_ids", np.int64)
     x0, y0 = _check_roi(roi, (h, w))
-    source_contour = inner_contour(mask) & (segment_ids >= 0)
-    ys, xs = np.nonzero(source_contour)
+    ys, xs = _source_contour(np.ascontiguousarray(mask), segment_ids)
     contour_points = points_model[ys, xs].astype(np.float64)
     valid = np.all(np.isfinite(contour_points), axis=1)
-    ys, xs, contour_points = ys[valid], xs[valid], contour_points[valid]
-    target_contour = inner_contour(phi > 0)
-    if ys.size == 0 or not target_contour.any():
+    if not valid.all():
+        ys, xs, contour_points = ys[valid], xs[valid], contour_points[valid]
+    # Φ > 0 has an inner contour exactly when it is neither empty nor everything (the grid is
+    # 4-connected): no need to build it
+    num_inside = int(np.count_nonzero(phi > 0))
+    if ys.size == 0 or not 0 < num_inside < phi.size:
         return Correspondences.empty(camera_index, cue="contour")
+    if config.matching == "closest":
+        target_contour = inner_contour(phi > 0)
     source = np.stack([xs, ys], axis=1)
     if config.matching == "closest":
         targets = closest_point_targets(source, target_contour)

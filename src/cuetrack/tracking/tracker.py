@@ -240,8 +240,46 @@ class Tracker:
         return FrameResult(frame, pose, "initial", {"frame": frame}, self._renders)
 
     def reset(self, images, pose: Pose, frame: int) -> FrameResult:
-        """Restart from a known pose (e.g. after a failure in the RBOT protocol)."""
-        return self.start(images, pose, frame)
+        """Restart from a known pose (e.g. after a failure in the RBOT protocol).
+
+        What the tracker has learnt of the object is kept: the appearance model of the occlusion
+        detector (updated at the new pose where it finds the object unoccluded) and the
+        first frame's SIFT anchors. A failure often happens under an occluder; taking the
+        reset frame as the new appearance would make the occluder part of the object.
+        """
+        if self.pose is None or self._occluded_vertices is None:
+            return self.start(images, pose, frame)
+        images = self._condition(self._check_images(images), None)
+        renders = self._check_pose(pose)
+        grey = [to_grey(im) for im in images]
+        for region in self._cues.get("region", []):
+            region.reset()
+        if "occlusion" in self._cues:
+            self._update_appearance(renders, grey)
+        self.frame = frame
+        self.pose = pose
+        self._renders = renders
+        self._previous_images = images
+        self._previous_grey = grey
+        self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
+        return FrameResult(frame, pose, "initial", {"frame": frame, "status": "reset"}, renders)
+
+    def _update_appearance(self, renders: list[TrackingRender], grey) -> list[float]:
+        """Occlusion test at ``renders``' pose, appearance update where unoccluded (Eqs. 9-10)
+        and r(x) for the next frame; returns the occluded fraction of the visible vertices per camera."""
+        appearance = self._cues["occlusion"]
+        fractions = []
+        for c, render in enumerate(renders):
+            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices,
+                                            mask=render.mask, roi=render.roi)
+            self._occluded_vertices[c] = occluded
+            appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded,
+                              mask=render.mask, roi=render.roi, occluded_vertices=occluded & render.visible_vertices)
+            visible = max(int(render.visible_vertices.sum()), 1)
+            fractions.append(float((occluded & render.visible_vertices).sum()) / visible)
+            # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
+            self._keep_maps[c] = self._occlusion_weights(render, occluded) if occluded.any() else None
+        return fractions
 
     def step(self, images) -> FrameResult:
         """Track one new frame; returns its pose and diagnostics."""
@@ -303,7 +341,12 @@ class Tracker:
         # Occlusion at the predicted pose in the new frame: contour correspondences under an
         # occluder describe the occluder's outline, not the object's, and are left out.
         occluded_full = None
-        renders = self._render_all(pose) if "region" in cfg.cues else None
+        renders = None
+        if "region" in cfg.cues:
+            # the last frame's final renders are those of its pose: reuse them when the
+            # refinement starts there (no prediction, or the prediction was rejected)
+            same = pose is previous_pose and self._renders is not None and len(self._renders) == len(self.cameras)
+            renders = list(self._renders) if same else self._render_all(pose)
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
             occluded_full = self._occluded_pixels(renders, grey)
 
@@ -367,17 +410,7 @@ class Tracker:
             diagnostics["pose_reverted"] = True
         occluded_fraction = []
         if "occlusion" in self._cues:
-            appearance = self._cues["occlusion"]
-            for c, render in enumerate(renders):
-                occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices,
-                                                mask=render.mask, roi=render.roi)
-                self._occluded_vertices[c] = occluded
-                appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded,
-                                  mask=render.mask, roi=render.roi, occluded_vertices=occluded & render.visible_vertices)
-                visible = max(int(render.visible_vertices.sum()), 1)
-                occluded_fraction.append(float((occluded & render.visible_vertices).sum()) / visible)
-                # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
-                self._keep_maps[c] = self._occlusion_weights(render, occluded) if occluded.any() else None
+            occluded_fraction = self._update_appearance(renders, grey)
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Lost-track detector: agreement of the segmentation with the projected model.
