@@ -358,3 +358,22 @@ def test_global_appearance_change_is_no_occlusion(scene):
     inside, outside = _vertex_truth(vertices_1, margin=model.patch_size // 2)
     assert occluded[inside].mean() > 0.9
     assert occluded[outside].mean() < 0.02
+
+
+def test_spread_vertices_keeps_an_even_subset():
+    from scipy.spatial import cKDTree
+
+    from cuetrack.cues.occlusion import spread_vertices
+
+    rng = np.random.default_rng(0)
+    # a dense patch and a sparse one: the subset covers both
+    dense = rng.uniform(0, 0.1, (4000, 3)) * [1, 1, 0]
+    sparse = rng.uniform(0, 0.1, (400, 3)) * [1, 1, 0] + [0.2, 0, 0]
+    vertices = np.concatenate([dense, sparse])
+    keep = spread_vertices(vertices, 300)
+    assert 150 <= keep.sum() <= 300
+    # every vertex has a kept one nearby, in the dense part as in the sparse one
+    distance, _ = cKDTree(vertices[keep]).query(vertices)
+    assert distance.max() < 0.02
+    assert keep[:4000].sum() < 0.75 * keep.sum()  # not proportional to the vertex density (91 %)
+    assert spread_vertices(vertices, 0).all() and spread_vertices(vertices[:200], 300).all()

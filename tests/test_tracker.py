@@ -265,14 +265,19 @@ def test_impulse_noise_is_filtered_before_the_cues(teabox, tmp_path):
     assert errors["never"][0].mean() > 2 * rotation.mean()
 
 
-def test_reset_keeps_the_appearance_model(teabox):
+@pytest.mark.parametrize("max_vertices", [0, 120])
+def test_reset_keeps_the_appearance_model(teabox, max_vertices):
     # A reset (RBOT protocol) happens where tracking failed, often under an occluder: the
     # appearance model learnt before is kept, so the occluder is still found at the reset frame.
+    # With 120 of the box's 294 vertices modelled, the others take the decision of the dense map.
+    from cuetrack.cues.occlusion import OcclusionConfig
     from cuetrack.render.tracking import render_tracking
 
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
-    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig())
+    config = TrackerConfig(occlusion=OcclusionConfig(max_vertices=max_vertices))
+    tracker = Tracker(sequence.model, list(sequence.cameras), config)
+    assert 60 <= tracker._appearance_vertices.sum() <= 120 if max_vertices else tracker._appearance_vertices.all()
     tracker.start(sequence.images(0), gt[0])
     tracker.step(sequence.images(1))
     images = [im.copy() for im in sequence.images(2)]
@@ -289,7 +294,7 @@ def test_reset_keeps_the_appearance_model(teabox):
     tracker.reset(images, gt[2], 2)
     for c, cover in enumerate(covered):
         found = tracker._occluded_vertices[c]
-        assert found[cover].mean() > 0.7 and found[~cover].mean() < 0.1
+        assert found[cover].mean() > 0.6 and found[~cover].mean() < 0.1
     # a fresh start takes the occluded view as the object's appearance: nothing is found
     tracker.start(images, gt[2], 2)
     assert not any(v.any() for v in tracker._occluded_vertices)

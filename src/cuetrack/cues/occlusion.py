@@ -114,6 +114,12 @@ class OcclusionConfig:
         a frozen appearance differs from every later view, so a vertex once found occluded
         (rightly or not) would stay occluded for good, and more join it frame by frame.
         Default 5.
+    max_vertices : int
+        Not in the paper. The appearance model keeps patches at no more than this many
+        vertices, spread evenly over the model (:func:`spread_vertices`); the others take the
+        decision of the nearest kept vertex through the dense map r(x). The detector's cost is
+        linear in the vertices tested, and scanned meshes have 10 000 and more. 0: every
+        vertex. Default 1500.
     shift_tolerance_bins : int
         Not in the paper. ``d`` is the smallest Eq. (9) distance over shifts of the current
         histogram by up to this many bins (:func:`shifted_histogram_distance`): a brightness
@@ -152,6 +158,7 @@ class OcclusionConfig:
     max_threshold: float = 0.8
     min_outlier_vertices: int = 20
     max_occluded_frames: int = 5
+    max_vertices: int = 1500
     shift_tolerance_bins: int = 0
 
     def __post_init__(self):
@@ -185,6 +192,8 @@ class OcclusionConfig:
             raise ConfigError(
                 f"expected a non-negative integer for `shift_tolerance_bins`, got {self.shift_tolerance_bins!r}"
             )
+        if not isinstance(self.max_vertices, (int, np.integer)) or self.max_vertices < 0:
+            raise ConfigError(f"expected a non-negative integer for `max_vertices`, got {self.max_vertices!r}")
         if not isinstance(self.max_occluded_frames, (int, np.integer)) or self.max_occluded_frames < 0:
             raise ConfigError(
                 f"expected a non-negative integer for `max_occluded_frames`, got {self.max_occluded_frames!r}"
@@ -409,6 +418,31 @@ def _mask_geometry(mask, roi, height: int, width: int, name: str):
 
 # --------------------------------------------------------------------------------------------
 # The appearance model
+
+
+def spread_vertices(vertices, max_count: int) -> np.ndarray:
+    """(V,) bool: at most ``max_count`` of ``vertices`` (V, 3), spread evenly over the model, one
+    per cell of a cubic grid whose cell size is the smallest (in 5 % steps) that leaves no more
+    cells than ``max_count``; every vertex when ``max_count`` is 0 or V at most."""
+    points = check_array(vertices, (None, 3), "vertices")
+    keep = np.zeros(len(points), bool)
+    if max_count <= 0 or len(points) <= max_count:
+        keep[:] = True
+        return keep
+    low = points.min(axis=0)
+    extent = float(np.max(points.max(axis=0) - low))
+    if extent <= 0:
+        keep[0] = True
+        return keep
+    # a surface of size extent holds about (extent / cell)^2 cells: start below that and grow
+    cell = 0.5 * extent / np.sqrt(max_count)
+    while True:
+        cells = np.floor((points - low) / cell).astype(np.int64)
+        _, first = np.unique(cells, axis=0, return_index=True)
+        if len(first) <= max_count:
+            keep[first] = True
+            return keep
+        cell *= 1.05
 
 
 class AppearanceModel:

@@ -173,11 +173,13 @@ class Tracker:
 
             cues["region"] = [RegionCue(cfg.region) for _ in self.cameras]
         if cfg.occlusion_detection and ("flow" in cfg.cues or "sift" in cfg.cues):
-            from cuetrack.cues.occlusion import AppearanceModel
+            from cuetrack.cues.occlusion import AppearanceModel, spread_vertices
 
             cues["occlusion"] = AppearanceModel(
                 self.model.vertices.shape[0], len(self.cameras), config=cfg.occlusion
             )
+            # the vertices whose appearance is modelled (all, or an even subset of a large mesh)
+            self._appearance_vertices = spread_vertices(self.model.vertices, cfg.occlusion.max_vertices)
         return cues
 
     def _check_images(self, images) -> list[np.ndarray]:
@@ -235,8 +237,8 @@ class Tracker:
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
-                appearance.initialise(c, self._previous_grey[c], render.vertices_pixels, render.visible_vertices,
-                                      mask=render.mask, roi=render.roi)
+                appearance.initialise(c, self._previous_grey[c], render.vertices_pixels,
+                                      render.visible_vertices & self._appearance_vertices, mask=render.mask, roi=render.roi)
         return FrameResult(frame, pose, "initial", {"frame": frame}, self._renders)
 
     def reset(self, images, pose: Pose, frame: int) -> FrameResult:
@@ -270,16 +272,30 @@ class Tracker:
         appearance = self._cues["occlusion"]
         fractions = []
         for c, render in enumerate(renders):
-            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices,
-                                            mask=render.mask, roi=render.roi)
-            self._occluded_vertices[c] = occluded
-            appearance.update(c, grey[c], render.vertices_pixels, render.visible_vertices & ~occluded,
-                              mask=render.mask, roi=render.roi, occluded_vertices=occluded & render.visible_vertices)
-            visible = max(int(render.visible_vertices.sum()), 1)
-            fractions.append(float((occluded & render.visible_vertices).sum()) / visible)
+            tested = render.visible_vertices & self._appearance_vertices
+            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, tested, mask=render.mask, roi=render.roi)
+            appearance.update(c, grey[c], render.vertices_pixels, tested & ~occluded,
+                              mask=render.mask, roi=render.roi, occluded_vertices=occluded & tested)
+            fractions.append(float((occluded & tested).sum()) / max(int(tested.sum()), 1))
             # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
-            self._keep_maps[c] = self._occlusion_weights(render, occluded) if occluded.any() else None
+            keep_map = self._occlusion_weights(render, occluded) if occluded.any() else None
+            self._keep_maps[c] = keep_map
+            self._occluded_vertices[c] = self._vertex_decisions(render, occluded, keep_map)
         return fractions
+
+    def _vertex_decisions(self, render: TrackingRender, occluded: np.ndarray, keep_map) -> np.ndarray:
+        """Occlusion decisions at every vertex from those at the modelled ones: a visible
+        vertex is occluded where r(x) = 0 at its pixel."""
+        if keep_map is None or self._appearance_vertices.all():
+            return occluded
+        out = occluded.copy()
+        index = np.flatnonzero(render.visible_vertices & ~self._appearance_vertices)
+        pixels = np.rint(render.vertices_pixels[index] - render.offset).astype(np.int64)
+        height, width = keep_map.shape
+        inside = (pixels[:, 0] >= 0) & (pixels[:, 1] >= 0) & (pixels[:, 0] < width) & (pixels[:, 1] < height)
+        index, pixels = index[inside], pixels[inside]
+        out[index] = keep_map[pixels[:, 1], pixels[:, 0]] == 0
+        return out
 
     def step(self, images) -> FrameResult:
         """Track one new frame; returns its pose and diagnostics."""
@@ -536,8 +552,8 @@ class Tracker:
             if not render.mask.any():
                 out.append(None)
                 continue
-            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, render.visible_vertices,
-                                            mask=render.mask, roi=render.roi)
+            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels,
+                                            render.visible_vertices & self._appearance_vertices, mask=render.mask, roi=render.roi)
             if not occluded.any():
                 out.append(None)
                 continue
@@ -624,7 +640,8 @@ class Tracker:
         """r(x) (Eq. 7) in the render's ROI from per-vertex occlusion decisions."""
         from cuetrack.cues.occlusion import occlusion_map
 
-        occluded_map = occlusion_map(render.vertices_pixels, render.visible_vertices, occluded, render.mask, roi=render.roi)
+        tested = render.visible_vertices & self._appearance_vertices
+        occluded_map = occlusion_map(render.vertices_pixels, tested, occluded, render.mask, roi=render.roi)
         return (~occluded_map).astype(np.float32)
 
     def _sift_correspondences(self, images, grey) -> list[Correspondences]:
