@@ -416,3 +416,19 @@ def test_bad_inputs_raise(rng):
     features = image_features(image, (0, 0, 60, 50), config)
     with pytest.raises(ShapeError, match="features"):
         estimate_densities(features[..., 0], np.zeros((50, 60)), config)
+
+
+def test_regularised_targets_read_the_upsampled_field_at_the_source_pixels():
+    # the targets sample the coarse field only at the source pixels: the same values as the
+    # full-resolution field (cv2.resize, bilinear) read there
+    from cuetrack.cues.shape_match import regularised_targets
+
+    model = _square((40, 37), 17, size=83)
+    reference = signed_distance(model)
+    target = signed_distance(np.roll(model, (2, -3), axis=(0, 1)))
+    ys, xs = np.nonzero(inner_contour(model))
+    source = np.stack([xs, ys], axis=1)
+    for finest_level in (0, 2):
+        field = regularised_displacement_field(reference, target, finest_level=finest_level)
+        targets = regularised_targets(source, reference, target, finest_level=finest_level)
+        np.testing.assert_allclose(targets, source + field[ys, xs], atol=1e-4)

@@ -409,6 +409,18 @@ def regularised_displacement_field(
     return np.stack([u, v], axis=-1).astype(np.float32)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _source_cell(position, size):
+    """(index, fraction) of a source coordinate for linear interpolation, clamped to [0, size - 1]."""
+    index = int(np.floor(position))
+    fraction = np.float32(position - index)
+    if index < 0:
+        return 0, np.float32(0.0)
+    if index >= size - 1:
+        return size - 1, np.float32(0.0)
+    return index, fraction
+
+
 @njit(cache=True, nogil=True)
 def _sample_upsampled(u, v, xs, ys, h, w, out):
     """``out[i] = (xs[i], ys[i]) + (u, v)`` upsampled to (h, w) at that pixel: the values
@@ -420,24 +432,8 @@ def _sample_upsampled(u, v, xs, ys, h, w, out):
     mult_x = np.float32(w / sw)
     mult_y = np.float32(h / sh)
     for i in range(xs.shape[0]):
-        fx = (xs[i] + 0.5) * scale_x - 0.5
-        fy = (ys[i] + 0.5) * scale_y - 0.5
-        sx = int(np.floor(fx))
-        sy = int(np.floor(fy))
-        ax = np.float32(fx - sx)
-        ay = np.float32(fy - sy)
-        if sx < 0:
-            ax = np.float32(0.0)
-            sx = 0
-        if sx >= sw - 1:
-            ax = np.float32(0.0)
-            sx = sw - 1
-        if sy < 0:
-            ay = np.float32(0.0)
-            sy = 0
-        if sy >= sh - 1:
-            ay = np.float32(0.0)
-            sy = sh - 1
+        sx, ax = _source_cell((xs[i] + 0.5) * scale_x - 0.5, sw)
+        sy, ay = _source_cell((ys[i] + 0.5) * scale_y - 0.5, sh)
         sx1 = min(sx + 1, sw - 1)
         sy1 = min(sy + 1, sh - 1)
         bx = np.float32(1.0) - ax
