@@ -32,7 +32,11 @@ class TrackerConfig:
     occlusion_detection : bool
         Appearance-model occlusion detection (III-C) for the motion cues.
     max_refinement_iter : int
-        Upper bound on render -> level set -> match -> solve rounds per frame (step 5).
+        Upper bound on render -> level set -> match -> solve rounds per frame (step 5). Most
+        frames stop after 2-4 rounds (``refinement_tol``); the bound matters where the
+        prediction left the pose far off. Default 16: against 8, the RBOT-style set (4 objects
+        x 4 variants, 640x512, 40 frames) went from 95.8 / 92.4 / 88.5 / 78.5 % to
+        95.4 / 92.4 / 88.9 / 81.9 % at S = 1 / 2 / 3 / 4 (noisy variant at S = 4: 69 -> 81 %).
     refinement_tol : float
         Stop refining when the mean vertex motion of one round is below this fraction of the
         model's diameter. Default 0.002 (0.4 mm on a 20 cm object): against 0.0005, the mean
@@ -137,7 +141,7 @@ class TrackerConfig:
 
     cues: tuple = CUES
     occlusion_detection: bool = True
-    max_refinement_iter: int = 8
+    max_refinement_iter: int = 16
     refinement_tol: float = 2e-3
     roi_margin_px: int = 24
     region_grey: bool = False
