@@ -119,7 +119,11 @@ class OcclusionConfig:
         vertices, spread evenly over the model (:func:`spread_vertices`); the others take the
         decision of the nearest kept vertex through the dense map r(x). The detector's cost is
         linear in the vertices tested, and scanned meshes have 10 000 and more. 0: every
-        vertex. Default 1500.
+        vertex. Default 3000. Measured on the RBOT-style set (4 objects of 300-3600 vertices,
+        4 variants, 640x512, 40 frames; success at S = 1 / 2 / 3 / 4): every vertex 95.4 / 92.4 /
+        88.9 / 81.9 %, 3000 95.0 / 91.8 / 88.5 / 80.6 %, 1500 94.6 / 91.8 / 87.5 / 80.6 %; the
+        occlusion stage of the teapot (3644 vertices) took 16 ms per frame with every vertex,
+        10 ms with 1500.
     shift_tolerance_bins : int
         Not in the paper. ``d`` is the smallest Eq. (9) distance over shifts of the current
         histogram by up to this many bins (:func:`shifted_histogram_distance`): a brightness
@@ -158,7 +162,7 @@ class OcclusionConfig:
     max_threshold: float = 0.8
     min_outlier_vertices: int = 20
     max_occluded_frames: int = 5
-    max_vertices: int = 1500
+    max_vertices: int = 3000
     shift_tolerance_bins: int = 0
 
     def __post_init__(self):
