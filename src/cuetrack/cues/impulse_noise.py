@@ -13,22 +13,28 @@ The test looks at the residual r = |I - median3(I)| of the grey image:
 - an outlier fraction P(r > ``outlier_level``) of at least ``min_outlier_fraction`` says the
   frame is noisy;
 - a quiet fraction P(r <= 2) of at least ``min_quiet_fraction`` says most pixels are still
-  exact, which is what impulses leave.
+  exact, which is what impulses leave: Gaussian noise strong enough to produce the outliers
+  leaves no exact pixels;
+- a tail ratio P(r > 2 ``outlier_level``) / P(r > ``outlier_level``) of at least
+  ``min_tail_ratio`` says the outliers are random values over the whole range: thin texture
+  (grass) also has outliers and exact pixels, but its outliers are small.
 
-Gaussian noise strong enough to produce the outliers leaves no exact pixels.
-
-Measured on frames of the synthetic presets (outlier fraction, quiet fraction):
+Measured on frames of the synthetic presets and on photographs (outlier fraction / quiet
+fraction / tail ratio):
 
 | frame | values |
 |---|---|
-| clean | 0.00 / 0.89-0.96 |
-| impulses, 5 % of the pixels | 0.03 / 0.83-0.91 |
-| impulses, 50 % | 0.29-0.33 / 0.34-0.39 |
+| clean presets | 0.00 / 0.89-0.96 |
+| photographs (skimage astronaut, coffee, chelsea; a real frame of a shampoo bottle) | 0.00-0.01 / 0.72-0.83 / <= 0.12 |
+| grass texture (skimage) | 0.04 / 0.34 / 0.07 |
+| impulses, 5 % of the pixels | 0.03 / 0.83-0.91 / 0.5 |
+| impulses, 50 % | 0.29-0.33 / 0.34-0.39 / 0.4 |
 | impulses, 70 % | 0.37-0.41 / 0.20 (treated as Gaussian: not filtered) |
 | Gaussian, sigma 20 | 0.00-0.01 / 0.25-0.27 |
 | Gaussian, sigma 40 | 0.08-0.12 / 0.18-0.20 |
 | Gaussian, sigma 80 | 0.28-0.34 / 0.15-0.16 |
 
+Impulses on a strongly textured scene (grass) are not detected: the quiet fraction is low there.
 The median's size follows the outlier fraction: 3x3 below ``large_kernel_fraction``, 5x5 above.
 """
 
