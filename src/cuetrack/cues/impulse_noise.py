@@ -27,14 +27,15 @@ fraction / tail ratio):
 | clean presets | 0.00 / 0.89-0.96 |
 | photographs (skimage astronaut, coffee, chelsea; a real frame of a shampoo bottle) | 0.00-0.01 / 0.72-0.83 / <= 0.12 |
 | grass texture (skimage) | 0.04 / 0.34 / 0.07 |
-| impulses, 5 % of the pixels | 0.03 / 0.83-0.91 / 0.5 |
-| impulses, 50 % | 0.29-0.33 / 0.34-0.39 / 0.4 |
+| impulses, 5 % of the pixels | 0.03 / 0.83-0.91 / 0.5 (grass, gravel: 0.03-0.06 / 0.32-0.44 / 0.18-0.27) |
+| impulses, 50 % | 0.29-0.33 / 0.34-0.39 / 0.4 (grass, gravel: 0.26-0.27 / 0.19-0.22 / 0.25-0.27) |
 | impulses, 70 % | 0.37-0.41 / 0.20 (treated as Gaussian: not filtered) |
 | Gaussian, sigma 20 | 0.00-0.01 / 0.25-0.27 |
 | Gaussian, sigma 40 | 0.08-0.12 / 0.18-0.20 |
 | Gaussian, sigma 80 | 0.28-0.34 / 0.15-0.16 |
 
-Impulses on a strongly textured scene (grass) are not detected: the quiet fraction is low there.
+Impulses on a strongly textured scene (skimage grass, gravel) are mostly not detected: the
+quiet fraction or the tail ratio is low there.
 The median's size follows the outlier fraction: 3x3 below ``large_kernel_fraction``, 5x5 above.
 """
 

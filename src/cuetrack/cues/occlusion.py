@@ -123,7 +123,8 @@ class OcclusionConfig:
         4 variants, 640x512, 40 frames; success at S = 1 / 2 / 3 / 4): every vertex 95.4 / 92.4 /
         88.9 / 81.9 %, 3000 95.0 / 91.8 / 88.5 / 80.6 %, 1500 94.6 / 91.8 / 87.5 / 80.6 %; the
         occlusion stage of the teapot (3644 vertices) took 16 ms per frame with every vertex,
-        10 ms with 1500.
+        13 ms with 3000, 10 ms with 1500; on a 21 168-face tea box (``bench_scaling.py``) 29 ms
+        with every vertex, 12 ms with 3000.
     shift_tolerance_bins : int
         Not in the paper. ``d`` is the smallest Eq. (9) distance over shifts of the current
         histogram by up to this many bins (:func:`shifted_histogram_distance`): a brightness

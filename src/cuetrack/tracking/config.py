@@ -123,7 +123,7 @@ class TrackerConfig:
         Not in the paper: frames whose noise is impulse-like (a fraction of the pixels replaced
         by random values, paper Figs. 10-11) are median-filtered before every cue
         (:mod:`cuetrack.cues.impulse_noise`). Teapot turntable with 50 % uniform noise, 120
-        frames, all cues: lost (92 deg / 1.3 m mean error) without, 13 deg / 20 mm with.
+        frames, all cues: lost (92 deg / 1.3 m mean error) without, 13.9 deg / 16 mm with.
     flow : FlowConfig
         Optical flow, Eq. (6) (quadratic smoothness alpha = 800 for rigid models as in the paper).
     sift : SiftConfig
