@@ -282,11 +282,9 @@ def test_reset_keeps_the_appearance_model(teabox, max_vertices):
     tracker.step(sequence.images(1))
     images = [im.copy() for im in sequence.images(2)]
     covered = []
-    for c, (camera, image) in enumerate(zip(sequence.cameras, images)):
+    for camera, image in zip(sequence.cameras, images):
         render = render_tracking(sequence.model, gt[2], camera)
-        x0, y0, x1, y1 = render.roi
-        ys, xs = np.nonzero(render.mask)
-        middle = int(np.median(xs)) + x0
+        middle = int(np.median(np.nonzero(render.mask)[1])) + render.roi[0]
         stripes = (np.arange(image.shape[0])[:, None] // 4 % 2 * 255).astype(np.uint8)
         image[:, :middle] = np.broadcast_to(stripes[..., None] if image.ndim == 3 else stripes, image[:, :middle].shape)
         pixels = render.vertices_pixels
