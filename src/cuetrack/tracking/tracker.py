@@ -238,7 +238,7 @@ class Tracker:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
                 appearance.initialise(c, self._previous_grey[c], render.vertices_pixels,
-                                      render.visible_vertices & self._appearance_vertices, mask=render.mask, roi=render.roi)
+                                      self._modelled_visible(render), mask=render.mask, roi=render.roi)
         return FrameResult(frame, pose, "initial", {"frame": frame}, self._renders)
 
     def reset(self, images, pose: Pose, frame: int) -> FrameResult:
@@ -272,7 +272,7 @@ class Tracker:
         appearance = self._cues["occlusion"]
         fractions = []
         for c, render in enumerate(renders):
-            tested = render.visible_vertices & self._appearance_vertices
+            tested = self._modelled_visible(render)
             occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, tested, mask=render.mask, roi=render.roi)
             appearance.update(c, grey[c], render.vertices_pixels, tested & ~occluded,
                               mask=render.mask, roi=render.roi, occluded_vertices=occluded & tested)
@@ -282,6 +282,10 @@ class Tracker:
             self._keep_maps[c] = keep_map
             self._occluded_vertices[c] = self._vertex_decisions(render, occluded, keep_map)
         return fractions
+
+    def _modelled_visible(self, render: TrackingRender) -> np.ndarray:
+        """(V,) bool: the visible vertices whose appearance the occlusion detector models."""
+        return render.visible_vertices & self._appearance_vertices
 
     def _vertex_decisions(self, render: TrackingRender, occluded: np.ndarray, keep_map) -> np.ndarray:
         """Occlusion decisions at every vertex from those at the modelled ones: a visible
@@ -553,7 +557,7 @@ class Tracker:
                 out.append(None)
                 continue
             occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels,
-                                            render.visible_vertices & self._appearance_vertices, mask=render.mask, roi=render.roi)
+                                            self._modelled_visible(render), mask=render.mask, roi=render.roi)
             if not occluded.any():
                 out.append(None)
                 continue
@@ -640,7 +644,7 @@ class Tracker:
         """r(x) (Eq. 7) in the render's ROI from per-vertex occlusion decisions."""
         from cuetrack.cues.occlusion import occlusion_map
 
-        tested = render.visible_vertices & self._appearance_vertices
+        tested = self._modelled_visible(render)
         occluded_map = occlusion_map(render.vertices_pixels, tested, occluded, render.mask, roi=render.roi)
         return (~occluded_map).astype(np.float32)
 
