@@ -409,3 +409,19 @@ def test_one_process_mode_needs_no_dask(tiny_bench, tmp_path, monkeypatch):
     assert [o.result for o in again.values()] == [single.outcomes[s.run_id].result for s in specs]
     with pytest.raises(ConfigError, match="Dask"):
         execute_runs(specs, tmp_path, workers=2, progress=False)
+
+
+def test_default_workers_use_every_core_only_with_dask(monkeypatch):
+    import os
+    import sys
+
+    from cuetrack.eval.bench import default_workers
+
+    assert default_workers(3) == 3
+    assert default_workers(None, scheduler="tcp://host:8786") == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2}, raising=False)
+    assert default_workers(None) == 3
+    monkeypatch.setitem(sys.modules, "dask.distributed", None)  # import fails
+    assert default_workers(None) == 1
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert default_workers(None) == 1

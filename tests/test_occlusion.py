@@ -175,6 +175,32 @@ def test_long_occluded_vertices_take_the_current_view(scene):
     np.testing.assert_array_equal(occluded, first)
 
 
+def test_detect_and_update_equals_detect_then_update(scene):
+    # one sampling for both steps: the same decisions and the same model state, also when
+    # frozen appearances expire (max_occluded_frames) and for a camera never initialised
+    separate = _model(scene, max_occluded_frames=2)
+    joint = _model(scene, max_occluded_frames=2)
+    vertices_1 = scene["vertices"] + SHIFT
+    visible = np.ones(len(vertices_1), bool)
+    visible[:7] = False
+    for frame in range(4):
+        image = scene["occluded_image"] if frame < 3 else scene["image_1"]
+        for camera in (0, 1):
+            occluded, distances = separate.detect(camera, image, vertices_1, visible, mask=scene["mask_1"])
+            separate.update(camera, image, vertices_1, visible & ~occluded, mask=scene["mask_1"],
+                            occluded_vertices=occluded & visible)
+            occluded_j, distances_j = joint.detect_and_update(camera, image, vertices_1, visible,
+                                                              mask=scene["mask_1"])
+            np.testing.assert_array_equal(occluded_j, occluded)
+            np.testing.assert_array_equal(distances_j, distances)
+        if frame == 0:
+            assert occluded.sum() == 0 and separate.valid[1].any()  # camera 1 learnt, nothing to test
+        # camera 0: occluded twice, then expired (counts reset) in the third frame
+        assert separate.occluded_frames[0].max() == {0: 1, 1: 2, 2: 0}.get(frame, separate.occluded_frames[0].max())
+        for name in ("patches", "patch_weights", "valid", "occluded_frames", "last_occluded"):
+            np.testing.assert_array_equal(getattr(joint, name), getattr(separate, name))
+
+
 def test_extract_patches_bilinear():
     image = np.add.outer(np.arange(20.0) * 10, np.arange(30.0))  # value = 10 y + x
     patches = extract_patches(image, np.array([[5.5, 7.25]]), 3)

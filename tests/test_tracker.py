@@ -296,3 +296,40 @@ def test_reset_keeps_the_appearance_model(teabox, max_vertices):
     # a fresh start takes the occluded view as the object's appearance: nothing is found
     tracker.start(images, gt[2], 2)
     assert not any(v.any() for v in tracker._occluded_vertices)
+
+
+def test_sift_search_narrows_with_slow_motion_and_widens_after_a_jump(teabox, monkeypatch):
+    # After a still frame the SIFT search region shrinks to the minimum margin; when the object
+    # then jumps beyond it, the camera is searched again with the full margin, so the frame
+    # gets the same matches (and pose) as a tracker that always searches the full margin.
+    import cuetrack.cues.sift as sift_module
+
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    calls = []
+    match_sift = sift_module.match_sift
+
+    def counting(*args, **kwargs):
+        calls.append(kwargs["config"].roi_margin_px)
+        return match_sift(*args, **kwargs)
+
+    monkeypatch.setattr(sift_module, "match_sift", counting)
+    config = TrackerConfig()
+    full_margin = config.sift.roi_margin_px
+    results = {}
+    for name, search in (("adaptive", config.sift_search_motion), ("full", (0.0, float(full_margin)))):
+        tracker = Tracker(sequence.model, list(sequence.cameras), dataclasses.replace(config, sift_search_motion=search))
+        tracker.start(sequence.images(0), gt[0])
+        assert tracker._sift_search_margin(0) == full_margin  # no motion known yet
+        tracker.step(sequence.images(0))
+        if name == "adaptive":
+            assert tracker._sift_search_margin(0) <= config.sift_search_motion[1] + 2
+        calls.clear()
+        results[name] = tracker.step(sequence.images(3))  # about 40 px at once
+        if name == "adaptive":
+            assert calls.count(full_margin) >= 1 and min(calls) < full_margin
+    np.testing.assert_allclose(
+        np.asarray(results["adaptive"].pose.object2world), np.asarray(results["full"].pose.object2world), atol=1e-9
+    )
+    with pytest.raises(ConfigError):
+        TrackerConfig(sift_search_motion=(-1.0, 12.0))

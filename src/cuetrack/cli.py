@@ -98,7 +98,12 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--quick", action="store_true", help="small sizes and few frames (minutes)")
     bench.add_argument("--out", type=Path, default=Path("cuetrack-bench"))
     bench.add_argument("--data", type=Path, default=None, help="RBOT dataset folder (rbot suite)")
-    bench.add_argument("--workers", type=int, default=1)
+    bench.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes, one run each (default: one per core when Dask is installed, else 1)",
+    )
     bench.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
     return parser
 

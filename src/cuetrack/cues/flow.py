@@ -107,6 +107,14 @@ class FlowConfig:
         At most this many pyramid levels (1 = no pyramid). Default 8.
     num_warps : int
         Outer fixed-point iterations (warps) per level. Default 3.
+    finest_level_warps : int or None
+        Warps at the finest level of a pyramid (one level: ``num_warps``), which costs about
+        three quarters of the flow and starts from the converged coarser level; None:
+        ``num_warps``. Default 2: against 3 (same
+        machine, ``benchmarks/bench_flow.py``) the flow takes about 20 % less time and its
+        endpoint error rises from 0.175 to 0.187 px (textured) and 0.351 to 0.391 px (large
+        motion), under two fifths of DIS + variational refinement's. Two warps at every level
+        shrink the capture range: an 18 px shift was then not recovered.
     num_inner : int
         Inner fixed-point iterations (lagged Ψ') per warp. Default 2.
     num_sor : int
@@ -168,6 +176,7 @@ class FlowConfig:
     min_level_size: int = 8
     max_levels: int = 8
     num_warps: int = 3
+    finest_level_warps: int | None = 2
     num_inner: int = 2
     num_sor: int = 6
     sor_omega: float = 1.95
@@ -226,6 +235,7 @@ class FlowConfig:
             "min_level_size": (self.min_level_size, 2),
             "max_levels": (self.max_levels, 1),
             "num_warps": (self.num_warps, 1),
+            "finest_level_warps": (self.num_warps if self.finest_level_warps is None else self.finest_level_warps, 1),
             "num_inner": (self.num_inner, 1),
             "num_sor": (self.num_sor, 1),
             "roi_margin": (self.roi_margin, 0),
@@ -675,7 +685,10 @@ def compute_flow(
         coef = np.empty((level.height, level.width, 9), dtype=np.float32)
         psi_s = np.ones((level.height + 2, level.width + 2))
         if level.mask.any():
-            for _ in range(config.num_warps):
+            warps = config.num_warps
+            if level is levels[0] and len(levels) > 1 and config.finest_level_warps is not None:
+                warps = config.finest_level_warps
+            for _ in range(warps):
                 flow_kernels.warp_channels(
                     level.channels1,
                     u,

@@ -605,12 +605,35 @@ class AppearanceModel:
             camera_index, image, vertices_pixels, visible, "visible"
         )
         index = index[self.valid[camera, index]]
+        if index.size == 0:
+            return np.zeros(self.num_vertices, bool), np.full(self.num_vertices, np.nan)
+        values, weights = self._sample(grey, pixels, index, mask, roi)
+        return self._decide(camera, index, values, weights)
+
+    def detect_and_update(self, camera_index: int, image, vertices_pixels, visible, *, mask=None, roi=None):
+        """:meth:`detect` at ``visible``, then :meth:`update` of the unoccluded ones (with
+        ``occluded_vertices`` the detected ones), sampling the image once; same results as the
+        two calls. Returns :meth:`detect`'s ``(occluded, distances)``."""
+        camera, grey, pixels, index = self._inputs(
+            camera_index, image, vertices_pixels, visible, "visible"
+        )
+        values, weights = self._sample(grey, pixels, index, mask, roi)
+        tested = self.valid[camera, index]
+        if tested.any():
+            occluded, distances = self._decide(camera, index[tested], values[tested], weights[tested])
+        else:
+            occluded, distances = np.zeros(self.num_vertices, bool), np.full(self.num_vertices, np.nan)
+        selection = np.asarray(visible).astype(bool)
+        update_vertices = self._track_occlusions(camera, selection & ~occluded, occluded & selection)
+        rows = update_vertices[index]
+        self._blend(camera, index[rows], values[rows], weights[rows])
+        return occluded, distances
+
+    def _decide(self, camera: int, index, values, weights):
+        """Eq. (9) at vertices ``index`` (with a stored appearance) from their current patches."""
         distances = np.full(self.num_vertices, np.nan)
         occluded = np.zeros(self.num_vertices, bool)
-        if index.size == 0:
-            return occluded, distances
         config = self.config
-        values, weights = self._sample(grey, pixels, index, mask, roi)
         weights = weights * self.patch_weights[camera, index]
         hist_b, totals = patch_histograms(values, weights, config.num_bins, config.soft_binning)
         hist_a, _ = patch_histograms(
@@ -670,8 +693,20 @@ class AppearanceModel:
                 raise InputError(
                     f"expected a camera index in [0, {self.num_cameras}) for `camera_index`, got {camera_index}"
                 )
-            self.last_occluded[camera] = occluded_vertices
-        if occluded_vertices is not None and self.config.max_occluded_frames > 0:
+            update_vertices = self._track_occlusions(camera, update_vertices, occluded_vertices)
+        camera, grey, pixels, index = self._inputs(
+            camera_index, image, vertices_pixels, update_vertices, "update_vertices"
+        )
+        if index.size == 0:
+            return
+        values, weights = self._sample(grey, pixels, index, mask, roi)
+        self._blend(camera, index, values, weights)
+
+    def _track_occlusions(self, camera: int, update_vertices, occluded_vertices):
+        """Record this frame's occluded vertices and count their occluded frames; returns
+        ``update_vertices`` plus those whose appearance expired (taken fresh)."""
+        self.last_occluded[camera] = occluded_vertices
+        if self.config.max_occluded_frames > 0:
             counts = self.occluded_frames[camera]
             counts[occluded_vertices] += 1
             counts[update_vertices & ~occluded_vertices] = 0
@@ -680,12 +715,12 @@ class AppearanceModel:
                 self.valid[camera, expired] = False  # taken fresh below
                 counts[expired] = 0
                 update_vertices = update_vertices | expired
-        camera, grey, pixels, index = self._inputs(
-            camera_index, image, vertices_pixels, update_vertices, "update_vertices"
-        )
+        return update_vertices
+
+    def _blend(self, camera: int, index, values, weights) -> None:
+        """Eq. (10) at vertices ``index`` with their current patches."""
         if index.size == 0:
             return
-        values, weights = self._sample(grey, pixels, index, mask, roi)
         a = self.config.update_rate
         old = self.valid[camera, index]
         blended = index[old]

@@ -413,6 +413,24 @@ def run_bench(
     return result
 
 
+def default_workers(workers, scheduler=None) -> int:
+    """``--workers`` as given, else one worker per usable core when Dask is installed (one
+    run per core; a single core or no Dask: 1, in this process)."""
+    if workers is not None or scheduler is not None:
+        return 1 if workers is None else int(workers)
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    if cores <= 1:
+        return 1
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        return 1
+    return cores
+
+
 def bench_command(args) -> int:
     """``cuetrack bench``: see ``cuetrack bench --help``."""
     scale = "quick" if getattr(args, "quick", False) else "full"
@@ -421,7 +439,7 @@ def bench_command(args) -> int:
         getattr(args, "out", Path("cuetrack-bench")),
         scale=scale,
         data=getattr(args, "data", None),
-        workers=getattr(args, "workers", 1),
+        workers=default_workers(getattr(args, "workers", None), getattr(args, "scheduler", None)),
         scheduler=getattr(args, "scheduler", None),
     )
     counts = {

@@ -58,6 +58,11 @@ ALL_CUE_SETS = (
 TABLE1_CUE_SETS = (("region",), ("region", "flow"), ("region", "sift"), ("region", "flow", "sift"))
 TABLE1_NOISE = (0, 20, 40, 60, 80)
 
+#: Threads of the tracker inside one run (its per-camera threads). Runs are the unit of
+#: parallelism: one core each, so that ``workers`` cores run ``workers`` runs at once and the
+#: timings in the report are single-core figures.
+RUN_THREADS = 1
+
 #: Environment variables that keep numerical libraries to one thread per worker process.
 THREAD_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -1132,7 +1137,9 @@ def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
 
     sequence = open_run_sequence(spec, sequence_dir)
     config = replace(
-        TrackerConfig().with_cues(spec.cues), occlusion_detection=bool(spec.occlusion_detection)
+        TrackerConfig().with_cues(spec.cues),
+        occlusion_detection=bool(spec.occlusion_detection),
+        num_threads=RUN_THREADS,
     )
     track_sequence(
         sequence,
@@ -1225,7 +1232,9 @@ def _scaling_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
     frames = min(int(params.get("frames") or sequence.num_frames), sequence.num_frames)
     warmup = int(params.get("warmup", 1))
     config = replace(
-        TrackerConfig().with_cues(spec.cues), occlusion_detection=bool(spec.occlusion_detection)
+        TrackerConfig().with_cues(spec.cues),
+        occlusion_detection=bool(spec.occlusion_detection),
+        num_threads=RUN_THREADS,
     )
     track_sequence(sequence, run_dir, config, frames=(0, frames), overlays=False, progress=False)
     records = [

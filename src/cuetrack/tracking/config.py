@@ -7,6 +7,7 @@ choice and its measurement are documented on the field.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 from cuetrack.cues.flow import FlowConfig
@@ -70,6 +71,14 @@ class TrackerConfig:
         1.87 -> 1.60 deg, dynamic light 3.07 -> 2.67, stereo-noise sigma 20 0.90 -> 0.55, sigma 60
         0.94 -> 0.67, occluders (40 frames) 1.95 -> 1.66, teabox-fast 320x240 1.58 -> 1.55, teapot
         turntable 3.68 -> 3.62.
+    sift_search_motion : tuple
+        ``(factor, minimum)``: SIFT searches frame ``t+1`` in the object's box of frame ``t``
+        grown by ``minimum + factor * m`` pixels (at most ``sift.roi_margin_px``), where ``m`` is
+        how far the corners of the object's box moved in the last frame (the object keeps its
+        speed). A camera whose narrowed search gives fewer than half its last frame's matches
+        (or fewer than ``min_sift_for_flow_guess``) is searched again with the full margin.
+        Not in the paper; ``(0, sift.roi_margin_px)`` always searches the full margin. Most of
+        the cost of SIFT is the pyramid and descriptors of the search region.
     sift_min_matches_per_camera : int
         A camera's SIFT matches are used only when there are at least this many (fewer escape the
         cue's RANSAC check; on ``occluders`` two such matches wrecked a prediction).
@@ -150,6 +159,7 @@ class TrackerConfig:
     flow_max_points: int = 400
     sift_transfer: str = "pixels"
     sift_keyframe: bool = True
+    sift_search_motion: tuple = (2.0, 12.0)
     sift_min_matches_per_camera: int = 5
     min_sift_for_flow_guess: int = 8
     flow_translation_search: float = 1.5
@@ -178,6 +188,12 @@ class TrackerConfig:
         object.__setattr__(self, "cues", cues)
         if self.flow_sampling not in ("auto", "pixels", "vertices"):
             raise ConfigError(f"expected 'auto', 'pixels' or 'vertices' for `flow_sampling`, got {self.flow_sampling!r}")
+        search = tuple(float(v) for v in self.sift_search_motion)
+        if len(search) != 2 or not all(math.isfinite(v) for v in search) or search[0] < 0 or search[1] < 0:
+            raise ConfigError(
+                f"expected two non-negative numbers (factor, minimum) for `sift_search_motion`, got {self.sift_search_motion!r}"
+            )
+        object.__setattr__(self, "sift_search_motion", search)
         if self.sift_transfer not in ("pixels", "vertices"):
             raise ConfigError(f"expected 'pixels' or 'vertices' for `sift_transfer`, got {self.sift_transfer!r}")
         if self.max_refinement_iter < 1:

@@ -54,6 +54,7 @@ Only this module wires the stages together: cues never call the solver.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -148,6 +149,11 @@ class Tracker:
             "sift" in self.config.cues and self.config.sift_keyframe and not self.model.is_articulated
         )
         self._keyframes = None
+        # per camera: the object's box in the last frame, how far its corners moved, SIFT matches
+        self._object_boxes: list = [None] * len(self.cameras)
+        self._box_motion: list = [None] * len(self.cameras)
+        self._sift_counts: list = [None] * len(self.cameras)
+        self._sift_margins: list = [None] * len(self.cameras)
         threads = self.config.num_threads or min(len(self.cameras), os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 and len(self.cameras) > 1 else None
 
@@ -234,6 +240,7 @@ class Tracker:
         self._occluded_vertices = [np.zeros(self.model.vertices.shape[0], bool) for _ in self.cameras]
         self._keep_maps = [None] * len(self.cameras)
         self._keyframes = self._keyframe_features(self._renders) if self._use_keyframes else None
+        self._track_boxes(self._renders, restart=True)
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
@@ -261,6 +268,7 @@ class Tracker:
         self.frame = frame
         self.pose = pose
         self._renders = renders
+        self._track_boxes(renders, restart=True)
         self._previous_images = images
         self._previous_grey = grey
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
@@ -273,9 +281,8 @@ class Tracker:
         fractions = []
         for c, render in enumerate(renders):
             tested = self._modelled_visible(render)
-            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels, tested, mask=render.mask, roi=render.roi)
-            appearance.update(c, grey[c], render.vertices_pixels, tested & ~occluded,
-                              mask=render.mask, roi=render.roi, occluded_vertices=occluded & tested)
+            occluded, _ = appearance.detect_and_update(c, grey[c], render.vertices_pixels, tested,
+                                                       mask=render.mask, roi=render.roi)
             fractions.append(float((occluded & tested).sum()) / max(int(tested.sum()), 1))
             # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
             keep_map = self._occlusion_weights(render, occluded) if occluded.any() else None
@@ -322,6 +329,7 @@ class Tracker:
         t0 = time.perf_counter()
         if "sift" in cfg.cues:
             sift_corrs = self._sift_correspondences(images, grey)
+            diagnostics["sift_search_margin_px"] = list(self._sift_margins)
         timings["sift"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
         guess = None
@@ -463,7 +471,25 @@ class Tracker:
         self._previous_grey = grey
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
         self._renders = renders
+        self._track_boxes(renders)
         return FrameResult(self.frame, pose, status, diagnostics, renders)
+
+    def _track_boxes(self, renders: list[TrackingRender], restart: bool = False) -> None:
+        """Remember each camera's object box and how far its corners moved since the last frame
+        (unknown after a (re)start)."""
+        from cuetrack.cues.sift import mask_bounding_box
+
+        for c, render in enumerate(renders):
+            box = mask_bounding_box(render.mask)
+            if box is not None:
+                box = np.add(box, (render.roi[0], render.roi[1], render.roi[0], render.roi[1]))
+            last = self._object_boxes[c]
+            self._box_motion[c] = (
+                None if restart or box is None or last is None else float(np.abs(box - last).max())
+            )
+            self._object_boxes[c] = box
+            if restart:
+                self._sift_counts[c] = None
 
     def skip_frame(self, reason: str) -> FrameResult:
         """Account for an unusable frame: keep the pose, flag it (the next step uses the last good images)."""
@@ -654,16 +680,31 @@ class Tracker:
         cfg = self.config
         points, segments = self._vertex_arrays()
         grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
+        self._sift_margins = [None] * len(self.cameras)
 
         def one_camera(c, render):
             if not render.mask.any():
                 return None
             keep_map = self._keep_maps[c]
-            matches = match_sift(
-                self._previous_u8[c], grey_u8[c], render.mask, roi_t=render.roi, config=cfg.sift,
-                occluded_t=None if keep_map is None else keep_map == 0, cache=self._sift_caches[c],
-                key_t=self.frame, key_t1=self.frame + 1,
-            )
+
+            def matches_within(sift_config):
+                return match_sift(
+                    self._previous_u8[c], grey_u8[c], render.mask, roi_t=render.roi, config=sift_config,
+                    occluded_t=None if keep_map is None else keep_map == 0, cache=self._sift_caches[c],
+                    key_t=self.frame, key_t1=self.frame + 1,
+                )
+
+            margin = self._sift_search_margin(c)
+            if margin < cfg.sift.roi_margin_px:
+                matches = matches_within(replace(cfg.sift, roi_margin_px=margin))
+                last = self._sift_counts[c]
+                if len(matches) < max(cfg.min_sift_for_flow_guess, 0.5 * (last or 0)):
+                    margin = cfg.sift.roi_margin_px  # the object may have left the narrowed region
+                    matches = matches_within(cfg.sift)
+            else:
+                matches = matches_within(cfg.sift)
+            self._sift_counts[c] = len(matches)
+            self._sift_margins[c] = margin
             if cfg.sift_transfer == "pixels":
                 corr = self._sift_pixel_correspondences(matches, render, c)
                 if self._keyframes is not None:
@@ -675,6 +716,15 @@ class Tracker:
         out = self._map(one_camera, range(len(self._renders)), self._renders)
         # Too few matches in a camera escape the cue's geometric check (RANSAC needs 4 or more).
         return [c for c in out if c is not None and len(c) >= cfg.sift_min_matches_per_camera]
+
+    def _sift_search_margin(self, c: int) -> int:
+        """Margin of camera ``c``'s SIFT search region in the new frame (``sift_search_motion``)."""
+        full = int(self.config.sift.roi_margin_px)
+        motion = self._box_motion[c]
+        if motion is None:
+            return full
+        factor, minimum = self.config.sift_search_motion
+        return int(min(full, math.ceil(minimum + factor * motion)))
 
     def _keyframe_features(self, renders: list[TrackingRender]) -> list:
         """SIFT keypoints of the first frame with their surface points (rigid models): matched
