@@ -331,5 +331,6 @@ def test_sift_search_narrows_with_slow_motion_and_widens_after_a_jump(teabox, mo
     np.testing.assert_allclose(
         np.asarray(results["adaptive"].pose.object2world), np.asarray(results["full"].pose.object2world), atol=1e-9
     )
-    with pytest.raises(ConfigError):
-        TrackerConfig(sift_search_motion=(-1.0, 12.0))
+    for bad in ((-1.0, 12.0), 2.0, ("a", "b"), (1.0, float("nan"))):
+        with pytest.raises(ConfigError):
+            TrackerConfig(sift_search_motion=bad)

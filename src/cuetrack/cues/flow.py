@@ -110,11 +110,11 @@ class FlowConfig:
     finest_level_warps : int or None
         Warps at the finest level of a pyramid (one level: ``num_warps``), which costs about
         three quarters of the flow and starts from the converged coarser level; None:
-        ``num_warps``. Default 2: against 3 (same
-        machine, ``benchmarks/bench_flow.py``) the flow takes about 20 % less time and its
-        endpoint error rises from 0.175 to 0.187 px (textured) and 0.351 to 0.391 px (large
-        motion), under two fifths of DIS + variational refinement's. Two warps at every level
-        shrink the capture range: an 18 px shift was then not recovered.
+        ``num_warps``. Default 2: against 3 (same machine, ``benchmarks/bench_flow.py``) the
+        flow takes about 20 % less time and its endpoint error rises from 0.175 to 0.187 px
+        (textured) and 0.351 to 0.391 px (large motion), under two fifths of DIS + variational
+        refinement's. Two warps at every level shrink the capture range: an 18 px shift was
+        then not recovered.
     num_inner : int
         Inner fixed-point iterations (lagged Ψ') per warp. Default 2.
     num_sor : int

@@ -188,7 +188,10 @@ class TrackerConfig:
         object.__setattr__(self, "cues", cues)
         if self.flow_sampling not in ("auto", "pixels", "vertices"):
             raise ConfigError(f"expected 'auto', 'pixels' or 'vertices' for `flow_sampling`, got {self.flow_sampling!r}")
-        search = tuple(float(v) for v in self.sift_search_motion)
+        try:
+            search = tuple(float(v) for v in self.sift_search_motion)
+        except (TypeError, ValueError):
+            search = ()
         if len(search) != 2 or not all(math.isfinite(v) for v in search) or search[0] < 0 or search[1] < 0:
             raise ConfigError(
                 f"expected two non-negative numbers (factor, minimum) for `sift_search_motion`, got {self.sift_search_motion!r}"
