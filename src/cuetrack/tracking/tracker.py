@@ -7,7 +7,9 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 1. SIFT matches t -> t+1 in the unoccluded object region (III-D); each keypoint p -> p' gives
    the correspondence (round(p) + p' - p, X) with X the rendered surface point at round(p)
    (Fig. 3 at pixel scale); for rigid models the first frame's keypoints are matched too
-   (drift-free anchors). Their pose, if enough matches agree with it, seeds step 2.
+   (drift-free anchors). Their pose, if enough matches agree with it, seeds step 2. Frame
+   t+1 is searched in the object's box grown by a margin that follows the object's last motion
+   (``sift_search_motion``), widened again when that finds too few matches.
 2. Optical flow I_t -> I_{t+1} inside the object region (III-A), data term off where the
    occlusion map r(x) of frame t says occluded (Eq. 7), started from the model motion of the
    SIFT pose when there is one, otherwise (rigid models) from the object's image translation
@@ -26,7 +28,7 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 5. Occlusion detection and appearance update at the final pose (Eqs. 9-10); r(x) for the
    next frame.
 
-Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, outlier rejection
+Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, a motion-sized SIFT search region, outlier rejection
 for flow too, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
 size-scaled density window) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow's texture factor on
