@@ -319,6 +319,7 @@ class Tracker:
         diagnostics: dict = {"frame": self.frame + 1}
         images = self._condition(self._check_images(images), diagnostics)
         grey = [to_grey(im) for im in images]
+        grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]  # SIFT now, frame t next time
         previous_pose = self.pose
 
         # Steps 2-4: motion cues between t and t+1, then the prediction.
@@ -330,7 +331,7 @@ class Tracker:
         pose = previous_pose
         t0 = time.perf_counter()
         if "sift" in cfg.cues:
-            sift_corrs = self._sift_correspondences(images, grey)
+            sift_corrs = self._sift_correspondences(grey_u8)
             diagnostics["sift_search_margin_px"] = list(self._sift_margins)
         timings["sift"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
@@ -471,7 +472,7 @@ class Tracker:
         self.pose = pose
         self._previous_images = images
         self._previous_grey = grey
-        self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
+        self._previous_u8 = grey_u8
         self._renders = renders
         self._track_boxes(renders)
         return FrameResult(self.frame, pose, status, diagnostics, renders)
@@ -676,12 +677,11 @@ class Tracker:
         occluded_map = occlusion_map(render.vertices_pixels, tested, occluded, render.mask, roi=render.roi)
         return (~occluded_map).astype(np.float32)
 
-    def _sift_correspondences(self, images, grey) -> list[Correspondences]:
+    def _sift_correspondences(self, grey_u8) -> list[Correspondences]:
         from cuetrack.cues.sift import match_sift, sift_correspondences
 
         cfg = self.config
         points, segments = self._vertex_arrays()
-        grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
         self._sift_margins = [None] * len(self.cameras)
 
         def one_camera(c, render):
