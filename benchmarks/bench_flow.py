@@ -3,7 +3,9 @@
 A textured object region (a photo mapped onto a wobbly ellipse, about 256 x 240 pixels) moves
 with a known affine motion over a different, static background; average endpoint error (EPE)
 inside the object region, median run time, and the correlation between the confidence c(x)
-of Eq. (8) and the true EPE. Ours (quadratic and robust smoothness) side by side with OpenCV
+of Eq. (8) and the true EPE (the tracker's c, from the energy averaged over a window and the
+distance to the region's edge, and, rows marked "pixel energy", Eq. (8) of the pixel's own
+energy). Ours (quadratic and robust smoothness) side by side with OpenCV
 DIS (ultrafast, medium) and DIS (medium) + ``cv2.VariationalRefinement``.
 
 Cases: textured object (rotation 3°, scale 1.02, translation (3, -2)); homogeneous object with
@@ -33,6 +35,7 @@ from scipy.stats import pearsonr, spearmanr
 
 from cuetrack.cues.flow import FlowConfig, compute_flow, reference_flow, to_grey
 
+PIXEL_ENERGY = ", pixel energy"
 DATA = Path("/work/shared/data/skimage-backgrounds")
 FRAME = 384
 
@@ -192,7 +195,7 @@ def main(argv=None):
     rows = []
     correlations = []
     bands = []
-    pooled = {label: ([], []) for label in methods}
+    pooled = {key: ([], []) for label in methods for key in (label, label + PIXEL_ENERGY)}
     for name, (image0, image1, mask, flow_true, weights), weight_mode in cases():
         row = {"case": name}
         for label, config in methods.items():
@@ -208,22 +211,29 @@ def main(argv=None):
             x0, y0, x1, y1 = result.roi
             error = np.linalg.norm(result.flow - flow_true[y0:y1, x0:x1], axis=-1)[result.mask]
             row[label] = (float(error.mean()), seconds, CPU_TIMES[-1])
-            confidence = result.confidence[result.mask]
-            pooled[label][0].append(confidence)
-            pooled[label][1].append(error)
             distance = distance_transform_edt(result.mask)[result.mask]
+            # c as the tracker uses it, and Eq. (8) of the pixel's own energy (no window, no
+            # boundary factor; the texture factor in both)
+            texture = 1.0 if result.texture_weight is None else result.texture_weight[result.mask]
+            pixel = np.nan_to_num(config.confidence_scale / (1.0 + result.energy_density[result.mask]))
+            for key, confidence in (
+                (label, result.confidence[result.mask]),
+                (label + PIXEL_ENERGY, pixel * texture),
+            ):
+                pooled[key][0].append(confidence)
+                pooled[key][1].append(error)
+                correlations.append(
+                    (
+                        name,
+                        key,
+                        pearsonr(confidence, error)[0],
+                        spearmanr(confidence, error)[0],
+                        float(np.median(confidence)),
+                    )
+                )
             bands.append(
                 (name, label)
                 + tuple(float(error[(distance > lo) & (distance <= hi)].mean()) for lo, hi in BANDS)
-            )
-            correlations.append(
-                (
-                    name,
-                    label,
-                    pearsonr(confidence, error)[0],
-                    spearmanr(confidence, error)[0],
-                    float(np.median(confidence)),
-                )
             )
             if name.startswith("large"):
                 row["roi"] = f"{x1 - x0}×{y1 - y0}"

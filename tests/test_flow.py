@@ -4,9 +4,12 @@ Synthetic pairs: a smooth random texture (Gaussian-filtered noise, contrast ~60 
 moved by a known field; image1 is sampled exactly with cubic splines at the inverse motion.
 """
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
+from scipy import ndimage
 from scipy.ndimage import map_coordinates
 
 from cuetrack.correspondences import Correspondences
@@ -174,6 +177,8 @@ def test_confidence_low_where_flow_is_wrong(rng):
 def test_confidence_is_eq8_of_energy(translation_pair):
     image0, image1, _ = translation_pair
     for config in CONFIGS.values():
+        # the pixel's own energy, no boundary factor: Eq. (8) times the texture factor
+        config = replace(config, energy_window_sigma=0.0, boundary_confidence_px=0.0)
         result = compute_flow(image0, image1, mask=disc(40), config=config)
         inside = result.mask
         energy = result.energy_density[inside]
@@ -193,6 +198,32 @@ def test_confidence_is_eq8_of_energy(translation_pair):
     )
 
 
+def test_confidence_uses_local_energy_and_boundary_distance(translation_pair):
+    image0, image1, _ = translation_pair
+    config = FlowConfig()
+    assert config.energy_window_sigma == 4.0 and config.boundary_confidence_px == 6.0
+    result = compute_flow(image0, image1, mask=disc(40), config=config)
+    inside = result.mask
+    energy = np.where(inside, result.energy_density, 0.0)
+    # Gaussian window average over the mask pixels only (normalised convolution)
+    window = dict(sigma=4.0, mode="constant", truncate=3.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        local = ndimage.gaussian_filter(energy, **window) / ndimage.gaussian_filter(inside * 1.0, **window)
+    distance = ndimage.distance_transform_edt(inside)
+    expected = 12.0 / (1.0 + local) * result.texture_weight * distance / (distance + 6.0)
+    # OpenCV's 3x3 chamfer distance is within a few percent of the Euclidean one
+    np.testing.assert_allclose(result.confidence[inside], expected[inside], rtol=0.06)
+    assert np.all(result.confidence[~inside] == 0.0)
+    # next to the edge the flow mixes the object's and the surroundings' motion: weight cut
+    edge = inside & (distance <= 1.5)
+    deep = inside & (distance > 15)
+    assert np.median(result.confidence[edge]) < 0.3 * np.median(result.confidence[deep])
+    with pytest.raises(ConfigError):
+        FlowConfig(energy_window_sigma=-1.0)
+    with pytest.raises(ConfigError):
+        FlowConfig(boundary_confidence_px=float("nan"))
+
+
 def test_texture_factor_discounts_flat_regions(rng):
     # left half textured, right half a smooth ramp (no structure in two directions): the flow
     # there is the smoothness fill-in, and its weight drops to ~0; off, Eq. (8) alone.
@@ -205,7 +236,10 @@ def test_texture_factor_discounts_flat_regions(rng):
     tau = result.texture_weight
     assert np.median(tau[:, 10 : SIZE // 2 - 10]) > 0.5
     assert np.max(tau[:, SIZE // 2 + 10 : SIZE - 10]) < 0.02
-    off = compute_flow(image, image1, mask=mask, config=FlowConfig(texture_weight_scale=0.0))
+    off = compute_flow(
+        image, image1, mask=mask,
+        config=FlowConfig(texture_weight_scale=0.0, energy_window_sigma=0.0, boundary_confidence_px=0.0),
+    )
     assert off.texture_weight is None
     np.testing.assert_allclose(off.confidence, 12.0 / (1.0 + off.energy_density))
     with pytest.raises(ConfigError):

@@ -14,9 +14,10 @@ point (lagged Ψ'), each linear system solved by red-black block SOR in compiled
 the mask (the second image is read in that region plus a search margin), never the whole
 frame.
 
-The confidence of Eq. (8) is c(x) = β / (1 + e(x)), e(x) the local integrand of Eq. (6) at
-the solution; :func:`flow_correspondences` turns visible, unoccluded vertices x into 2D-3D
-correspondences (x + w(x), X) weighted by c(x).
+The confidence of Eq. (8) is c(x) = β / (1 + e(x)), e(x) the integrand of Eq. (6) at the
+solution averaged over a small window (with a texture factor and a factor for the distance to
+the region's edge, see :class:`FlowConfig`); :func:`flow_correspondences` turns visible,
+unoccluded vertices x into 2D-3D correspondences (x + w(x), X) weighted by c(x).
 
 :func:`reference_flow` wraps OpenCV's DIS flow (and DIS followed by OpenCV's variational
 refinement) on the same region of interest, for benchmarks.
@@ -151,6 +152,14 @@ class FlowConfig:
         derivatives next to the boundary; the band serves those, the initialisation of the
         finer level and bilinear sampling next to the boundary. Default 3; None: the whole ROI (slower, the same flow
         inside the mask up to the initialisation near the boundary).
+    energy_window_sigma : float
+        e(x) of Eq. (8) is averaged over a Gaussian window of this standard deviation (pixels,
+        mask pixels only) before c = β / (1 + e). 0: the integrand at the pixel alone, as in
+        the paper. Not in the paper, see Notes.
+    boundary_confidence_px : float
+        The confidence is multiplied by d / (d + this), d the distance (pixels) to the edge of
+        the mask, where the flow mixes the object's and the surroundings' motion. 0 switches
+        the factor off. Not in the paper, see Notes.
 
     Notes
     -----
@@ -165,6 +174,21 @@ class FlowConfig:
     like measurements, those pixels outvote the contour. With τ (κ = 100, σ = 3) the
     tracker's mean rotation error over 60 frames went from 9.9° to 1.4° (teapot turntable) and
     4.3° to 0.4° (toy car), textured objects unchanged (tea box 0.73° / 0.64°).
+
+    Energy window and boundary factor: the integrand of Eq. (6) at one pixel, the paper's e(x),
+    says little about that pixel's flow error; its average over a small window says more.
+    Pearson correlation of c with the true
+    endpoint error (``benchmarks/bench_flow.py``, quadratic setting), pixel energy without
+    the boundary factor -> window σ = 4 with d0 = 6: textured -0.24 -> -0.32, homogeneous +
+    noise +0.04 -> -0.39, large motion -0.03 -> -0.18, occluder with r(x) -0.20 -> -0.28,
+    undetected occluder -0.31 -> -0.34. Either alone helps less (σ = 4 alone: homogeneous
+    +0.15; d0 = 6 alone: -0.13). In the robust setting the undetected occluder stays
+    positive (+0.62): the flow follows the occluder at low energy, which no local measure
+    can see (occlusion detection is for that). The factors also lower the flow's weight
+    against the contour (mean c about 30 % lower). Tracker, all cues, RBOT-style set (4
+    objects x 4 variants, 640x512) at S = 1 / 2 / 3 / 4: 94.7 / 91.1 / 87.0 / 81.2 % ->
+    95.2 / 92.4 / 87.0 / 84.0 % (40 frames), 96.5 / 94.1 / 88.6 / 79.7 % -> 96.7 / 94.5 /
+    88.8 / 82.6 % (100 frames).
     """
 
     gradient_weight: float = 5.0
@@ -188,6 +212,8 @@ class FlowConfig:
     texture_weight_scale: float = 100.0
     texture_weight_sigma: float = 3.0
     extension_band: int | None = 3
+    energy_window_sigma: float = 4.0
+    boundary_confidence_px: float = 6.0
 
     def __post_init__(self):
         if self.smoothness_weight is None:
@@ -216,7 +242,7 @@ class FlowConfig:
             )
         if not (0.0 < self.sor_omega < 2.0):
             raise ConfigError(f"expected a value in (0, 2) for `sor_omega`, got {self.sor_omega!r}")
-        for name in ("presmoothing_sigma", "texture_weight_scale"):
+        for name in ("presmoothing_sigma", "texture_weight_scale", "energy_window_sigma", "boundary_confidence_px"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a finite value >= 0 for `{name}`, got {value!r}")
@@ -282,9 +308,11 @@ class FlowResult:
     energy_density : (h, w) float
         e(x) of Eq. (8); NaN outside ``mask``, +inf where x + w(x) leaves the frame.
     confidence : (h, w) float
-        c(x) = β / (1 + e(x)) (Eq. 8) times the texture factor τ(x) (1 when
-        ``FlowConfig.texture_weight_scale`` is 0); 0 outside ``mask`` and where x + w(x)
-        leaves the frame.
+        c(x) = β / (1 + ē(x)) (Eq. 8), ē the energy density averaged over a window
+        (``FlowConfig.energy_window_sigma``; e itself when 0), times the texture factor τ(x)
+        (1 when ``FlowConfig.texture_weight_scale`` is 0) and the boundary factor d / (d + d0)
+        (``FlowConfig.boundary_confidence_px``); 0 outside ``mask`` and where x + w(x) leaves
+        the frame.
     image_shape : tuple of int
         ``(H, W)`` of the frames.
     timings : dict
@@ -760,8 +788,14 @@ def compute_flow(
         energy,
     )
     # Eq. (8): c = β / (1 + e); 0 outside the mask (e = NaN) and out of frame (e = inf).
+    local_energy = energy
+    if config.energy_window_sigma > 0:
+        local_energy = _window_average(energy, config.energy_window_sigma)
     with np.errstate(invalid="ignore"):
-        confidence = np.where(np.isfinite(energy), config.confidence_scale / (1.0 + energy), 0.0)
+        confidence = np.where(np.isfinite(energy), config.confidence_scale / (1.0 + local_energy), 0.0)
+    if config.boundary_confidence_px > 0:
+        inside = cv2.distanceTransform(finest.mask.astype(np.uint8), cv2.DIST_L2, 3)
+        confidence = confidence * (inside / (inside + config.boundary_confidence_px))
     texture_weight = None
     if config.texture_weight_scale > 0:
         texture_weight = _texture_weight(
@@ -874,6 +908,19 @@ def translation_search(
     dx = sx0 + factor * (px + fx) - x0
     dy = sy0 + factor * (py + fy) - y0
     return float(dx), float(dy), float(peak)
+
+
+def _window_average(energy: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian-weighted mean of the finite values of ``energy`` around every pixel
+    (normalised convolution; NaN outside the mask and +inf out of frame are left out)."""
+    finite = np.isfinite(energy)
+    values = np.where(finite, energy, 0.0).astype(np.float32)
+    weights = finite.astype(np.float32)
+    size = 2 * int(np.ceil(3 * sigma)) + 1
+    total = cv2.GaussianBlur(values, (size, size), sigma, borderType=cv2.BORDER_CONSTANT)
+    count = cv2.GaussianBlur(weights, (size, size), sigma, borderType=cv2.BORDER_CONSTANT)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(finite, total / np.maximum(count, 1e-12), energy)
 
 
 def _texture_weight(image_x, image_y, sigma: float, scale: float) -> np.ndarray:

@@ -14,8 +14,9 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    occlusion map r(x) of frame t says occluded (Eq. 7), started from the model motion of the
    SIFT pose when there is one, otherwise (rigid models) from the object's image translation
    found by template matching; flow correspondences (x + w(x), X) at interior pixels (rigid)
-   or visible vertices (articulated), weighted by the confidence c(x) (Eq. 8, times a texture
-   factor that discounts the smoothness fill-in of flat regions).
+   or visible vertices (articulated), weighted by the confidence c(x) (Eq. 8 of the energy
+   averaged over a small window, times a texture factor that discounts the smoothness fill-in
+   of flat regions and a factor that falls towards the region's edge).
 3. Prediction: pose from flow + SIFT (Section V with n_C := n_OF), then correspondences whose
    reprojection error is an outlier are dropped and the pose re-solved; a prediction the
    remaining matches do not agree with is kept only when the new image agrees with it better
@@ -31,8 +32,8 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, a motion-sized SIFT search region, outlier rejection
 for flow too, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
 size-scaled density window) are measured and documented
-on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow's texture factor on
-:class:`~cuetrack.cues.flow.FlowConfig`.
+on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow confidence's energy
+window, texture factor and boundary factor on :class:`~cuetrack.cues.flow.FlowConfig`.
 
 Notes
 -----
