@@ -215,7 +215,8 @@ def main(argv=None):
             # c as the tracker uses it, and Eq. (8) of the pixel's own energy (no window, no
             # boundary factor; the texture factor in both)
             texture = 1.0 if result.texture_weight is None else result.texture_weight[result.mask]
-            pixel = np.nan_to_num(config.confidence_scale / (1.0 + result.energy_density[result.mask]))
+            energy = result.energy_density[result.mask]
+            pixel = np.nan_to_num(config.confidence_scale / (1.0 + energy))
             for key, confidence in (
                 (label, result.confidence[result.mask]),
                 (label + PIXEL_ENERGY, pixel * texture),

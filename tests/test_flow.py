@@ -206,9 +206,11 @@ def test_confidence_uses_local_energy_and_boundary_distance(translation_pair):
     inside = result.mask
     energy = np.where(inside, result.energy_density, 0.0)
     # Gaussian window average over the mask pixels only (normalised convolution)
-    window = dict(sigma=4.0, mode="constant", truncate=3.0)
+    window = {"sigma": 4.0, "mode": "constant", "truncate": 3.0}
     with np.errstate(invalid="ignore", divide="ignore"):
-        local = ndimage.gaussian_filter(energy, **window) / ndimage.gaussian_filter(inside * 1.0, **window)
+        local = ndimage.gaussian_filter(energy, **window) / ndimage.gaussian_filter(
+            inside * 1.0, **window
+        )
     distance = ndimage.distance_transform_edt(inside)
     expected = 12.0 / (1.0 + local) * result.texture_weight * distance / (distance + 6.0)
     # OpenCV's 3x3 chamfer distance is within a few percent of the Euclidean one
@@ -237,8 +239,12 @@ def test_texture_factor_discounts_flat_regions(rng):
     assert np.median(tau[:, 10 : SIZE // 2 - 10]) > 0.5
     assert np.max(tau[:, SIZE // 2 + 10 : SIZE - 10]) < 0.02
     off = compute_flow(
-        image, image1, mask=mask,
-        config=FlowConfig(texture_weight_scale=0.0, energy_window_sigma=0.0, boundary_confidence_px=0.0),
+        image,
+        image1,
+        mask=mask,
+        config=FlowConfig(
+            texture_weight_scale=0.0, energy_window_sigma=0.0, boundary_confidence_px=0.0
+        ),
     )
     assert off.texture_weight is None
     np.testing.assert_allclose(off.confidence, 12.0 / (1.0 + off.energy_density))

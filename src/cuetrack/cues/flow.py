@@ -177,18 +177,17 @@ class FlowConfig:
 
     Energy window and boundary factor: the integrand of Eq. (6) at one pixel, the paper's e(x),
     says little about that pixel's flow error; its average over a small window says more.
-    Pearson correlation of c with the true
-    endpoint error (``benchmarks/bench_flow.py``, quadratic setting), pixel energy without
-    the boundary factor -> window σ = 4 with d0 = 6: textured -0.24 -> -0.32, homogeneous +
-    noise +0.04 -> -0.39, large motion -0.03 -> -0.18, occluder with r(x) -0.20 -> -0.28,
-    undetected occluder -0.31 -> -0.34. Either alone helps less (σ = 4 alone: homogeneous
-    +0.15; d0 = 6 alone: -0.13). In the robust setting the undetected occluder stays
-    positive (+0.62): the flow follows the occluder at low energy, which no local measure
-    can see (occlusion detection is for that). The factors also lower the flow's weight
-    against the contour (mean c about 30 % lower). Tracker, all cues, RBOT-style set (4
-    objects x 4 variants, 640x512) at S = 1 / 2 / 3 / 4: 94.7 / 91.1 / 87.0 / 81.2 % ->
-    95.2 / 92.4 / 87.0 / 84.0 % (40 frames), 96.5 / 94.1 / 88.6 / 79.7 % -> 96.7 / 94.5 /
-    88.8 / 82.6 % (100 frames).
+    Pearson correlation of c with the true endpoint error (``benchmarks/bench_flow.py``,
+    quadratic setting), pixel energy without the boundary factor -> window σ = 4 with d0 = 6:
+    textured -0.24 -> -0.32, homogeneous + noise +0.04 -> -0.39, large motion -0.03 -> -0.18,
+    occluder with r(x) -0.20 -> -0.28, undetected occluder -0.31 -> -0.34. Either alone helps
+    less (σ = 4 alone: homogeneous +0.15; d0 = 6 alone: -0.13). In the robust setting the
+    undetected occluder stays positive (+0.62): the flow follows the occluder at low energy,
+    which no local measure can see (occlusion detection is for that). The factors also lower the
+    flow's weight against the contour (mean c about 30 % lower). Tracker, all cues, RBOT-style
+    set (4 objects x 4 variants, 640x512) at S = 1 / 2 / 3 / 4: 94.7 / 91.1 / 87.0 / 81.2 % ->
+    95.2 / 92.4 / 87.0 / 84.0 % (40 frames), 96.5 / 94.1 / 88.6 / 79.7 % -> 96.7 / 94.5 / 88.8 /
+    82.6 % (100 frames).
     """
 
     gradient_weight: float = 5.0
@@ -242,7 +241,12 @@ class FlowConfig:
             )
         if not (0.0 < self.sor_omega < 2.0):
             raise ConfigError(f"expected a value in (0, 2) for `sor_omega`, got {self.sor_omega!r}")
-        for name in ("presmoothing_sigma", "texture_weight_scale", "energy_window_sigma", "boundary_confidence_px"):
+        for name in (
+            "presmoothing_sigma",
+            "texture_weight_scale",
+            "energy_window_sigma",
+            "boundary_confidence_px",
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a finite value >= 0 for `{name}`, got {value!r}")
