@@ -30,6 +30,24 @@ def test_prediction_step_uses_flow_count():
     assert np.allclose(sift.weights, 0.002 * 50)
 
 
+def test_subset_keeps_per_row_info_aligned():
+    corr = Correspondences(
+        0,
+        np.arange(8.0).reshape(4, 2),
+        np.zeros((4, 3)),
+        0,
+        1.0,
+        "contour",
+        info={"lengths": np.array([0.5, 1.5, 2.5, 3.5]), "num_dropped": 7, "table": np.zeros(3)},
+    )
+    for index in (np.array([False, True, False, True]), np.array([3, 1])):
+        part = corr.subset(index)
+        assert np.array_equal(part.pixels[:, 0], corr.pixels[index, 0])
+        assert np.array_equal(part.info["lengths"], corr.info["lengths"][index])
+        assert part.info["num_dropped"] == 7 and part.info["table"].shape == (3,)
+    assert len(corr.info["lengths"]) == 4  # the original is left alone
+
+
 def test_config_and_record_validation():
     with pytest.raises(ConfigError, match="sift_weight_factor"):
         FusionConfig(sift_weight_factor=-1)

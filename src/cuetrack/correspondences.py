@@ -76,13 +76,20 @@ class Correspondences:
         return replace(self, weights=np.broadcast_to(np.asarray(weights, float), (len(self),)).copy())
 
     def subset(self, index) -> Correspondences:
-        """A copy keeping the rows selected by a boolean mask or index array."""
+        """A copy keeping the rows selected by a boolean mask or index array; arrays in ``info``
+        with one entry per row are subset alike, other entries kept."""
+        rows = (len(self),)
+        info = {
+            key: value[index] if isinstance(value, np.ndarray) and value.shape[:1] == rows else value
+            for key, value in self.info.items()
+        }
         return replace(
             self,
             pixels=self.pixels[index],
             points_model=self.points_model[index],
             segment_ids=self.segment_ids[index],
             weights=self.weights[index],
+            info=info,
         )
 
     @staticmethod

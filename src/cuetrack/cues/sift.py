@@ -1061,16 +1061,7 @@ def reject_reprojection_outliers(
         projected_pixels, (len(correspondences), 2), "projected_pixels", finite=False
     )
     residuals = np.linalg.norm(correspondences.pixels - projected, axis=1)
-    keep = residuals <= threshold_px
-    info = {
-        key: (
-            value[keep]
-            if isinstance(value, np.ndarray) and value.shape[:1] == keep.shape
-            else value
-        )
-        for key, value in correspondences.info.items()
-    }
-    return replace(correspondences.subset(keep), info=info)
+    return correspondences.subset(residuals <= threshold_px)
 
 
 class SiftCue:
