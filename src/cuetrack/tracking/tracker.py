@@ -698,13 +698,11 @@ class Tracker:
                 )
 
             margin = self._sift_search_margin(c)
-            if margin < cfg.sift.roi_margin_px:
-                matches = matches_within(replace(cfg.sift, roi_margin_px=margin))
-                last = self._sift_counts[c]
-                if len(matches) < max(cfg.min_sift_for_flow_guess, 0.5 * (last or 0)):
-                    margin = cfg.sift.roi_margin_px  # the object may have left the narrowed region
-                    matches = matches_within(cfg.sift)
-            else:
+            narrowed = margin < cfg.sift.roi_margin_px
+            matches = matches_within(replace(cfg.sift, roi_margin_px=margin) if narrowed else cfg.sift)
+            last = self._sift_counts[c]
+            if narrowed and len(matches) < max(cfg.min_sift_for_flow_guess, 0.5 * (last or 0)):
+                margin = cfg.sift.roi_margin_px  # the object may have left the narrowed region
                 matches = matches_within(cfg.sift)
             self._sift_counts[c] = len(matches)
             self._sift_margins[c] = margin
