@@ -4,8 +4,9 @@ For a textured object (``teabox-fast``, stereo) and a homogeneous one (``puncher
 noise, one camera), frame 0 is refined from the true pose moved by the paper's twist
 0.016·(10, 10, 10, 0.5, 0.5, 0.5)·θ (translation unit 1/20 of the object's diameter, see
 :func:`cuetrack.eval.experiments.perturbed_pose`). A round renders the model at the current
-pose in every camera, runs one :meth:`RegionCue.step` per camera (colour channels only, the
-density window ρ = clip(0.09 sqrt(silhouette area), 4, 24) px per render, as the tracker does),
+pose in every camera, runs one :meth:`RegionCue.step` per camera (the tracker's region config:
+CIELAB colour channels, the density window ρ = clip(0.05 sqrt(silhouette area), 4, 24) px per
+render, :meth:`TrackerConfig.region_for_silhouette`),
 fuses the contour correspondences and solves for the pose (Gauss-Newton); rounds repeat until
 the mean vertex motion of a round is below 5e-4 of the diameter or 15 rounds.
 
@@ -54,15 +55,13 @@ def sequence_dir(preset: str, options: dict, cache: Path) -> Path:
     return folder
 
 
-WINDOW_RELATIVE = [0.09, 24.0]
+WINDOW = {}  # TrackerConfig overrides of the window rule (--window)
 
 
 def region_config(base: RegionConfig, render) -> RegionConfig:
-    """ρ scaled with the silhouette's size, as the tracker does (0.09 sqrt(area), 4-24 px)."""
-    size = float(np.sqrt(np.count_nonzero(render.mask)))
-    relative, high = WINDOW_RELATIVE
-    rho = round(float(np.clip(relative * size, 4.0, high)), 1)
-    return dataclasses.replace(base, window_sigma=rho)
+    """ρ scaled with the silhouette's size, as the tracker does."""
+    tracker = dataclasses.replace(TrackerConfig(), region=base, **WINDOW)
+    return tracker.region_for_silhouette(int(np.count_nonzero(render.mask)))
 
 
 def vertex_error_mm(model, a, b) -> float:
@@ -136,9 +135,14 @@ def main(argv=None) -> dict:
     parser.add_argument("--objects", default="", help="comma-separated subset of presets")
     parser.add_argument("--thetas", default="", help="comma-separated θ values")
     parser.add_argument("--set", action="append", default=[], help="RegionConfig field=value")
-    parser.add_argument("--window", default="0.09,24", help="ρ relative to sqrt(area), upper bound")
+    parser.add_argument(
+        "--window", default="", help="ρ relative to sqrt(area) and its upper bound, e.g. 0.09,24"
+    )
     args = parser.parse_args(argv)
-    WINDOW_RELATIVE[:] = [float(v) for v in args.window.split(",")]
+    if args.window:
+        relative, high = (float(v) for v in args.window.split(","))
+        low = TrackerConfig().region_window_range_px[0]
+        WINDOW.update(region_window_relative=relative, region_window_range_px=(low, high))
 
     tracker = TrackerConfig()
     overrides = {}

@@ -14,8 +14,9 @@ perturbed by a 1 px pose error; precision and recall of the dense occlusion map 
 true occlusion mask are swept over the threshold of Eq. (9) and the update rate ``a`` of
 Eq. (10). The default of ``OcclusionConfig`` is the setting with the best F1 score.
 
-Part 1 runs twice on the same pairs: SIFT on the whole search region of frame t+1 (default)
-and with the template-translation prior (``SiftConfig(motion_prior="template")``).
+Part 1 runs three times on the same pairs: SIFT on the whole search region of frame t+1, with
+the template-translation prior (``SiftConfig(motion_prior="template")``), and with the first
+octave at the image's own resolution instead of OpenCV's doubled one (``upsample=False``).
 
 Run ``python benchmarks/bench_sift.py`` (``--quick`` for a shorter run, ``--output FILE.json``).
 """
@@ -404,6 +405,9 @@ def main(argv=None):
     summaries["motion_prior=none"] = bench_sift(rng, num_pairs, SiftConfig())
     summaries["motion_prior=template"] = bench_sift(
         np.random.default_rng(args.seed), num_pairs, SiftConfig(motion_prior="template")
+    )
+    summaries["upsample=False"] = bench_sift(
+        np.random.default_rng(args.seed), num_pairs, SiftConfig(upsample=False)
     )
     report["sift"] = summaries
     print("SIFT, pairs with known motion (medians over pairs):")

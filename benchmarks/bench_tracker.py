@@ -19,7 +19,8 @@ the speed-ups and the largest pose differences against such a file (two versions
 on the same data).
 
 Run ``python benchmarks/bench_tracker.py`` (``--frames N``, ``--presets a,b``,
-``--cues "region;region,flow,sift"``, ``--data DIR`` to keep/reuse the synthesised sequences).
+``--cues "region;region,flow,sift"``, ``--data DIR`` to keep/reuse the synthesised sequences,
+``--set KEY=VALUE`` for tracker config overrides as in ``cuetrack track``).
 """
 
 from __future__ import annotations
@@ -44,8 +45,7 @@ import cuetrack.tracking.tracker as tracker_module
 from cuetrack.cues.region import RegionCue
 from cuetrack.io.sequence import open_sequence
 from cuetrack.synth import write_preset
-from cuetrack.tracking.config import TrackerConfig
-from cuetrack.tracking.run import track_sequence
+from cuetrack.tracking.run import build_config, track_sequence
 
 STAGES = ("sift", "sift_pose", "flow", "prediction", "refinement", "occlusion")
 
@@ -91,8 +91,8 @@ def synthesise(preset: str, folder: Path, frames: int) -> Path:
     return out
 
 
-def run_case(sequence, cues: str, run_dir: Path, frames: int) -> dict:
-    config = TrackerConfig().with_cues(cues)
+def run_case(sequence, cues: str, run_dir: Path, frames: int, overrides=()) -> dict:
+    config = build_config(None, overrides, cues)
     cpu_start = time.process_time()
     with CallTimer() as timer:
         summary = track_sequence(
@@ -207,6 +207,10 @@ def main(argv=None) -> None:
     parser.add_argument(
         "--compare", default=None, help="an earlier --json file: print the speed-ups against it"
     )
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="tracker config override, as for `cuetrack track --set`",
+    )
     args = parser.parse_args(argv)
     cv2.setNumThreads(1)
 
@@ -221,7 +225,7 @@ def main(argv=None) -> None:
         runs = Path(runs)
         # warm-up: numba compilation and OpenCV/cache initialisation
         warm = open_sequence(paths[presets[0]])
-        run_case(warm, "region,flow,sift", runs / "warm", min(3, args.frames))
+        run_case(warm, "region,flow,sift", runs / "warm", min(3, args.frames), args.set)
         results = {}
         for preset in presets:
             sequence = open_sequence(paths[preset])
@@ -233,7 +237,7 @@ def main(argv=None) -> None:
                 for cues in cue_sets:
                     case = f"{preset} {count}cam {cues}"
                     results[case] = run_case(
-                        selected, cues, runs / case.replace(" ", "_"), args.frames
+                        selected, cues, runs / case.replace(" ", "_"), args.frames, args.set
                     )
     print(markdown(results))
     if args.json:

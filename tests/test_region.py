@@ -345,6 +345,15 @@ def test_cue_keeps_densities_per_camera(rng):
     assert cue.densities(1) is None and cue.segmentation(1) is None
 
 
+def test_lab_features_are_cielab():
+    """CIELAB of known colours (D65 white), L scaled to 0-255: white, black, sRGB red."""
+    colours = np.array([[[255, 255, 255], [0, 0, 0], [255, 0, 0]]], np.uint8)
+    lab = image_features(colours, (0, 0, 3, 1), RegionConfig(color_space="lab", texture=False))
+    np.testing.assert_allclose(lab[0, 0], [255.0, 0.0, 0.0], atol=0.5)
+    np.testing.assert_allclose(lab[0, 1], [0.0, 0.0, 0.0], atol=0.5)
+    np.testing.assert_allclose(lab[0, 2], [53.24 * 2.55, 80.09, 67.20], atol=1.0)
+
+
 def test_grey_images_and_channel_counts(rng):
     image = rng.uniform(0, 255, (50, 60)).astype(np.float32)
     roi = (5, 6, 45, 50)

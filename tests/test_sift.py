@@ -83,9 +83,12 @@ def scene():
     }
 
 
-def test_correspondences_follow_known_motion(scene):
-    matches = match_sift(scene["image_t"], scene["image_t1"], scene["mask_t"])
-    assert len(matches) >= 50
+@pytest.mark.parametrize("upsample", [True, False])
+def test_correspondences_follow_known_motion(scene, upsample):
+    # upsample=False: SIFT's first octave at the image's own resolution (keypoints mapped back)
+    config = SiftConfig(upsample=upsample)
+    matches = match_sift(scene["image_t"], scene["image_t1"], scene["mask_t"], config=config)
+    assert len(matches) >= (50 if upsample else 20)
     assert matches.stats["keypoints_t"] >= len(matches)
     # every keypoint of frame t lies in the object region
     ij = np.rint(matches.points_t).astype(int)

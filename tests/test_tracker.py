@@ -45,18 +45,18 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
 
 
 def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):
-    # region + flow, no SIFT pose to seed the flow: the template-matched translation does, so
-    # the ~14-26 px motions of this sequence are followed; without it the flow loses the box
+    # flow alone, no SIFT pose to seed it: the template-matched translation does, so the
+    # ~14-26 px motions of this sequence are followed; without it the flow loses the box
     sequence = open_sequence(teabox)
-    config = TrackerConfig().with_cues("region,flow")
+    config = TrackerConfig().with_cues("flow")
     track_sequence(sequence, tmp_path / "search", config, overlays=False, progress=False)
     rot, trans = _errors(tmp_path / "search")
-    # measured 1.6 deg / 2.2 mm mean, 3.7 deg / 4.7 mm at most
+    # measured 3.7 deg / 2.6 mm at most
     assert rot.max() < 6.0 and trans.max() < 8.0
     off = dataclasses.replace(config, flow_translation_search=0.0)
     track_sequence(sequence, tmp_path / "off", off, overlays=False, progress=False)
     _, trans_off = _errors(tmp_path / "off")
-    assert trans_off.max() > 30.0  # measured > 50 mm from frame 1
+    assert trans_off.max() > 30.0  # measured > 60 mm from frame 1
 
 
 def test_run_folder_overlays_resume_and_report(teabox, tmp_path):
@@ -238,17 +238,16 @@ def test_runaway_estimate_keeps_the_last_pose(teabox):
     assert any(r.mask.any() for r in result.renders)
 
 
-def test_impulse_noise_is_filtered_before_the_cues(teabox, tmp_path):
+def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
     # Half the pixels replaced by uniform noise (paper Figs. 10-11): with the median filter the
-    # tea box stays tracked; without it the error keeps growing.
-    import shutil
-
+    # tea box stays tracked; without it the error keeps growing. At 640x480: at 320x240 the 5x5
+    # median leaves too little of the box's colours (measured 7.6 deg mean with the filter).
     import cv2
 
     from cuetrack.synth.degradations import uniform_noise_pixels
 
-    noisy = tmp_path / "noisy"
-    shutil.copytree(teabox, noisy)
+    noisy = tmp_path_factory.mktemp("seq") / "teabox-noisy"
+    write_preset("teabox-fast", noisy, seed=0, frames=8, size=(640, 480), progress=False)
     rng = np.random.default_rng(1)
     for path in sorted((noisy / "images").rglob("*.png")):
         cv2.imwrite(str(path), uniform_noise_pixels(cv2.imread(str(path)), 0.5, rng))
@@ -261,8 +260,9 @@ def test_impulse_noise_is_filtered_before_the_cues(teabox, tmp_path):
     rows = [json.loads(line) for line in (tmp_path / "auto" / "diagnostics.jsonl").read_text().splitlines()[1:]]
     assert all(set(r["median_filter"]) == {5} for r in rows)
     rotation, translation = errors["auto"]
-    assert rotation.mean() < 7.0 and rotation[-1] < 6.0 and translation[-1] < 15.0
-    assert errors["never"][0].mean() > 2 * rotation.mean()
+    # measured 1.5 deg mean, 1.0 deg / 3 mm at the last frame; without the filter 12 deg mean
+    assert rotation.mean() < 3.0 and rotation[-1] < 3.0 and translation[-1] < 10.0
+    assert errors["never"][0].mean() > 3 * rotation.mean()
 
 
 @pytest.mark.parametrize("max_vertices", [0, 120])

@@ -80,7 +80,8 @@ class RegionConfig:
         default 5.
     color_space : {"rgb", "lab", "grey"}
         Colour channels: the image's three channels as given, CIELAB of an RGB image (L scaled
-        to 0-255), or one grey channel. Grey images always give one grey channel.
+        to 0-255), or one grey channel. Grey images always give one grey channel. Default
+        "rgb"; the tracker uses "lab" (see :class:`cuetrack.tracking.config.TrackerConfig`).
     texture : bool
         Add the three structure-tensor texture channels; default True.
     texture_sigma : float

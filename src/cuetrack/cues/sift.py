@@ -119,6 +119,13 @@ class SiftConfig:
         OpenCV SIFT layers per octave (3).
     ransac_max_iter : int
         RANSAC iterations of the pose-free geometric check.
+    upsample : bool
+        True (default, Lowe's and OpenCV's SIFT): the first octave is the image doubled in
+        size. False: the first octave is the image's own resolution (the detector gets the
+        half-size crop, keypoints are mapped back), about 3x faster, with a third of the
+        keypoints. Measured on the RBOT-style set (100 frames, all cues): success at S = 1 / 4
+        96.7 / 82.6 % with True, 95.8 / 79.4 % with False; the SIFT stage drops from 23-32 to
+        10-14 ms per camera on teabox-fast and stereo-noise at 640x480.
     """
 
     ratio: float = 0.6
@@ -137,6 +144,7 @@ class SiftConfig:
     sigma: float = 1.6
     num_octave_layers: int = 3
     ransac_max_iter: int = 2000
+    upsample: bool = True
     motion_prior: str = "none"
     prior_downsample: int = 4
     prior_margin_px: float = 8.0
@@ -461,10 +469,23 @@ def detect_sift(
             region_mask.astype(np.uint8) * 255
         )
     detector = detector if detector is not None else _detector(config)
-    keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
+    if config.upsample:
+        keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
+    else:
+        # OpenCV always doubles its input first; giving it the half-size crop makes the first
+        # octave the image's own resolution (VLFeat's first_octave = 0).
+        half = cv2.resize(crop, ((crop.shape[1] + 1) // 2, (crop.shape[0] + 1) // 2),
+                          interpolation=cv2.INTER_AREA)
+        half_mask = cv2.resize(detection_mask, (half.shape[1], half.shape[0]),
+                               interpolation=cv2.INTER_NEAREST)
+        keypoints, descriptors = detector.detectAndCompute(half, half_mask)
     if not keypoints:
         return SiftFeatures(np.zeros((0, 2)), np.zeros((0, 128), np.float32), np.zeros(0), roi)
-    points = cv2.KeyPoint_convert(keypoints).astype(np.float64) + (cx0, cy0)
+    points = cv2.KeyPoint_convert(keypoints).astype(np.float64)
+    if not config.upsample:  # pixel centres of the half-size crop back to the crop's
+        scale = np.array([crop.shape[1] / half.shape[1], crop.shape[0] / half.shape[0]])
+        points = (points + 0.5) * scale - 0.5
+    points += (cx0, cy0)
     responses = np.fromiter((k.response for k in keypoints), np.float64, len(keypoints))
     features = SiftFeatures(points, np.asarray(descriptors, np.float32), responses, roi)
     if max_keypoints and len(features) > max_keypoints:

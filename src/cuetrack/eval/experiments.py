@@ -1355,6 +1355,8 @@ def _refine_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
         for c, camera in enumerate(cameras):
             render = render_tracking(model, pose, camera, margin=config.roi_margin_px)
             if render.mask.any():
+                # the density window scaled to the silhouette, as the tracker does
+                region.config = config.region_for_silhouette(int(np.count_nonzero(render.mask)))
                 correspondences, _ = region.step(c, images[c], render)
                 contour.append(correspondences)
         fused = fuse(contour, [], [], config.fusion)

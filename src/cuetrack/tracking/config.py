@@ -104,12 +104,22 @@ class TrackerConfig:
         Colour channels only (``texture=False``) by default: with the structure-tensor channels the
         segmentation's bias at colour-ambiguous stretches of the contour doubled the pose error
         (teabox-fast 1.75 -> 0.61 deg mean, stereo-noise sigma 20 1.84 -> 0.91 deg, teapot turntable
-        4.2 -> 3.7 deg / 12.7 -> 2.8 mm, all cues).
+        4.2 -> 3.7 deg / 12.7 -> 2.8 mm, all cues). Colour as CIELAB (``color_space="lab"``), the
+        paper's "gray value and color": the channels are modelled as independent (Eq. 12), and RGB's
+        three channels all carry the brightness, so RGB counts a brightness difference three times
+        and a chroma difference weakly. See ``region_window_relative`` for what it changed.
     region_window_relative : float
         The Gaussian window rho of the local densities (Eq. 12) as a fraction of the silhouette's
-        size sqrt(area) in pixels; 0 keeps ``region.window_sigma`` fixed. The paper's rho = 12 px
-        corresponds to 0.09 for a 640x480 view of the tea box (sqrt(area) = 136 px); at 320x240 a
-        fixed 12 px drifted region-only refinement to 17 mm from the truth, 6 px to 3 mm.
+        size sqrt(area) in pixels; 0 keeps ``region.window_sigma`` fixed. Default 0.05 (rho = 6.8 px
+        for a 640x480 view of the tea box, sqrt(area) = 136 px; the paper's 12 px corresponds to
+        0.09). Measured with CIELAB against the earlier RGB and 0.09, all cues, mean rotation error:
+        stereo-noise sigma 0 / 40 / 60 / 80 1.27 / 1.66 / 1.67 / 1.69 -> 0.66 / 0.57 / 0.76 / 0.85
+        deg, teabox-fast 0.57 -> 0.30, toy car 0.33 -> 0.28, occluders 1.17 -> 0.78, teapot with 50 %
+        uniform noise 16.2 -> 8.2; worse: teapot 1.15 -> 1.60, puncher sigma 60 loses track at
+        frame 8 instead of 10. RBOT-style set, 40 frames, success at S = 1 / 2 / 3 / 4:
+        95.2 / 92.4 / 87.0 / 84.0 -> 96.0 / 92.4 / 90.4 / 83.3 %. CIELAB with 0.09 gave
+        95.7 / 92.8 / 90.4 / 85.4 % there but 1.95 deg on the teapot and 16.3 deg with noise; RGB
+        with 0.05 gave 81.2 % at S = 4.
     region_window_range_px : tuple
         Bounds (low, high) of the scaled rho in pixels.
     occlusion_masks_contour : bool
@@ -165,14 +175,14 @@ class TrackerConfig:
     flow_translation_search: float = 1.5
     flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
-    region_window_relative: float = 0.09
+    region_window_relative: float = 0.05
     region_window_range_px: tuple = (4.0, 24.0)
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
     arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.5
-    region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False))
+    region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False, color_space="lab"))
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
     flow: FlowConfig = field(default_factory=FlowConfig)
     sift: SiftConfig = field(default_factory=SiftConfig)
@@ -210,3 +220,13 @@ class TrackerConfig:
         if isinstance(cues, str):
             cues = [c.strip() for c in cues.split(",") if c.strip()]
         return replace(self, cues=tuple(cues))
+
+    def region_for_silhouette(self, silhouette_pixels: int) -> RegionConfig:
+        """``region`` with the density window rho scaled to a silhouette of this many pixels
+        (``region_window_relative``, clipped to ``region_window_range_px``), so the region cue
+        behaves the same at any resolution."""
+        if self.region_window_relative <= 0:
+            return self.region
+        low, high = self.region_window_range_px
+        rho = min(max(self.region_window_relative * math.sqrt(max(silhouette_pixels, 0)), low), high)
+        return replace(self.region, window_sigma=round(float(rho), 1))

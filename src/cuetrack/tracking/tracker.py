@@ -554,7 +554,10 @@ class Tracker:
         # silhouette, so thin parts (limbs, handles) keep samples along their middle.
         labels = np.where(render.mask, segments, -1)
         deepest = np.zeros(self.model.tree.num_segments, np.float64)
-        np.maximum.at(deepest, labels[render.mask], sdf[render.mask])
+        if deepest.size == 1:  # rigid: one segment (np.maximum.at is slow)
+            deepest[0] = max(float(sdf[render.mask].max()), 0.0)
+        else:
+            np.maximum.at(deepest, labels[render.mask], sdf[render.mask])
         margin = np.minimum(cfg.flow_boundary_margin_px, 0.5 * deepest)
         inside = render.mask & (sdf > margin[np.maximum(labels, 0)])
         count = int(np.count_nonzero(inside))
@@ -567,15 +570,8 @@ class Tracker:
         return pixels, render.points_model[ys, xs].astype(np.float64), render.segment_ids[ys, xs], occluded
 
     def _region_config(self, render: TrackingRender):
-        """The region config for one render: the density window rho scales with the object's size in
-        the image (``region_window_relative``), so the cue behaves the same at any resolution."""
-        cfg = self.config
-        if cfg.region_window_relative <= 0:
-            return cfg.region
-        size = float(np.sqrt(np.count_nonzero(render.mask)))
-        low, high = cfg.region_window_range_px
-        rho = float(np.clip(cfg.region_window_relative * size, low, high))
-        return replace(cfg.region, window_sigma=round(rho, 1))
+        """The region config for one render (window rho scaled to its silhouette)."""
+        return self.config.region_for_silhouette(int(np.count_nonzero(render.mask)))
 
     def _occluded_pixels(self, renders: list[TrackingRender], grey) -> list[np.ndarray | None]:
         """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
