@@ -469,21 +469,21 @@ def detect_sift(
             region_mask.astype(np.uint8) * 255
         )
     detector = detector if detector is not None else _detector(config)
+    scale = None
     if config.upsample:
         keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
     else:
         # OpenCV always doubles its input first; giving it the half-size crop makes the first
         # octave the image's own resolution (VLFeat's first_octave = 0).
-        half = cv2.resize(crop, ((crop.shape[1] + 1) // 2, (crop.shape[0] + 1) // 2),
-                          interpolation=cv2.INTER_AREA)
-        half_mask = cv2.resize(detection_mask, (half.shape[1], half.shape[0]),
-                               interpolation=cv2.INTER_NEAREST)
+        size = ((crop.shape[1] + 1) // 2, (crop.shape[0] + 1) // 2)
+        half = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+        half_mask = cv2.resize(detection_mask, size, interpolation=cv2.INTER_NEAREST)
         keypoints, descriptors = detector.detectAndCompute(half, half_mask)
+        scale = np.array([crop.shape[1] / size[0], crop.shape[0] / size[1]])
     if not keypoints:
         return SiftFeatures(np.zeros((0, 2)), np.zeros((0, 128), np.float32), np.zeros(0), roi)
     points = cv2.KeyPoint_convert(keypoints).astype(np.float64)
-    if not config.upsample:  # pixel centres of the half-size crop back to the crop's
-        scale = np.array([crop.shape[1] / half.shape[1], crop.shape[0] / half.shape[0]])
+    if scale is not None:  # pixel centres of the half-size crop back to the crop's
         points = (points + 0.5) * scale - 0.5
     points += (cx0, cy0)
     responses = np.fromiter((k.response for k in keypoints), np.float64, len(keypoints))
