@@ -180,6 +180,12 @@ def main(argv=None):
     parser.add_argument(
         "--repeats", type=int, default=5, help="timing repeats per method (median reported)"
     )
+    parser.add_argument(
+        "--alphas",
+        type=lambda text: [float(v) for v in text.split(",") if v.strip()],
+        default=[],
+        help="extra quadratic smoothness weights to compare, e.g. 200,400",
+    )
     args = parser.parse_args(argv)
     # One core for everything (OpenCV would otherwise thread its filters and DIS).
     cv2.setNumThreads(1)
@@ -187,6 +193,8 @@ def main(argv=None):
         "ours quadratic α=800": FlowConfig(),
         "ours robust α=50": FlowConfig(robust_smoothness=True),
     }
+    for alpha in args.alphas:
+        methods[f"ours quadratic α={alpha:g}"] = FlowConfig(smoothness_weight=alpha)
     references = ["dis_ultrafast", "dis_medium", "dis_variational"]
     # Compile the kernels outside the timings.
     warm = next(cases())[1]

@@ -305,6 +305,33 @@ def test_dask_cluster_and_one_process_give_identical_results(tiny_bench, tmp_pat
         ).read_text()
 
 
+def test_config_overrides_reach_every_run_and_get_their_own_ids(tiny_bench, tmp_path):
+    out, single = tiny_bench
+    spec = next(o.spec for o in single.outcomes.values() if o.spec.experiment == "fig7")
+    # runs without overrides keep the ids they had before overrides existed
+    assert "config" not in spec.computation()
+    experiments = [Experiment("fig7", "Fig. 7", "", [spec])]
+    with pytest.raises(ConfigError):
+        run_bench("paper", tmp_path, scale=TINY, experiments=experiments, config=("nope=1",))
+    result = run_bench(
+        "paper",
+        tmp_path,
+        scale=TINY,
+        experiments=experiments,
+        cache_dir=out / "cache",
+        progress=False,
+        config=("max_refinement_iter=1",),
+    )
+    (outcome,) = result.outcomes.values()
+    assert outcome.status == "done" and outcome.spec.config == ("max_refinement_iter=1",)
+    assert outcome.spec.run_id != spec.run_id
+    run_dir = tmp_path / "runs" / outcome.spec.run_id
+    assert "max_refinement_iter: 1" in (run_dir / "config.yaml").read_text()
+    rows = [json.loads(line) for line in (run_dir / "diagnostics.jsonl").read_text().splitlines()]
+    assert max(r.get("refinement_iterations", 0) for r in rows) == 1
+    assert "`max_refinement_iter=1`" in (tmp_path / "report.md").read_text()
+
+
 def test_crashing_run_is_recorded_and_finished_runs_are_kept(tiny_bench, tmp_path):
     out, single = tiny_bench
     good = next(o.spec for o in single.outcomes.values() if o.spec.experiment == "fig7")

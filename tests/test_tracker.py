@@ -117,6 +117,30 @@ def test_missing_frame_mid_sequence_warns_and_keeps_run(teabox, tmp_path, capsys
     assert rows[2]["status"] == "bad_frame" and rows[3]["status"] in ("ok", "lost")
 
 
+def test_frame_prefetcher_reads_in_order_and_reports_bad_frames():
+    from cuetrack.tracking.run import _FramePrefetcher
+
+    class Frames:
+        def __init__(self):
+            self.calls = []
+
+        def images(self, frame):
+            self.calls.append(frame)
+            if frame == 2:
+                raise InputError("frame 2 is unreadable")
+            return [np.full((2, 2), frame)]
+
+    frames = Frames()
+    reader = _FramePrefetcher(frames, 0, 5)
+    assert reader.images(0)[0][0, 0] == 0 and reader.images(1)[0][0, 0] == 1
+    with pytest.raises(InputError, match="frame 2"):
+        reader.images(2)
+    assert reader.images(4)[0][0, 0] == 4  # out of order: read on request
+    reader.close()
+    assert frames.calls[:3] == [0, 1, 2] and frames.calls.count(4) == 1
+    assert sorted(frames.calls) == frames.calls  # one read at a time, in order
+
+
 def test_cli_errors_are_one_line(tmp_path, capsys, teabox):
     assert main(["track", str(tmp_path / "nope"), "--out", str(tmp_path / "r")]) == 2
     assert "no such sequence" in capsys.readouterr().err

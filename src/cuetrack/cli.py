@@ -105,6 +105,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="worker processes, one run each (default: one per core when Dask is installed, else 1)",
     )
     bench.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    bench.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="tracker config override for every run, as in `cuetrack track --set` (repeatable)",
+    )
     return parser
 
 

@@ -29,7 +29,8 @@ Choices (measured on ``benchmarks/bench_flow.py``, 256 x 240 object regions):
   the paper's α are near the best trade-off: for the quadratic setting α = 200 / 800 / 3200
   gave mean EPE 0.09 / 0.18 / 0.47 px on a textured rotating object but 2.8 / 0.25 / 0.19 px
   with an undetected occluder (r ≡ 1); robust α = 25 / 50 / 100 gave 0.10 / 0.14 / 0.22 px
-  and 0.52 / 0.29 / 0.17 px with r from the occluder mask. We keep the paper's values.
+  and 0.52 / 0.29 / 0.17 px with r from the occluder mask. ``FlowConfig`` keeps the paper's
+  values; the tracker uses α = 200 (measured on whole sequences, see ``TrackerConfig.flow``).
 - Grey value and gradient terms have separate penalisers, as Eq. (6) is printed.
 - Pyramid factor 0.5 down to a region of at least 8 pixels (20 px motion needs ~5 levels),
   3 warps per level, 2 inner iterations, 6 red-black SOR sweeps with ω = 1.95: mean EPE

@@ -27,7 +27,7 @@ import sys
 import time
 import traceback
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -129,6 +129,7 @@ class BenchResult:
     wall_s: float
     mode: str
     paths: dict = field(default_factory=dict)
+    config: tuple = ()
 
     @property
     def failed(self) -> list:
@@ -357,6 +358,7 @@ def run_bench(
     retries: int = 1,
     progress: bool = True,
     seed: int = 0,
+    config: tuple = (),
 ) -> BenchResult:
     """Run a benchmark suite and write its report.
 
@@ -378,6 +380,10 @@ def run_bench(
         Sequence cache (default ``<out>/cache``).
     seed : int
         Seed of every synthetic sequence.
+    config : tuple of str
+        Tracker config overrides ``KEY=VALUE`` (``cuetrack bench --set``) for every run, e.g.
+        to compare a setting with the defaults on the same suite; they become part of each
+        run's id, so the default runs in the same folder stay as they are.
 
     Returns
     -------
@@ -390,6 +396,14 @@ def run_bench(
     scale_obj = get_scale(scale)
     if experiments is None:
         experiments = build_suite(suite, scale_obj, data=data, seed=seed)
+    config = tuple(str(item) for item in config)
+    if config:
+        from cuetrack.tracking.run import build_config
+
+        build_config(None, config)  # a bad key or value fails here, before any run starts
+        experiments = [
+            replace(e, runs=[replace(spec, config=config) for spec in e.runs]) for e in experiments
+        ]
     runs = [spec for experiment in experiments for spec in experiment.runs]
     mode = (
         "1 process (no Dask)"
@@ -408,7 +422,7 @@ def run_bench(
         progress=progress,
     )
     wall = time.perf_counter() - start
-    result = BenchResult(out, suite, scale_obj.name, experiments, outcomes, wall, mode)
+    result = BenchResult(out, suite, scale_obj.name, experiments, outcomes, wall, mode, config=config)
     result.paths = write_bench_report(result)
     return result
 
@@ -441,6 +455,7 @@ def bench_command(args) -> int:
         data=getattr(args, "data", None),
         workers=default_workers(getattr(args, "workers", None), getattr(args, "scheduler", None)),
         scheduler=getattr(args, "scheduler", None),
+        config=tuple(getattr(args, "set", None) or ()),
     )
     counts = {
         s: sum(1 for o in result.outcomes.values() if o.status == s)
@@ -1033,6 +1048,12 @@ def write_bench_report(result: BenchResult) -> dict:
         f"Generated {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; total wall time **{result.wall_s:.1f} s**; "
         f"execution: {result.mode}."
     )
+    if result.config:
+        doc.paragraph(
+            "Tracker config overrides for every run: "
+            + ", ".join(f"`{item}`" for item in result.config)
+            + "."
+        )
     run_wall = sum(
         float(o.result.get("wall_s") or 0.0) for o in result.outcomes.values() if o.result
     )
@@ -1108,6 +1129,7 @@ def write_bench_report(result: BenchResult) -> dict:
         "scale": result.scale,
         "wall_s": result.wall_s,
         "mode": result.mode,
+        "config": list(result.config),
         "machine": info,
         "runs": [
             {

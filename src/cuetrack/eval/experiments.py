@@ -145,6 +145,9 @@ class RunSpec:
         frames not timed)).
     group : dict
         Coordinates of the run in its experiment's table (e.g. ``{"noise": 20}``).
+    config : tuple of str
+        Tracker config overrides ``KEY=VALUE`` (as ``cuetrack track --set``), applied before
+        the run's own cues and occlusion switch; part of the run's identity only when given.
     """
 
     experiment: str
@@ -162,6 +165,7 @@ class RunSpec:
     step: int = 1
     params: dict = field(default_factory=dict)
     group: dict = field(default_factory=dict)
+    config: tuple = ()
 
     def __post_init__(self):
         if self.kind not in ("track", "refine", "scaling"):
@@ -173,16 +177,19 @@ class RunSpec:
         if int(self.step) < 1:
             raise ConfigError(f"expected step >= 1 for `step`, got {self.step}")
         object.__setattr__(self, "cues", tuple(self.cues))
+        object.__setattr__(self, "config", tuple(str(item) for item in self.config))
 
     def to_dict(self) -> dict:
         out = asdict(self)
         out["cues"] = list(self.cues)
+        out["config"] = list(self.config)
         return out
 
     @classmethod
     def from_dict(cls, data: dict) -> RunSpec:
         data = dict(data)
         data["cues"] = tuple(data.get("cues", ()))
+        data["config"] = tuple(data.get("config", ()))
         return cls(**data)
 
     def computation(self) -> dict:
@@ -190,7 +197,19 @@ class RunSpec:
         out = self.to_dict()
         out.pop("group")
         out.pop("label")
+        if not out["config"]:
+            out.pop("config")  # runs without overrides keep the ids they had before the field
         return out
+
+    def tracker_config(self):
+        """The run's TrackerConfig: defaults, then :attr:`config`, cues and occlusion switch."""
+        from cuetrack.tracking.run import build_config
+
+        return replace(
+            build_config(None, self.config).with_cues(self.cues),
+            occlusion_detection=bool(self.occlusion_detection),
+            num_threads=RUN_THREADS,
+        )
 
     @property
     def run_id(self) -> str:
@@ -1132,15 +1151,10 @@ def diagnostics_timings(path) -> dict:
 def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
     from cuetrack.eval.metrics import evaluate
     from cuetrack.io.sequence import read_poses_jsonl
-    from cuetrack.tracking.config import TrackerConfig
     from cuetrack.tracking.run import track_sequence
 
     sequence = open_run_sequence(spec, sequence_dir)
-    config = replace(
-        TrackerConfig().with_cues(spec.cues),
-        occlusion_detection=bool(spec.occlusion_detection),
-        num_threads=RUN_THREADS,
-    )
+    config = spec.tracker_config()
     track_sequence(
         sequence,
         run_dir,
@@ -1210,7 +1224,6 @@ def _scaling_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
         subdivisions_for,
         with_model,
     )
-    from cuetrack.tracking.config import TrackerConfig
     from cuetrack.tracking.run import track_sequence
 
     params = spec.params
@@ -1231,11 +1244,7 @@ def _scaling_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
         sequence = with_model(sequence, model)
     frames = min(int(params.get("frames") or sequence.num_frames), sequence.num_frames)
     warmup = int(params.get("warmup", 1))
-    config = replace(
-        TrackerConfig().with_cues(spec.cues),
-        occlusion_detection=bool(spec.occlusion_detection),
-        num_threads=RUN_THREADS,
-    )
+    config = spec.tracker_config()
     track_sequence(sequence, run_dir, config, frames=(0, frames), overlays=False, progress=False)
     records = [
         r for r in _read_jsonl(run_dir / "diagnostics.jsonl") if r.get("status") != "initial"
@@ -1323,7 +1332,6 @@ def _refine_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
     from cuetrack.fusion import fuse
     from cuetrack.render.tracking import render_tracking
     from cuetrack.solver import GaussNewtonSolver
-    from cuetrack.tracking.config import TrackerConfig
 
     sequence = open_run_sequence(spec, sequence_dir)
     frame = int(spec.params.get("frame", 0))
@@ -1332,7 +1340,7 @@ def _refine_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
     model, cameras = sequence.model, list(sequence.cameras)
     images = sequence.images(frame)
     truth = sequence.gt_poses[frame]
-    config = TrackerConfig()
+    config = spec.tracker_config()
     region = RegionCue(config.region)
     solver = GaussNewtonSolver(config.solver)
     pose = perturbed_pose(truth, theta, model)

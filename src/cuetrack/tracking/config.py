@@ -144,7 +144,19 @@ class TrackerConfig:
         (:mod:`cuetrack.cues.impulse_noise`). Teapot turntable with 50 % uniform noise, 120
         frames, all cues: lost (92 deg / 1.3 m mean error) without, 13.9 deg / 16 mm with.
     flow : FlowConfig
-        Optical flow, Eq. (6) (quadratic smoothness alpha = 800 for rigid models as in the paper).
+        Optical flow, Eq. (6), quadratic smoothness with alpha = 200 (the paper: 800). With
+        Neumann boundaries on the object region, a large alpha shrinks the rotational part of
+        the flow of weakly textured objects; ``benchmarks/bench_flow.py``: mean EPE 0.19 -> 0.10
+        px (textured, 3 deg), 0.39 -> 0.13 px (20 px motion), 2.96 -> 3.43 px (homogeneous,
+        noise sigma 20). All cues, 800 -> 200: RBOT-style set (100 frames) success at S = 1 / 2 /
+        3 / 4 96.8 / 94.3 / 91.1 / 83.9 -> 97.3 / 95.4 / 93.0 / 87.3 % (alpha = 400: 84.9 % at
+        S = 4); teapot turntable 1.58 -> 1.43 deg, toy car 0.27 -> 0.26, stereo-noise sigma 0 /
+        20 / 40 / 60 / 80 0.66 / 0.39 / 0.56 / 0.76 / 0.84 -> 0.67 / 0.39 / 0.55 / 0.72 / 0.82
+        deg; toy car and stereo-noise with 50 % / 30 % uniform noise 0.93 -> 0.91 and 1.23 ->
+        1.18 deg. Worse: the teapot with 50 % uniform noise, lost with either, is lost from frame
+        45 instead of 55 (alpha = 400: 46); on running-4cam the flow-carried limbs fail about as
+        early as with 800 (all cues at 120 / 40 / 30 / 24 fps: frame 53 / 15 / 11 / 6 against
+        51 / 14 / 10 / 6).
     sift : SiftConfig
         SIFT matching and filtering, Section III-D (ratio 0.6).
     occlusion : OcclusionConfig
@@ -184,7 +196,7 @@ class TrackerConfig:
     lost_agreement_threshold: float = 0.5
     region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False, color_space="lab"))
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
-    flow: FlowConfig = field(default_factory=FlowConfig)
+    flow: FlowConfig = field(default_factory=lambda: FlowConfig(smoothness_weight=200.0))
     sift: SiftConfig = field(default_factory=SiftConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)

@@ -5,6 +5,10 @@ The run folder gets ``poses.jsonl`` (the schema of ``gt/poses.jsonl``), ``diagno
 and, where ground truth exists, ``report.md`` with an error plot. Every line is flushed as
 soon as its frame is done, so a crash or Ctrl-C keeps every finished frame; ``--resume``
 continues after the last one.
+
+The next frame's images are read in a background thread while the current one is tracked
+(:class:`_FramePrefetcher`). ``ms_per_frame`` in ``diagnostics.jsonl`` is the wall time of a
+frame's step plus any wait for its images, so it leaves out the decoding that overlapped.
 """
 
 from __future__ import annotations
@@ -12,6 +16,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,12 +147,15 @@ def track_sequence(
     else:
         # A range that starts later begins at the ground-truth pose of its first frame, if known.
         initial = gt[first] if first > 0 and gt and first in gt else sequence.initial_pose
-        result = tracker.start(sequence.images(first), initial, frame=first)
+        first_images = sequence.images(first)
+        result = tracker.start(first_images, initial, frame=first)
         _json_line(poses_file, pose_record(first, result.pose, joint_names))
         _json_line(diag_file, {"frame": first, "status": "initial"})
-        _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt)
+        _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt,
+                        first_images)
         first += 1
 
+    reader = _FramePrefetcher(sequence, first, stop)
     iterator = range(first, stop)
     bar = None
     if progress:
@@ -161,7 +169,7 @@ def track_sequence(
         t0 = time.perf_counter()
         images = None
         try:
-            images = sequence.images(frame)
+            images = reader.images(frame)
         except InputError as exc:
             print(f"cuetrack: warning: frame {frame}: {exc}; keeping the last pose", file=sys.stderr)
             result = tracker.skip_frame(str(exc))
@@ -186,10 +194,12 @@ def track_sequence(
             frame_ms.append(elapsed)
             for k, v in diag.get("timings_ms", {}).items():
                 stage_times.setdefault(k, []).append(v)
-        if overlays and (frame % overlay_every == 0):
-            _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, frame, writers, video, gt)
+        if overlays and images is not None and (frame % overlay_every == 0):
+            _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, frame, writers, video, gt,
+                            images)
         if bar is not None and frame_ms:
             bar.set_postfix(fps=f"{1e3 / np.median(frame_ms):.1f}", status=result.status)
+    reader.close()
     tracker.close()
     poses_file.close()
     diag_file.close()
@@ -205,12 +215,43 @@ def track_sequence(
     )
 
 
-def _write_overlays(enabled, folder, sequence, cameras, result: FrameResult, model, frame, writers, video, gt):
+class _FramePrefetcher:
+    """Reads frame ``k + 1``'s images in a background thread while frame ``k`` is tracked.
+
+    Image decoding (about 10 ms per 640x480 PNG) releases the GIL, so on a machine with a
+    second core it overlaps the tracking instead of adding to it. Frames are read strictly in
+    order, one at a time, so sequential readers (videos) see the same calls as without it; an
+    unreadable frame raises its ``InputError`` from :meth:`images`, as ``sequence.images`` would.
+    """
+
+    def __init__(self, sequence, first: int, stop: int):
+        self._sequence, self._stop = sequence, stop
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="cuetrack-read")
+        self._pending = self._submit(first)
+
+    def _submit(self, frame: int):
+        if frame >= self._stop:
+            return None
+        return frame, self._pool.submit(self._sequence.images, frame)
+
+    def images(self, frame: int) -> list[np.ndarray]:
+        pending, self._pending = self._pending, None
+        if pending is None or pending[0] != frame:  # out of order: read it here
+            if pending is not None and not pending[1].cancel():
+                wait([pending[1]])  # a read already running finishes before the next one starts
+            pending = frame, self._pool.submit(self._sequence.images, frame)
+        try:
+            return pending[1].result()
+        finally:
+            self._pending = self._submit(frame + 1)
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _write_overlays(enabled, folder, sequence, cameras, result: FrameResult, model, frame, writers, video, gt,
+                    images):
     if not enabled or not result.renders:
-        return
-    try:
-        images = sequence.images(frame)
-    except InputError:
         return
     for c, (camera, render) in enumerate(zip(cameras, result.renders)):
         reference = None
