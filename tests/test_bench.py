@@ -332,6 +332,27 @@ def test_config_overrides_reach_every_run_and_get_their_own_ids(tiny_bench, tmp_
     assert "`max_refinement_iter=1`" in (tmp_path / "report.md").read_text()
 
 
+def test_local_cluster_workers_are_single_threaded_without_malloc_trimming():
+    pytest.importorskip("dask.distributed")
+    import os
+
+    from dask.distributed import Client
+
+    from cuetrack.eval.bench import local_cluster
+
+    def environment():
+        return os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OPENBLAS_NUM_THREADS")
+
+    cluster = local_cluster(1)
+    try:
+        with Client(cluster) as client:
+            (values,) = client.run(environment).values()
+    finally:
+        cluster.close()
+    # Dask's default 65536 made the tracker's runs 1.33x slower through page faults
+    assert values == (None, "1")
+
+
 def test_crashing_run_is_recorded_and_finished_runs_are_kept(tiny_bench, tmp_path):
     out, single = tiny_bench
     good = next(o.spec for o in single.outcomes.values() if o.spec.experiment == "fig7")

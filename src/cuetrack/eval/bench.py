@@ -243,9 +243,41 @@ def _execute_local(pending, out_dir, cache_dir, retries, progress) -> dict:
     return out
 
 
+def local_cluster(workers: int):
+    """A Dask LocalCluster of ``workers`` single-threaded worker processes for the runs.
+
+    The workers inherit ``THREAD_ENV`` (one thread for BLAS, OpenMP and numba). Dask's nanny
+    would also start them with ``MALLOC_TRIM_THRESHOLD_=65536``, which makes glibc hand every
+    freed large array back to the OS; the tracker's per-frame arrays then cost page faults, and
+    a run took 1.33x as long as in one process (fig5 all cues: 22.4 s against 16.9 s). That
+    variable is left out.
+    """
+    import dask
+    from dask.distributed import LocalCluster
+
+    saved = {k: os.environ.get(k) for k in THREAD_ENV}
+    os.environ.update(THREAD_ENV)  # inherited by the spawned worker processes
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+            return LocalCluster(
+                n_workers=workers,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+                env=dict(THREAD_ENV),
+            )
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _execute_dask(pending, out_dir, cache_dir, workers, scheduler, retries, progress) -> dict:
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
+        from dask.distributed import Client, as_completed
     except ImportError as exc:
         raise ConfigError(
             "expected Dask for --workers > 1 or --scheduler (pip install 'cuetrack[dask]'), got "
@@ -255,23 +287,7 @@ def _execute_dask(pending, out_dir, cache_dir, workers, scheduler, retries, prog
     if scheduler is not None:
         client = Client(scheduler)
     else:
-        saved = {k: os.environ.get(k) for k in THREAD_ENV}
-        os.environ.update(THREAD_ENV)  # inherited by the spawned worker processes
-        try:
-            cluster = LocalCluster(
-                n_workers=workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-                env=dict(THREAD_ENV),
-            )
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
+        cluster = local_cluster(workers)
         client = Client(cluster)
     token = uuid.uuid4().hex[:6]
     out = {}
