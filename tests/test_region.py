@@ -441,3 +441,21 @@ def test_regularised_targets_read_the_upsampled_field_at_the_source_pixels():
         field = regularised_displacement_field(reference, target, finest_level=finest_level)
         targets = regularised_targets(source, reference, target, finest_level=finest_level)
         np.testing.assert_allclose(targets, source + field[ys, xs], atol=1e-4)
+
+
+def test_cue_learns_densities_from_a_known_silhouette(rng):
+    true = _square((80, 80), 35)
+    image = _textured_scene(rng, true)
+    cue = RegionCue()
+    roi = (10, 10, 150, 150)
+    assert cue.learn(0, image, _render(true, roi))
+    densities = cue.densities(0)
+    ratio = densities.log_likelihood_ratio(image_features(image, roi, cue.config), roi)
+    inside = true[10:150, 10:150]
+    # the learnt densities separate object and background without any level-set evolution
+    assert np.mean(ratio[inside] > 0) > 0.9 and np.mean(ratio[~inside] < 0) > 0.9
+    cue.new_frame()
+    _, diagnostics = cue.step(0, image, _render(np.roll(true, 2, axis=1), roi))
+    assert diagnostics["previous_frame_densities"]
+    empty = _render(np.zeros_like(true), roi)
+    assert not cue.learn(1, image, empty) and cue.densities(1) is None

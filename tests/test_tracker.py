@@ -168,6 +168,10 @@ def test_config_file_and_overrides(tmp_path):
         build_config(None, ["flow.nope=1"])
     with pytest.raises(ConfigError, match="cues"):
         build_config(None, [], "region,magic")
+    # exponents without a dot, which YAML 1.1 reads as strings, are numbers too
+    assert build_config(None, ["refinement_tol=1e-4"]).refinement_tol == 1e-4
+    with pytest.raises(ConfigError, match="expected a number for `config.refinement_tol`"):
+        build_config(None, ["refinement_tol=small"])
     assert main(["track", "x", "--out", "y", "--print-config"]) == 0
 
 
@@ -358,3 +362,20 @@ def test_sift_search_narrows_with_slow_motion_and_widens_after_a_jump(teabox, mo
     for bad in ((-1.0, 12.0), 2.0, ("a", "b"), (1.0, float("nan"))):
         with pytest.raises(ConfigError):
             TrackerConfig(sift_search_motion=bad)
+
+
+def test_first_frame_starts_from_densities_learnt_at_the_initial_pose(teabox):
+    # start() and reset() learn the region densities at the given pose's silhouettes, so the
+    # first step, like every later one, begins with the previous frame's densities
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    # one refinement round: the diagnostics are those of the round that used them
+    config = dataclasses.replace(TrackerConfig(), max_refinement_iter=1).with_cues("region")
+    tracker = Tracker(sequence.model, list(sequence.cameras), config)
+    tracker.start(sequence.images(0), gt[0])
+    assert all(cue.densities(c) is not None for c, cue in enumerate(tracker._cues["region"]))
+    result = tracker.step(sequence.images(1))
+    assert all(d["previous_frame_densities"] for d in result.diagnostics["region"].values())
+    tracker.reset(sequence.images(3), gt[3], 3)
+    result = tracker.step(sequence.images(4))
+    assert all(d["previous_frame_densities"] for d in result.diagnostics["region"].values())

@@ -1185,6 +1185,37 @@ class RegionCue:
             _check_finite_features(features)
         return features
 
+    def learn(self, camera_index: int, image: np.ndarray, render) -> bool:
+        """Store the densities of a known silhouette (the first frame's given pose).
+
+        Estimates the densities of Eq. 12 with the render's silhouette as the partition, so
+        that the next frame starts, as every later one does, with a few iterations at the
+        previous frame's densities (Section IV-A). Returns False, storing nothing, when the
+        silhouette is empty.
+        """
+        camera_index = int(camera_index)
+        mask, sdf, _, _, roi = _unpack_render(render)
+        mask = np.asarray(mask, dtype=bool)
+        if mask.size == 0 or not mask.any():
+            return False
+        features, phi, roi = self._features_and_phi0(camera_index, image, mask, sdf, roi)
+        self._densities[camera_index] = _estimate_densities(features, phi, self.config, roi)
+        return True
+
+    def _features_and_phi0(self, camera_index: int, image, mask, sdf, roi):
+        """Features of the roi, Φ0 (the render's ``sdf``, or computed from its mask) and the
+        checked roi."""
+        roi = _check_roi(roi, np.shape(image))
+        features = self._image_features(camera_index, image, roi)
+        if mask.shape != features.shape[:2]:
+            raise ShapeError(
+                f"expected shape {features.shape[:2]} for `mask` (the roi), got {mask.shape}"
+            )
+        if sdf is None:
+            sdf = signed_distance(mask)
+        phi0 = np.ascontiguousarray(check_array(sdf, mask.shape, "sdf", np.float32))
+        return features, phi0, roi
+
     def new_frame(self) -> None:
         """Mark the start of a new frame: the stored densities become the previous frame's."""
         self._from_previous_frame = set(self._densities)
@@ -1243,15 +1274,7 @@ class RegionCue:
                 "timings": timings,
             }
         start = time.perf_counter()
-        roi = _check_roi(roi, np.shape(image))
-        features = self._image_features(camera_index, image, roi)
-        if mask.shape != features.shape[:2]:
-            raise ShapeError(
-                f"expected shape {features.shape[:2]} for `mask` (the roi), got {mask.shape}"
-            )
-        if sdf is None:
-            sdf = signed_distance(mask)
-        phi0 = np.ascontiguousarray(check_array(sdf, mask.shape, "sdf", np.float32))
+        features, phi0, roi = self._features_and_phi0(camera_index, image, mask, sdf, roi)
         timings["features"] = time.perf_counter() - start
 
         start = time.perf_counter()

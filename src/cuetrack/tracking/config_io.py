@@ -65,6 +65,12 @@ def config_from_dict(cls, data: dict | None, where: str = "config", base=None):
                 raise ConfigError(f"expected true or false for `{where}.{key}`, got {value!r}")
             kwargs[key] = value
         elif isinstance(default, (int, float)) and not isinstance(default, bool):
+            if isinstance(value, str):
+                # PyYAML reads exponents without a dot (``1e-9``) as strings
+                try:
+                    value = float(value)
+                except ValueError:
+                    raise ConfigError(f"expected a number for `{where}.{key}`, got {value!r}") from None
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ConfigError(f"expected a number for `{where}.{key}`, got {value!r}")
             kwargs[key] = type(default)(value) if isinstance(default, float) or float(value).is_integer() else value

@@ -23,9 +23,10 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    than with the last pose (object and background colours of frame t,
    :mod:`cuetrack.cues.colour_model`), otherwise the last pose is kept.
 4. Refinement: render at the current pose, level-set segmentation with the shape prior
-   (Eq. 13), contour matching (IV-B), solve with contour + flow + SIFT (Section V); repeat until
-   the pose stops changing. Contour pixels the occlusion detector finds hidden at the
-   predicted pose are left out.
+   (Eq. 13) that starts with the densities of frame t (learnt at the given pose for the first
+   frame and after a reset), contour matching (IV-B), solve with contour + flow + SIFT
+   (Section V); repeat until the pose stops changing. Contour pixels the occlusion detector
+   finds hidden at the predicted pose are left out.
 5. Occlusion detection and appearance update at the final pose (Eqs. 9-10); r(x) for the
    next frame.
 
@@ -238,8 +239,7 @@ class Tracker:
         self._previous_images = images
         self._previous_grey = [to_grey(im) for im in images]
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in self._previous_grey]
-        for region in self._cues.get("region", []):
-            region.reset()
+        self._learn_region_densities(self._renders, images, self._previous_grey)
         self._occluded_vertices = [np.zeros(self.model.vertices.shape[0], bool) for _ in self.cameras]
         self._keep_maps = [None] * len(self.cameras)
         self._keyframes = self._keyframe_features(self._renders) if self._use_keyframes else None
@@ -264,8 +264,7 @@ class Tracker:
         images = self._condition(self._check_images(images), None)
         renders = self._check_pose(pose)
         grey = [to_grey(im) for im in images]
-        for region in self._cues.get("region", []):
-            region.reset()
+        self._learn_region_densities(renders, images, grey)
         if "occlusion" in self._cues:
             self._update_appearance(renders, grey)
         self.frame = frame
@@ -276,6 +275,16 @@ class Tracker:
         self._previous_grey = grey
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
         return FrameResult(frame, pose, "initial", {"frame": frame, "status": "reset"}, renders)
+
+    def _learn_region_densities(self, renders: list[TrackingRender], images, grey) -> None:
+        """Forget the region cues' densities and learn them anew at a known pose's silhouettes,
+        so the next frame starts at the previous frame's densities like every later one."""
+        region_images = grey if self.config.region_grey else images
+        for c, region in enumerate(self._cues.get("region", [])):
+            region.reset()
+            if renders[c].mask.any():
+                region.config = self._region_config(renders[c])
+                region.learn(c, region_images[c], renders[c])
 
     def _update_appearance(self, renders: list[TrackingRender], grey) -> list[float]:
         """Occlusion test at ``renders``' pose, appearance update where unoccluded (Eqs. 9-10)
