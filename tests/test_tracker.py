@@ -369,12 +369,11 @@ def test_first_frame_starts_from_densities_learnt_at_the_initial_pose(teabox):
     # first step, like every later one, begins with the previous frame's densities
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
-    # one refinement round: the diagnostics are those of the round that used them
-    config = dataclasses.replace(TrackerConfig(), max_refinement_iter=1).with_cues("region")
-    tracker = Tracker(sequence.model, list(sequence.cameras), config)
+    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig().with_cues("region"))
     tracker.start(sequence.images(0), gt[0])
     assert all(cue.densities(c) is not None for c, cue in enumerate(tracker._cues["region"]))
     result = tracker.step(sequence.images(1))
+    assert result.diagnostics["refinement_iterations"] > 1  # the flag describes the frame
     assert all(d["previous_frame_densities"] for d in result.diagnostics["region"].values())
     tracker.reset(sequence.images(3), gt[3], 3)
     result = tracker.step(sequence.images(4))

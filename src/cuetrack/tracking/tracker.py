@@ -423,7 +423,9 @@ class Tracker:
                             out[1]["num_occluded_contour"] = int(hidden.sum())
                             corr = corr.subset(~hidden)
                         contour_corrs.append(corr)
-                        region_diag[c] = out[1]
+                        # the frame's first round is the one that starts at frame t's densities
+                        first = region_diag.get(c, out[1])["previous_frame_densities"]
+                        region_diag[c] = out[1] | {"previous_frame_densities": first}
                 fused = fuse(contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
                 if not fused:
                     break
