@@ -459,3 +459,34 @@ def test_cue_learns_densities_from_a_known_silhouette(rng):
     assert diagnostics["previous_frame_densities"]
     empty = _render(np.zeros_like(true), roi)
     assert not cue.learn(1, image, empty) and cue.densities(1) is None
+
+
+def test_first_densities_of_a_displaced_render_leave_out_the_contour_band(rng):
+    # The render is 8 px off; its inside then holds a strip of background. With
+    # initial_density_margin the first densities skip pixels near its contour, so the local
+    # inside mean near the object's true edge is the object's colour, not a mix.
+    true = _square((80, 80), 35)
+    image = _textured_scene(rng, true, noise=2.0)
+    roi = (10, 10, 150, 150)
+    render = _render(np.roll(true, 8, axis=1), roi)
+    errors = {}
+    for margin in (0.0, 2.0):
+        cue = RegionCue(RegionConfig(window_sigma=4.0, initial_density_margin=margin, num_iter=1))
+        cue.step(0, image, render)
+        mean_inside = cue.densities(0).sample(roi)[0]
+        # right edge of the render's silhouette, which lies over background (x = 116-123)
+        strip = mean_inside[40:120, 116 - 10 : 124 - 10, 0]
+        errors[margin] = float(np.abs(strip - 150.0).mean())
+    assert errors[2.0] < 0.5 * errors[0.0]
+    # the margin applies only to a camera's first densities
+    cue = RegionCue(RegionConfig(initial_density_margin=2.0))
+    cue.learn(0, image, _render(true, roi))
+    learnt = cue.densities(0)
+    cue.step(0, image, render)
+    plain = RegionCue(RegionConfig())
+    plain.learn(0, image, _render(true, roi))
+    plain.step(0, image, render)
+    np.testing.assert_allclose(cue.densities(0).mean_inside, plain.densities(0).mean_inside)
+    assert cue.densities(0) is not learnt
+    with pytest.raises(ConfigError):
+        RegionConfig(initial_density_margin=-1.0)

@@ -96,6 +96,19 @@ class RegionConfig:
         Weight (in units of the normalised window mass) of each region's global mean and
         variance mixed into its local estimates, so that far from a region its density tends
         to the region's global one instead of being undefined; default 0.001.
+    initial_density_margin : float
+        For a camera with no densities yet (no earlier frame and no known pose, as in a
+        refinement from an unknown pose, Fig. 6), the first densities come from the render's
+        silhouette, which is off by the pose error. Pixels closer than this many ρ
+        (``window_sigma``) to its contour are left out of both regions' statistics (on the
+        inside at most half the silhouette's depth, so thin parts keep their middle); 0 uses
+        every pixel, as the paper does. Not in the paper. Default 0. Measured with
+        ``benchmarks/bench_fig6.py`` (15 rounds): 2 brings the textured tea box within 1 % of
+        its diameter up to θ = 5 instead of 2 (θ = 5: 21.9 -> 1.5 mm) but worsens the
+        homogeneous puncher at small θ (θ = 1: 0.69 -> 1.39 mm, θ = 5: 0.56 -> 1.95 mm);
+        1.5 helps the tea box less (θ = 5: 6.7 mm). The tracker learns every camera's densities
+        at the given pose (``Tracker.start``), so there it only acts on a camera that first
+        sees the object later.
     matching : {"closest", "regularised"}
         Contour matching of Section IV-B: closest point (Eq. 14) or regularised (Eq. 15);
         default "regularised" (better on every measured case, see Notes).
@@ -145,6 +158,7 @@ class RegionConfig:
     variance_floor: float = 4.0
     statistics_downsample: int = 4
     density_prior_weight: float = 1e-3
+    initial_density_margin: float = 0.0
     matching: str = "regularised"
     max_match_distance: float = 20.0
     matching_smoothness: float = 10.0
@@ -170,7 +184,9 @@ class RegionConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a finite number > 0 for `{name}`, got {value!r}")
-        for name in ("shape_weight", "curvature_weight", "density_prior_weight"):
+        for name in (
+            "shape_weight", "curvature_weight", "density_prior_weight", "initial_density_margin"
+        ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a finite number >= 0 for `{name}`, got {value!r}")
@@ -691,6 +707,23 @@ def _estimate_densities(features, phi, config, roi) -> RegionDensities:
         # the fields _grid_args would pack, computed with them
         object.__setattr__(densities, "_packed", packed)
     return densities
+
+
+def _estimate_densities_apart(features, phi, config, roi, margin: float) -> RegionDensities:
+    """Densities from the pixels more than ``margin`` inside (at most half the depth of Φ)
+    and more than ``margin`` outside the contour of Φ (``RegionConfig.initial_density_margin``)."""
+    phi = np.asarray(phi, np.float32)
+    margin_in = min(margin, 0.5 * float(phi.max()))
+    inside = _estimate_densities(features, phi - np.float32(margin_in), config, roi)
+    outside = _estimate_densities(features, phi + np.float32(margin), config, roi)
+    return RegionDensities(
+        inside.grid_origin,
+        inside.grid_spacing,
+        inside.mean_inside,
+        inside.variance_inside,
+        outside.mean_outside,
+        outside.variance_outside,
+    )
 
 
 @njit(cache=True, nogil=True)
@@ -1294,7 +1327,11 @@ class RegionCue:
         timings["level_set_previous"] = time.perf_counter() - start
 
         start = time.perf_counter()
-        densities = _estimate_densities(features, np.asarray(phi, np.float32), config, roi)
+        if previous is None and config.initial_density_margin > 0:
+            margin = config.initial_density_margin * config.window_sigma
+            densities = _estimate_densities_apart(features, phi, config, roi, margin)
+        else:
+            densities = _estimate_densities(features, np.asarray(phi, np.float32), config, roi)
         timings["densities"] = time.perf_counter() - start
 
         start = time.perf_counter()
