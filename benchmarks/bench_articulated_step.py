@@ -72,16 +72,13 @@ def one_step(sequence, config, start: int, frame: int) -> dict:
     tracker.start(sequence.images(start), sequence.gt_poses[start], frame=start)
     result = tracker.step(sequence.images(frame))
     tracker.close()
-    truth = sequence.gt_poses[frame]
-    rotation, translation = pose_error(result.pose, truth)
-    joint = np.degrees(np.abs(result.pose.joint_angles - truth.joint_angles))
-    return {"rotation": rotation, "translation": 1e3 * translation, "joint": joint}
+    return errors(result.pose, sequence.gt_poses[frame])
 
 
-def start_pose_errors(sequence, start: int, frame: int) -> dict:
-    a, b = sequence.gt_poses[start], sequence.gt_poses[frame]
-    rotation, translation = pose_error(a, b)
-    joint = np.degrees(np.abs(a.joint_angles - b.joint_angles))
+def errors(pose, truth) -> dict:
+    """Root rotation (°), translation (mm) and per-joint angle errors (°) of ``pose``."""
+    rotation, translation = pose_error(pose, truth)
+    joint = np.degrees(np.abs(pose.joint_angles - truth.joint_angles))
     return {"rotation": rotation, "translation": 1e3 * translation, "joint": joint}
 
 
@@ -135,7 +132,7 @@ def main(argv=None) -> None:
     overrides = tuple(args.set)
     fixed = (f"max_refinement_iter={args.rounds}", "refinement_tol=0.000001")
 
-    rows = {"start pose": [start_pose_errors(sequence, k - 1, k) for k in frames]}
+    rows = {"start pose": [errors(sequence.gt_poses[k - 1], sequence.gt_poses[k]) for k in frames]}
     for label, cues in (("region", "region"), ("flow", "flow"), ("region+flow", "region,flow"),
                         ("all cues", "region,flow,sift")):
         config = build_config(None, overrides, cues)
