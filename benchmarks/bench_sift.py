@@ -14,9 +14,12 @@ perturbed by a 1 px pose error; precision and recall of the dense occlusion map 
 true occlusion mask are swept over the threshold of Eq. (9) and the update rate ``a`` of
 Eq. (10). The default of ``OcclusionConfig`` is the setting with the best F1 score.
 
-Part 1 runs three times on the same pairs: SIFT on the whole search region of frame t+1, with
-the template-translation prior (``SiftConfig(motion_prior="template")``), and with the first
-octave at the image's own resolution instead of OpenCV's doubled one (``upsample=False``).
+Part 1 runs four times on the same pairs: with the defaults (frame t+1 searched within the
+search margin of the object's silhouette, first octave limited to ``max_octave_pixels``), on the
+whole search rectangle at the full doubled resolution (``search_shape="box"``,
+``max_octave_pixels=0``), with the template-translation prior
+(``SiftConfig(motion_prior="template")``), and with the first octave at the image's own
+resolution instead of OpenCV's doubled one (``upsample=False``).
 
 Run ``python benchmarks/bench_sift.py`` (``--quick`` for a shorter run, ``--output FILE.json``).
 """
@@ -398,11 +401,15 @@ def main(argv=None):
     rng = np.random.default_rng(args.seed)
     report = {}
 
-    # The whole search region of frame t+1 (default) and the template-translation prior, on the
-    # same pairs (same seed).
+    # The configurations of the module docstring, on the same pairs (same seed).
     num_pairs = 6 if args.quick else 18
     summaries = {}
-    summaries["motion_prior=none"] = bench_sift(rng, num_pairs, SiftConfig())
+    summaries["default"] = bench_sift(rng, num_pairs, SiftConfig())
+    summaries["box, no octave limit"] = bench_sift(
+        np.random.default_rng(args.seed),
+        num_pairs,
+        SiftConfig(search_shape="box", max_octave_pixels=0),
+    )
     summaries["motion_prior=template"] = bench_sift(
         np.random.default_rng(args.seed), num_pairs, SiftConfig(motion_prior="template")
     )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -21,6 +23,7 @@ from cuetrack.cues.sift import (
     ratio_test_matches,
     reject_reprojection_outliers,
     sift_correspondences,
+    silhouette_search_mask,
 )
 from cuetrack.errors import ConfigError, ShapeError
 
@@ -83,12 +86,16 @@ def scene():
     }
 
 
-@pytest.mark.parametrize("upsample", [True, False])
-def test_correspondences_follow_known_motion(scene, upsample):
-    # upsample=False: SIFT's first octave at the image's own resolution (keypoints mapped back)
-    config = SiftConfig(upsample=upsample)
+@pytest.mark.parametrize(
+    "upsample, max_octave_pixels, min_matches", [(True, 0, 50), (False, 0, 20), (True, 60000, 30)]
+)
+def test_correspondences_follow_known_motion(scene, upsample, max_octave_pixels, min_matches):
+    # upsample=False: SIFT's first octave at the image's own resolution; max_octave_pixels:
+    # the crop shrunk so that the doubled first octave has at most that many pixels (the
+    # ~200 x 200 px search region here: about 0.6 of the doubled size). Keypoints mapped back.
+    config = SiftConfig(upsample=upsample, max_octave_pixels=max_octave_pixels)
     matches = match_sift(scene["image_t"], scene["image_t1"], scene["mask_t"], config=config)
-    assert len(matches) >= (50 if upsample else 20)
+    assert len(matches) >= min_matches
     assert matches.stats["keypoints_t"] >= len(matches)
     # every keypoint of frame t lies in the object region
     ij = np.rint(matches.points_t).astype(int)
@@ -431,3 +438,59 @@ def test_template_prior_region_serves_the_cache(scene):
     np.testing.assert_allclose(
         cached.displacements, np.tile([3.0, 0.0], (len(cached), 1)), atol=0.6
     )
+
+
+def test_silhouette_search_mask_keeps_what_the_object_can_reach():
+    box_mask = np.zeros((40, 40), bool)
+    box_mask[10:30, 10:30] = True  # a 20 x 20 square inside its 40 x 40 box at (100, 50)
+    region = (90, 40, 150, 100)
+    mask = silhouette_search_mask((100, 50, 140, 90), box_mask, region, (5.0, 0.0), 6.0)
+    assert mask.shape == (60, 60)
+    # the square moved by 5 px in x: region pixels (x - 90, y - 40) of its corners and centre
+    assert mask[20 + 10, 15 + 10 + 10] and mask[20, 25] and mask[39, 44]
+    # within 6 px of the moved square (x 115..134, y 60..79 in the image)
+    assert mask[60 - 40, 109 - 90] and not mask[60 - 40, 108 - 90]
+    assert mask[85 - 40, 120 - 90] and not mask[86 - 40, 120 - 90]
+    # the box's corner region, farther than 6 px from the square diagonally
+    assert not mask[60 - 40 - 5, 115 - 90 - 5]
+    assert mask.mean() < 0.5
+
+
+def test_frame_t1_searched_only_near_the_silhouette(scene):
+    config = SiftConfig(roi_margin_px=20)
+    disc = np.hypot(*np.mgrid[-128:128, -128:128]) < 60  # a disc, unlike its box
+    image_t1 = np.where(disc, scene["image_t1"], scene["background"])
+    box = match_sift(scene["image_t"], image_t1, disc, config=replace(config, search_shape="box"))
+    shaped = match_sift(scene["image_t"], image_t1, disc, config=config)
+    assert shaped.stats["keypoints_t1"] < 0.9 * box.stats["keypoints_t1"]
+    assert len(shaped) >= 0.9 * len(box) and len(shaped) >= 20
+
+
+def test_cache_serves_a_region_slightly_beyond_the_searched_one(scene):
+    cache = SiftFeatureCache()
+    cue = SiftCue(SiftConfig(roi_margin_px=10), cache)
+    cue.match(scene["image_t"], scene["image_t1"], scene["mask_t"], key_t=0, key_t1=1)
+    searched = cache.get(1)
+    assert searched.coverage is not None and searched.coverage.shape == (
+        searched.roi[3] - searched.roi[1],
+        searched.roi[2] - searched.roi[0],
+    )
+    image_t2 = np.roll(scene["image_t1"], 3, axis=1)
+    # frame 1's object region: the moved square, 12 px wider on the right than what was
+    # searched around the old square (an edge strip of under 5 % of its pixels)
+    mask_t1 = np.zeros_like(scene["mask_t"])
+    x0, y0, x1, y1 = searched.roi
+    mask_t1[y0 + 12 : y1 - 12, x0 + 12 : x1 + 2] = True
+    fraction = 1 - (x1 + 2 - x1) / (x1 + 2 - x0 - 12)
+    assert fraction > 0.95
+    cached = cue.match(scene["image_t1"], image_t2, mask_t1, key_t=1, key_t1=2)
+    assert cached.stats["cache_hit"]
+    assert len(cached) >= 20
+    np.testing.assert_allclose(
+        cached.displacements, np.tile([3.0, 0.0], (len(cached), 1)), atol=0.6
+    )
+    # far beyond the searched region: detected afresh
+    mask_far = np.zeros_like(mask_t1)
+    mask_far[y0 + 12 : y1 - 12, x0 + 40 : min(x1 + 40, SIZE)] = True
+    fresh = cue.match(scene["image_t1"], image_t2, mask_far, key_t=1, key_t1=2)
+    assert not fresh.stats["cache_hit"]

@@ -44,6 +44,7 @@ from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 
 GEOMETRIC_MODELS = ("homography", "affine", "fundamental", "none")
 MOTION_PRIORS = ("template", "none")
+SEARCH_SHAPES = ("silhouette", "box")
 _MIN_MATCHES = {"homography": 6, "affine": 5, "fundamental": 10, "none": 0}
 
 
@@ -123,9 +124,30 @@ class SiftConfig:
         True (default, Lowe's and OpenCV's SIFT): the first octave is the image doubled in
         size. False: the first octave is the image's own resolution (the detector gets the
         half-size crop, keypoints are mapped back), about 3x faster, with a third of the
-        keypoints. Measured on the RBOT-style set (100 frames, all cues): success at S = 1 / 4
-        96.7 / 82.6 % with True, 95.8 / 79.4 % with False; the SIFT stage drops from 23-32 to
-        10-14 ms per camera on teabox-fast and stereo-noise at 640x480.
+        keypoints. Measured on the RBOT-style set (100 frames, all cues, no octave limit):
+        success at S = 1 / 2 / 3 / 4 97.5 / 96.1 / 93.7 / 86.5 % with True, 97.1 / 95.5 /
+        92.2 / 84.9 % with False; the SIFT stage takes 10-14 instead of 23-32 ms per camera on
+        teabox-fast and stereo-noise at 640x480.
+    max_octave_pixels : int
+        Largest number of pixels of SIFT's first octave (the doubled crop with ``upsample``):
+        a larger region is shrunk to fit before detection (keypoints mapped back), which bounds
+        the cost of SIFT for objects that fill much of the image. ``0``: no limit. Default
+        200 000 (a 224 x 224 px region keeps the full doubled octave). Measured on the
+        RBOT-style set (4 objects x 4 variants, 100 frames, all cues), success at S = 1/2/3/4:
+        97.2 / 95.9 / 94.1 / 86.5 % with this default and the silhouette-shaped search,
+        97.5 / 96.1 / 93.7 / 86.5 % with neither; teabox-fast at 640x480 (search regions of
+        about 250 x 220 px): 19.6 instead of 24.1 ms per SIFT call, 67 instead of 72 matches.
+    search_shape : {"silhouette", "box"}
+        Where keypoints of frame ``t+1`` are looked for inside its search region:
+        ``"silhouette"`` (default) only within the search margin of the object's unoccluded
+        silhouette in frame ``t`` (moved by the motion prior), where the object can be;
+        ``"box"`` the whole rectangle. The pyramid is built on the rectangle either way; the
+        shape saves the descriptors of background keypoints that cannot match.
+    cache_min_coverage : float
+        Features of frame ``t`` come from the cache (the previous call's frame ``t+1``) when
+        its search covered at least this fraction of the object's region in frame ``t``; the
+        uncovered strip then has no keypoints. Below it, frame ``t`` is searched afresh.
+        Default 0.95.
     """
 
     ratio: float = 0.6
@@ -145,12 +167,15 @@ class SiftConfig:
     num_octave_layers: int = 3
     ransac_max_iter: int = 2000
     upsample: bool = True
+    max_octave_pixels: int = 200_000
     motion_prior: str = "none"
     prior_downsample: int = 4
     prior_margin_px: float = 8.0
     prior_margin_fraction: float = 0.08
     prior_min_score: float = 0.5
     prior_min_matches: int = 8
+    search_shape: str = "silhouette"
+    cache_min_coverage: float = 0.95
 
     def __post_init__(self):
         if not 0.0 < self.ratio <= 1.0:
@@ -179,7 +204,7 @@ class SiftConfig:
             raise ConfigError(
                 f"expected one of {GEOMETRIC_MODELS} for `geometric_model`, got {self.geometric_model!r}"
             )
-        for name in ("max_keypoints", "roi_margin_px", "context_margin_px"):
+        for name in ("max_keypoints", "roi_margin_px", "context_margin_px", "max_octave_pixels"):
             value = getattr(self, name)
             if not isinstance(value, (int, np.integer)) or value < 0:
                 raise ConfigError(f"expected a non-negative integer for `{name}`, got {value!r}")
@@ -191,6 +216,14 @@ class SiftConfig:
         if self.ransac_max_iter < 1:
             raise ConfigError(
                 f"expected a positive value for `ransac_max_iter`, got {self.ransac_max_iter}"
+            )
+        if self.search_shape not in SEARCH_SHAPES:
+            raise ConfigError(
+                f"expected one of {SEARCH_SHAPES} for `search_shape`, got {self.search_shape!r}"
+            )
+        if not 0.0 <= self.cache_min_coverage <= 1.0:
+            raise ConfigError(
+                f"expected a value in [0, 1] for `cache_min_coverage`, got {self.cache_min_coverage}"
             )
         if self.motion_prior not in MOTION_PRIORS:
             raise ConfigError(
@@ -223,13 +256,16 @@ class SiftFeatures:
     responses : (N,) float
         Detector responses (used to keep the strongest keypoints).
     roi : tuple of int
-        ``(x0, y0, x1, y1)`` (exclusive end): region whose keypoints are all present.
+        ``(x0, y0, x1, y1)`` (exclusive end): region searched for keypoints.
+    coverage : (y1 - y0, x1 - x0) bool, optional
+        Where inside ``roi`` keypoints were searched; None: all of ``roi``.
     """
 
     points: np.ndarray
     descriptors: np.ndarray
     responses: np.ndarray
     roi: tuple
+    coverage: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.points.shape[0]
@@ -469,25 +505,34 @@ def detect_sift(
             region_mask.astype(np.uint8) * 255
         )
     detector = detector if detector is not None else _detector(config)
+    # OpenCV always doubles its input first: the crop shrunk by `factor` makes the first octave
+    # 2 * factor times the image's resolution (0.5: the image's own, VLFeat's first_octave = 0).
+    factor = 1.0 if config.upsample else 0.5
+    if config.max_octave_pixels:
+        factor = min(factor, math.sqrt(config.max_octave_pixels / (4.0 * crop.size)))
     scale = None
-    if config.upsample:
+    if factor >= 1.0:
         keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
     else:
-        # OpenCV always doubles its input first; giving it the half-size crop makes the first
-        # octave the image's own resolution (VLFeat's first_octave = 0).
-        size = ((crop.shape[1] + 1) // 2, (crop.shape[0] + 1) // 2)
-        half = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
-        half_mask = cv2.resize(detection_mask, size, interpolation=cv2.INTER_NEAREST)
-        keypoints, descriptors = detector.detectAndCompute(half, half_mask)
+        size = (
+            max(1, round(crop.shape[1] * factor)),
+            max(1, round(crop.shape[0] * factor)),
+        )
+        small = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
+        small_mask = cv2.resize(detection_mask, size, interpolation=cv2.INTER_NEAREST)
+        keypoints, descriptors = detector.detectAndCompute(small, small_mask)
         scale = np.array([crop.shape[1] / size[0], crop.shape[0] / size[1]])
+    coverage = None if region_mask is None else np.asarray(region_mask, bool)
     if not keypoints:
-        return SiftFeatures(np.zeros((0, 2)), np.zeros((0, 128), np.float32), np.zeros(0), roi)
+        return SiftFeatures(
+            np.zeros((0, 2)), np.zeros((0, 128), np.float32), np.zeros(0), roi, coverage
+        )
     points = cv2.KeyPoint_convert(keypoints).astype(np.float64)
-    if scale is not None:  # pixel centres of the half-size crop back to the crop's
+    if scale is not None:  # pixel centres of the shrunk crop back to the crop's
         points = (points + 0.5) * scale - 0.5
     points += (cx0, cy0)
     responses = np.fromiter((k.response for k in keypoints), np.float64, len(keypoints))
-    features = SiftFeatures(points, np.asarray(descriptors, np.float32), responses, roi)
+    features = SiftFeatures(points, np.asarray(descriptors, np.float32), responses, roi, coverage)
     if max_keypoints and len(features) > max_keypoints:
         features = features.subset(np.sort(np.argsort(-responses, kind="stable")[:max_keypoints]))
     return features
@@ -581,12 +626,49 @@ def _restrict_features(
     inside = (ij[:, 0] >= x0) & (ij[:, 0] < x1) & (ij[:, 1] >= y0) & (ij[:, 1] < y1)
     keep = np.flatnonzero(inside)
     keep = keep[region_mask[ij[keep, 1] - y0, ij[keep, 0] - x0]]
-    result = replace(features.subset(keep), roi=roi)
+    result = replace(features.subset(keep), roi=roi, coverage=region_mask)
     if max_keypoints and len(result) > max_keypoints:
         result = result.subset(
             np.sort(np.argsort(-result.responses, kind="stable")[:max_keypoints])
         )
     return result
+
+
+def _covered(features: SiftFeatures, roi: tuple, region_mask: np.ndarray) -> np.ndarray:
+    """The pixels of ``region_mask`` (inside ``roi``) that ``features`` searched for keypoints."""
+    x0, y0, x1, y1 = roi
+    fx0, fy0, fx1, fy1 = features.roi
+    covered = np.zeros(region_mask.shape, bool)
+    ix0, iy0, ix1, iy1 = max(x0, fx0), max(y0, fy0), min(x1, fx1), min(y1, fy1)
+    if ix1 > ix0 and iy1 > iy0:
+        if features.coverage is None:
+            covered[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = True
+        else:
+            covered[iy0 - y0 : iy1 - y0, ix0 - x0 : ix1 - x0] = features.coverage[
+                iy0 - fy0 : iy1 - fy0, ix0 - fx0 : ix1 - fx0
+            ]
+    return covered & region_mask
+
+
+def silhouette_search_mask(
+    box: tuple, box_mask: np.ndarray, region: tuple, shift: tuple, margin: float
+) -> np.ndarray:
+    """Pixels of ``region`` within ``margin`` of the silhouette ``box_mask`` (inside ``box``)
+    moved by ``shift``: where the object of frame ``t`` can be in frame ``t+1``."""
+    x0, y0, x1, y1 = region
+    height, width = y1 - y0, x1 - x0
+    ox = math.floor(box[0] + shift[0] + 0.5) - x0
+    oy = math.floor(box[1] + shift[1] + 0.5) - y0
+    background = np.ones((height, width), np.uint8)
+    mh, mw = box_mask.shape
+    sx0, sy0 = max(0, -ox), max(0, -oy)
+    sx1, sy1 = min(mw, width - ox), min(mh, height - oy)
+    if sx1 > sx0 and sy1 > sy0:
+        background[oy + sy0 : oy + sy1, ox + sx0 : ox + sx1][box_mask[sy0:sy1, sx0:sx1]] = 0
+    if background.all():
+        return np.ones((height, width), bool)
+    distance = cv2.distanceTransform(background, cv2.DIST_L2, cv2.DIST_MASK_5)
+    return distance <= margin
 
 
 def ratio_test_matches(descriptors_t: np.ndarray, descriptors_t1: np.ndarray, ratio: float = 0.6):
@@ -872,8 +954,15 @@ def match_sift(
     # Frame t: unoccluded object region only (cached features of the previous pair if possible).
     tick = time.perf_counter()
     cached = cache.get(key_t) if (cache is not None and key_t is not None) else None
-    if cached is not None and _roi_contains(cached.roi, box_t):
-        features_t = _restrict_features(cached, box_t, box_mask, config.max_keypoints)
+    covered = None
+    if cached is not None:
+        # The object's region of frame t may reach a little beyond the region searched when
+        # frame t was frame t+1: a small uncovered strip costs its keypoints, not a new search.
+        covered = _covered(cached, box_t, box_mask)
+        if np.count_nonzero(covered) < config.cache_min_coverage * np.count_nonzero(box_mask):
+            covered = None
+    if covered is not None:
+        features_t = _restrict_features(cached, box_t, covered, config.max_keypoints)
         stats["cache_hit"] = True
     else:
         features_t = detect_sift(grey_t, box_t, config, box_mask, config.max_keypoints, detector)
@@ -884,6 +973,7 @@ def match_sift(
     # enlarged by the residual margin, else the whole search region.
     tick = time.perf_counter()
     region_t1 = search_roi
+    shift_t1, margin_t1 = (0.0, 0.0), float(config.roi_margin_px)
     stats["prior_used"] = False
     if config.motion_prior == "template" and roi_t1 is None and len(features_t):
         shift, score = predict_translation(
@@ -909,10 +999,24 @@ def match_sift(
             )
             if shifted[2] > shifted[0] and shifted[3] > shifted[1]:
                 region_t1 = shifted
+                shift_t1, margin_t1 = (dx, dy), margin
                 stats["prior_used"] = True
                 stats["prior_shift_px"] = (float(dx), float(dy))
     stats["time_prior_ms"] = (time.perf_counter() - tick) * 1e3
-    features_t1 = detect_sift(grey_t1, region_t1, config, None, 2 * config.max_keypoints, detector)
+
+    def search_mask(region, shift, margin):
+        if config.search_shape == "box" or roi_t1 is not None:
+            return None
+        return silhouette_search_mask(box_t, box_mask, region, shift, margin)
+
+    features_t1 = detect_sift(
+        grey_t1,
+        region_t1,
+        config,
+        search_mask(region_t1, shift_t1, margin_t1),
+        2 * config.max_keypoints,
+        detector,
+    )
     stats["time_detect_t1_ms"] = (time.perf_counter() - tick) * 1e3
     stats["keypoints_t"] = len(features_t)
     stats["keypoints_t1"] = len(features_t1)
@@ -925,7 +1029,12 @@ def match_sift(
         # Too few matches in the shifted region (a wrong translation, or a weak texture): the
         # whole search region once more.
         features_t1 = detect_sift(
-            grey_t1, search_roi, config, None, 2 * config.max_keypoints, detector
+            grey_t1,
+            search_roi,
+            config,
+            search_mask(search_roi, (0.0, 0.0), float(config.roi_margin_px)),
+            2 * config.max_keypoints,
+            detector,
         )
         stats["prior_retry"] = True
         stats["keypoints_t1"] = len(features_t1)
