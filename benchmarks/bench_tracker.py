@@ -47,7 +47,16 @@ from cuetrack.io.sequence import open_sequence
 from cuetrack.synth import write_preset
 from cuetrack.tracking.run import build_config, track_sequence
 
-STAGES = ("sift", "sift_pose", "flow", "prediction", "refinement", "occlusion")
+STAGES = (
+    "input",
+    "sift",
+    "sift_pose",
+    "flow",
+    "prediction",
+    "contour_occlusion",
+    "refinement",
+    "occlusion",
+)
 
 
 class CallTimer:

@@ -4,7 +4,14 @@ import numpy as np
 import pytest
 import skimage.data
 
-from cuetrack.cues.impulse_noise import ImpulseNoiseConfig, impulse_statistics, median_filter, median_kernel
+from cuetrack.cues.impulse_noise import (
+    ImpulseNoiseConfig,
+    impulse_statistics,
+    median_filter,
+    median_kernel,
+    restore,
+    switching_filter,
+)
 from cuetrack.errors import ConfigError
 from cuetrack.synth.degradations import uniform_noise_pixels
 from cuetrack.tracking.run import build_config
@@ -45,6 +52,28 @@ def test_impulse_frames_are_filtered_and_restored(rng):
     assert median_filter(grey.astype(np.float64), 3).dtype == np.float64
 
 
+def test_switching_filter_keeps_exact_pixels_and_restores_better_than_the_median(rng):
+    clean = skimage.data.camera()
+    for fraction in (0.2, 0.5):
+        noisy = uniform_noise_pixels(clean, fraction, rng)
+        kernel = median_kernel(noisy, AUTO)
+        restored = switching_filter(noisy, kernel, 10.0)
+        assert restored.dtype == np.uint8 and restored.shape == clean.shape
+        median = median_filter(noisy, kernel)
+        # pixels within the threshold of their median are kept as they are
+        kept = np.abs(noisy.astype(float) - median) <= 10
+        assert np.array_equal(restored[kept], noisy[kept])
+        error = np.abs(restored.astype(float) - clean).mean()
+        assert error < 0.85 * np.abs(median.astype(float) - clean).mean()
+        assert np.array_equal(restore(noisy, kernel, AUTO), restored)  # the default method
+        assert np.array_equal(restore(noisy, kernel, ImpulseNoiseConfig(method="median")), median)
+    colour = uniform_noise_pixels(skimage.data.astronaut(), 0.5, rng)
+    out = switching_filter(colour.astype(np.float32), 5, 10.0)
+    assert out.dtype == np.float32 and out.shape == colour.shape
+    assert np.abs(out - skimage.data.astronaut()).mean() < 0.5 * np.abs(colour.astype(float) - skimage.data.astronaut()).mean()
+    assert restore(colour, 0, AUTO) is colour
+
+
 def test_modes_and_bad_values():
     photo = skimage.data.astronaut()
     assert median_kernel(photo, ImpulseNoiseConfig(mode="always")) == 3
@@ -56,3 +85,7 @@ def test_modes_and_bad_values():
         ImpulseNoiseConfig(mode="on")
     with pytest.raises(ConfigError, match="min_quiet_fraction"):
         ImpulseNoiseConfig(min_quiet_fraction=1.5)
+    with pytest.raises(ConfigError, match="impulse_noise.method"):
+        ImpulseNoiseConfig(method="mean")
+    with pytest.raises(ConfigError, match="switching_threshold"):
+        ImpulseNoiseConfig(switching_threshold=-1)

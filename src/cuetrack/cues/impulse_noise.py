@@ -1,4 +1,4 @@
-"""Impulse-noise detection and median filtering of the input frames, ahead of every cue.
+"""Impulse-noise detection and filtering of the input frames, ahead of every cue.
 
 Not in the paper. Its Figs. 10-11 replace 50 % of the pixels by uniform noise. Impulses of
 that kind are not Gaussian: a pixel is either exact or unrelated to the scene. The variational
@@ -37,6 +37,24 @@ fraction / tail ratio):
 Impulses on a strongly textured scene (skimage grass, gravel) are mostly not detected: the
 quiet fraction or the tail ratio is low there.
 The median's size follows the outlier fraction: 3x3 below ``large_kernel_fraction``, 5x5 above.
+
+A noisy frame is cleaned by a switching filter (``method="switching"``, the default): a pixel
+farther than ``switching_threshold`` from its median counts as an impulse and gets the mean of
+the window's other, exact-looking pixels; every other pixel is kept as it is. A plain median
+also replaces the exact pixels (half of them at 50 % noise) and so blurs texture and rounds the
+silhouette's corners. Measured on the teapot turntable (grey-level RMSE against the clean frame,
+whole frame / textured pixels): 50 % noise, median 15.3 / 18.5, switching 11.8 / 15.6; 20 %
+noise, median 5.4 / 7.0, switching 4.5 / 6.1. Tracking with all cues, mean rotation error
+(median -> switching; "lost" = first frame with error > 10 deg):
+
+| sequence | median | switching |
+|---|---|---|
+| teapot turntable, 50 % (Fig. 11) | 13.15 deg, lost at 43 | 2.80 deg |
+| teapot turntable, 50 %, seed 1 | 49.2 deg, lost at 22 | 2.27 deg |
+| teapot turntable, 20 % | 2.12 deg | 2.84 deg |
+| car turntable, 50 % | 0.89 deg | 0.65 deg |
+| car turntable, 30 %, seed 1 | 0.35 deg | 0.40 deg |
+| teabox-fast, 50 % | 1.16 deg | 1.08 deg |
 """
 
 from __future__ import annotations
@@ -74,6 +92,15 @@ class ImpulseNoiseConfig:
         such as grass, which also has outliers and exact pixels, does not).
     large_kernel_fraction : float
         At and above this outlier fraction the median is 5x5 instead of 3x3.
+    method : {"switching", "median"}
+        How a noisy frame is cleaned: ``"switching"`` (default) replaces only the pixels
+        farther than ``switching_threshold`` from their median, by the mean of the other pixels
+        of the window, and keeps the rest exactly; ``"median"`` replaces every pixel by its
+        median (see the module for the measurements).
+    switching_threshold : float
+        Grey levels (0-255 scale) by which a pixel may differ from its median and still count
+        as exact in ``"switching"``. Default 10 (an impulse, uniform over 0-255, escapes with
+        probability about 8 %).
     """
 
     mode: str = "auto"
@@ -82,6 +109,8 @@ class ImpulseNoiseConfig:
     min_quiet_fraction: float = 0.27
     min_tail_ratio: float = 0.3
     large_kernel_fraction: float = 0.15
+    method: str = "switching"
+    switching_threshold: float = 10.0
 
     def __post_init__(self):
         if self.mode not in ("auto", "always", "never"):
@@ -90,6 +119,12 @@ class ImpulseNoiseConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0 <= value <= 1):
                 raise ConfigError(f"expected a fraction in [0, 1] for `impulse_noise.{name}`, got {value!r}")
+        if self.method not in ("median", "switching"):
+            raise ConfigError(f"expected 'median' or 'switching' for `impulse_noise.method`, got {self.method!r}")
+        if not (isinstance(self.switching_threshold, (int, float)) and self.switching_threshold >= 0):
+            raise ConfigError(
+                f"expected a number >= 0 for `impulse_noise.switching_threshold`, got {self.switching_threshold!r}"
+            )
         if not (isinstance(self.outlier_level, (int, float)) and self.outlier_level > 0):
             raise ConfigError(f"expected a number > 0 for `impulse_noise.outlier_level`, got {self.outlier_level!r}")
 
@@ -133,6 +168,32 @@ def median_kernel(image: np.ndarray, config: ImpulseNoiseConfig) -> int:
     return 0
 
 
+def switching_filter(image: np.ndarray, kernel: int, threshold: float) -> np.ndarray:
+    """Impulses replaced, exact pixels kept: a pixel farther than ``threshold`` from its
+    ``kernel`` x ``kernel`` median counts as an impulse and gets the mean of the other pixels of
+    its window (the median where the window has none)."""
+    image = np.asarray(image)
+    work = image.astype(np.float32)
+    if work.ndim == 2:
+        work = work[..., None]
+    out = np.empty_like(work)
+    size = (kernel, kernel)
+    for k in range(work.shape[2]):
+        channel = np.ascontiguousarray(work[..., k])
+        median = cv2.medianBlur(channel, kernel) if kernel <= 5 else cv2.medianBlur(
+            np.clip(channel, 0, 255).astype(np.uint8), kernel
+        ).astype(np.float32)
+        good = (np.abs(channel - median) <= threshold).astype(np.float32)
+        total = cv2.boxFilter(channel * good, -1, size, normalize=False)
+        count = cv2.boxFilter(good, -1, size, normalize=False)
+        fill = np.where(count > 0.5, total / np.maximum(count, 1.0), median)
+        out[..., k] = np.where(good > 0, channel, fill)
+    out = out[..., 0] if image.ndim == 2 else out
+    if image.dtype == np.uint8:
+        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+    return out.astype(image.dtype, copy=False)
+
+
 def median_filter(image: np.ndarray, kernel: int) -> np.ndarray:
     """``image`` median-filtered per channel with a ``kernel`` x ``kernel`` window, same dtype."""
     image = np.asarray(image)
@@ -149,3 +210,13 @@ def median_filter(image: np.ndarray, kernel: int) -> np.ndarray:
         if work.ndim == 3 and out.ndim == 2:
             out = out[..., None]
     return out.astype(image.dtype, copy=False)
+
+
+def restore(image: np.ndarray, kernel: int, config: ImpulseNoiseConfig) -> np.ndarray:
+    """``image`` cleaned of impulses by ``config.method`` with a ``kernel``-sized window
+    (``kernel`` from :func:`median_kernel`; 0 or 1 returns the image)."""
+    if kernel <= 1:
+        return np.asarray(image)
+    if config.method == "switching":
+        return switching_filter(image, kernel, config.switching_threshold)
+    return median_filter(image, kernel)

@@ -2,7 +2,7 @@
 
 For each new frame t+1, given the pose at t (and tracking renders of it in every camera):
 
-0. Frames whose noise is impulse-like are median-filtered (:mod:`cuetrack.cues.impulse_noise`).
+0. Frames whose noise is impulse-like are cleaned of the impulses (:mod:`cuetrack.cues.impulse_noise`).
 
 1. SIFT matches t -> t+1 in the unoccluded object region (III-D); each keypoint p -> p' gives
    the correspondence (round(p) + p' - p, X) with X the rendered surface point at round(p)
@@ -92,7 +92,11 @@ class FrameResult:
         (an unusable image: the predicted pose is returned).
     diagnostics : dict
         Per-cue correspondence counts and total weights, solver iterations and residuals,
-        timings per stage (ms), the lost-track measure.
+        the lost-track measure, and ``timings_ms``: wall-clock ms per stage, in order
+        ``input`` (checks, noise filter, grey), ``sift``, ``sift_pose`` (SIFT's pose, the
+        flow's start), ``flow``, ``prediction``, ``contour_occlusion`` (render at the
+        prediction, occluders masking the contour), ``refinement``, ``occlusion`` (final render,
+        appearance update).
     renders : list of TrackingRender
         Tracking renders at the final pose (for overlays).
     """
@@ -207,13 +211,14 @@ class Tracker:
         return out
 
     def _condition(self, images: list[np.ndarray], diagnostics: dict | None) -> list[np.ndarray]:
-        """Median-filter frames whose noise is impulse-like (:mod:`cuetrack.cues.impulse_noise`)."""
-        from cuetrack.cues.impulse_noise import median_filter, median_kernel
+        """Clean frames whose noise is impulse-like (:mod:`cuetrack.cues.impulse_noise`); the
+        diagnostics' ``median_filter`` lists the window size per camera."""
+        from cuetrack.cues.impulse_noise import median_kernel, restore
 
         kernels = [median_kernel(image, self.config.impulse_noise) for image in images]
         if diagnostics is not None and any(kernels):
             diagnostics["median_filter"] = kernels
-        return [median_filter(image, k) if k else image for image, k in zip(images, kernels)]
+        return [restore(image, k, self.config.impulse_noise) if k else image for image, k in zip(images, kernels)]
 
     def _render_all(self, pose: Pose) -> list[TrackingRender]:
         margin = self.config.roi_margin_px
@@ -327,9 +332,11 @@ class Tracker:
         cfg = self.config
         timings: dict[str, float] = {}
         diagnostics: dict = {"frame": self.frame + 1}
+        t0 = time.perf_counter()
         images = self._condition(self._check_images(images), diagnostics)
         grey = [to_grey(im) for im in images]
         grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]  # SIFT now, frame t next time
+        timings["input"] = 1e3 * (time.perf_counter() - t0)
         previous_pose = self.pose
 
         # Steps 2-4: motion cues between t and t+1, then the prediction.
@@ -381,6 +388,7 @@ class Tracker:
 
         # Occlusion at the predicted pose in the new frame: contour correspondences under an
         # occluder describe the occluder's outline, not the object's, and are left out.
+        t0 = time.perf_counter()
         occluded_full = None
         renders = None
         if "region" in cfg.cues:
@@ -390,6 +398,7 @@ class Tracker:
             renders = list(self._renders) if same else self._render_all(pose)
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
             occluded_full = self._occluded_pixels(renders, grey)
+        timings["contour_occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Step 5: refinement with region cues.
         t0 = time.perf_counter()
