@@ -81,6 +81,22 @@ def test_subpixel_translation(translation_pair, setting):
     assert result.mask.sum() == mask.sum()
 
 
+def test_finest_level_without_warps_interpolates_the_coarser_flow(translation_pair):
+    # finest_level_warps=0: the finest level only interpolates level 1's flow; the sub-pixel
+    # translation is still found, less precisely than with warps at the finest level
+    image0, image1, flow_true = translation_pair
+    mask = disc(40)
+    errors = {}
+    for warps in (0, 2):
+        config = replace(CONFIGS["quadratic"], finest_level_warps=warps)
+        result = compute_flow(image0, image1, mask=mask, config=config)
+        assert result.num_levels > 1
+        errors[warps] = roi_error(result, flow_true)[result.mask].mean()
+    assert errors[2] < 0.05 and errors[2] < errors[0] < 0.1  # measured 0.015 and 0.057 px
+    with pytest.raises(ConfigError, match="finest_level_warps"):
+        FlowConfig(finest_level_warps=-1)
+
+
 @pytest.mark.parametrize("setting,tolerance", [("quadratic", 0.12), ("robust", 0.15)])
 def test_rotation(rng, setting, tolerance):
     texture = smooth_texture(rng, (SIZE, SIZE))

@@ -116,7 +116,11 @@ class FlowConfig:
         flow takes about 20 % less time and its endpoint error rises from 0.175 to 0.187 px
         (textured) and 0.351 to 0.391 px (large motion), under two fifths of DIS + variational
         refinement's. Two warps at every level shrink the capture range: an 18 px shift was
-        then not recovered.
+        then not recovered. 0: the finest level only interpolates the next coarser one's flow
+        (its energy and confidence are still computed): in tracking with all cues at 640x480,
+        the flow stage takes 29 instead of 40 ms (teabox-fast) and 25 instead of 36 ms
+        (stereo-noise), the RBOT-style success rates at S = 1 / 2 / 3 / 4 are 96.9 / 95.9 /
+        93.2 / 87.0 % against 97.2 / 95.9 / 94.1 / 86.5 % with 2.
     num_inner : int
         Inner fixed-point iterations (lagged Ψ') per warp. Default 2.
     num_sor : int
@@ -266,7 +270,7 @@ class FlowConfig:
             "min_level_size": (self.min_level_size, 2),
             "max_levels": (self.max_levels, 1),
             "num_warps": (self.num_warps, 1),
-            "finest_level_warps": (self.num_warps if self.finest_level_warps is None else self.finest_level_warps, 1),
+            "finest_level_warps": (self.num_warps if self.finest_level_warps is None else self.finest_level_warps, 0),
             "num_inner": (self.num_inner, 1),
             "num_sor": (self.num_sor, 1),
             "roi_margin": (self.roi_margin, 0),

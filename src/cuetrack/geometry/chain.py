@@ -43,6 +43,12 @@ class Segment:
     joint: int
 
 
+_EYE3 = np.eye(3)
+_ORTHONORMAL_TOLERANCE = 1e-5 + 1e-5 * _EYE3  # np.allclose: atol + rtol * |b|
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+_LAST_ROW_TOLERANCE = 1e-8 + 1e-5 * _LAST_ROW
+
+
 @dataclass(frozen=True)
 class Pose:
     """The state chi = (xi, theta): global rigid motion and joint angles.
@@ -61,9 +67,11 @@ class Pose:
     def __post_init__(self):
         t = check_array(self.object2world, (4, 4), "object2world")
         r = t[:3, :3]
-        if not np.allclose(r @ r.T, np.eye(3), atol=1e-5) or np.linalg.det(r) < 0:
+        # np.allclose(r @ r.T, I, atol=1e-5) and det(r) >= 0, without their overhead (a pose
+        # is built several times per solver iteration)
+        if not (np.abs(r @ r.T - _EYE3) <= _ORTHONORMAL_TOLERANCE).all() or np.linalg.det(r) < 0:
             raise InputError("expected a rotation matrix in `object2world`, got a non-orthonormal one")
-        if not np.allclose(t[3], [0, 0, 0, 1]):
+        if not (np.abs(t[3] - _LAST_ROW) <= _LAST_ROW_TOLERANCE).all():
             raise InputError("expected last row (0, 0, 0, 1) in `object2world`")
         angles = check_array(np.atleast_1d(self.joint_angles), (None,), "joint_angles")
         object.__setattr__(self, "object2world", t)

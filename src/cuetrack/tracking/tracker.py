@@ -777,7 +777,7 @@ class Tracker:
         points = key[1][index_key]
         object2camera = camera.world2camera @ self.pose.object2world
         rvec, _ = cv2.Rodrigues(object2camera[:3, :3])
-        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+        ok, rvec, _tvec, inliers = cv2.solvePnPRansac(
             points.astype(np.float64), pixels.astype(np.float64), camera.K,
             camera.dist if camera.dist.size else None, rvec.copy(), object2camera[:3, 3].copy().reshape(3, 1),
             useExtrinsicGuess=True, reprojectionError=float(self.config.outlier_threshold_px), iterationsCount=200,
