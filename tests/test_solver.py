@@ -704,3 +704,22 @@ def test_strong_joint_prior_holds_angles_and_estimates_the_rest():
         )
     with pytest.raises(ConfigError, match="joint_prior_weight"):
         SolverConfig(joint_prior_weight=-1.0)
+
+
+def test_stacked_lines_are_the_cameras_back_projections_across_repeated_solves(rng):
+    # the solver keeps the lines of pixel arrays it has seen (a frame's flow and SIFT enter
+    # several solves); a new array, or another camera, is back-projected afresh
+    cameras = ring_cameras(2)
+    pixels = rng.uniform([0, 0], [640, 480], size=(50, 2))
+    corr = Correspondences(0, pixels, rng.normal(size=(50, 3)), 0, 1.0, "flow")
+    first = stack_correspondences(cameras, [corr])["lines"]
+    again = stack_correspondences(cameras, [corr.with_weights(2.0)])["lines"]
+    np.testing.assert_array_equal(first, cameras[0].backproject_lines(pixels))
+    np.testing.assert_array_equal(again, first)
+    other_camera = stack_correspondences(
+        cameras, [Correspondences(1, pixels, corr.points_model, 0, 1.0)]
+    )
+    np.testing.assert_array_equal(other_camera["lines"], cameras[1].backproject_lines(pixels))
+    moved = pixels + 5.0
+    fresh = stack_correspondences(cameras, [Correspondences(0, moved, corr.points_model, 0, 1.0)])
+    np.testing.assert_array_equal(fresh["lines"], cameras[0].backproject_lines(moved))

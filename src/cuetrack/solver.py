@@ -30,6 +30,8 @@ errors.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -223,6 +225,35 @@ def _tree_of(model_or_tree) -> KinematicTree:
     )
 
 
+class _LineCache:
+    """Back-projected lines of recently solved pixel arrays: a frame's flow and SIFT
+    correspondences enter several solves (SIFT pose, prediction, every refinement round) with
+    new weights but the same pixel arrays. Entries keep their arrays, so identity checks are
+    safe; correspondence arrays are never modified in place."""
+
+    def __init__(self, max_entries: int = 32):
+        self.max_entries = max_entries
+        self._entries: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def lines(self, camera, pixels: np.ndarray) -> np.ndarray:
+        key = (id(camera), id(pixels))
+        with self._lock:
+            entry = self._entries.get(key)
+            if entry is not None and entry[0] is camera and entry[1] is pixels:
+                self._entries.move_to_end(key)
+                return entry[2]
+        lines = camera.backproject_lines(pixels)
+        with self._lock:
+            self._entries[key] = (camera, pixels, lines)
+            while len(self._entries) > self.max_entries:
+                self._entries.popitem(last=False)
+        return lines
+
+
+_LINES = _LineCache()
+
+
 def stack_correspondences(cameras, correspondences, num_segments: int | None = None) -> dict:
     """Back-project and concatenate correspondences of any number of cameras and cues.
 
@@ -273,7 +304,7 @@ def stack_correspondences(cameras, correspondences, num_segments: int | None = N
                 f"`correspondences[{index}].segment_ids`, "
                 f"got [{item.segment_ids.min()}, {item.segment_ids.max()}]"
             )
-        item_lines = cameras[item.camera_index].backproject_lines(item.pixels)
+        item_lines = _LINES.lines(cameras[item.camera_index], item.pixels)
         if not np.all(np.isfinite(item_lines)):
             raise InputError(
                 f"expected pixels that back-project to finite lines for "

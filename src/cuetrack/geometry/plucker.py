@@ -16,7 +16,15 @@ def lines_from_rays(origins, directions) -> np.ndarray:
     directions = check_array(directions, (None, 3), "directions")
     origins = np.broadcast_to(np.asarray(origins, dtype=np.float64), directions.shape)
     n = directions / np.linalg.norm(directions, axis=1, keepdims=True)
-    return np.concatenate([n, np.cross(origins, n)], axis=1)
+    lines = np.empty((n.shape[0], 6))
+    lines[:, :3] = n
+    # origins x n, component-wise as np.cross computes it (same values, without its overhead)
+    o0, o1, o2 = origins[:, 0], origins[:, 1], origins[:, 2]
+    n0, n1, n2 = n[:, 0], n[:, 1], n[:, 2]
+    np.subtract(o1 * n2, o2 * n1, out=lines[:, 3])
+    np.subtract(o2 * n0, o0 * n2, out=lines[:, 4])
+    np.subtract(o0 * n1, o1 * n0, out=lines[:, 5])
+    return lines
 
 
 def point_line_residuals(points_world, lines) -> np.ndarray:
