@@ -87,12 +87,12 @@ def scene():
 
 
 @pytest.mark.parametrize(
-    "upsample, max_octave_pixels, min_matches", [(True, 0, 50), (False, 0, 20), (True, 60000, 30)]
+    "upsample, max_octave_pixels, min_matches", [(True, 0, 50), (False, 0, 20), (True, 100000, 50)]
 )
 def test_correspondences_follow_known_motion(scene, upsample, max_octave_pixels, min_matches):
     # upsample=False: SIFT's first octave at the image's own resolution; max_octave_pixels:
-    # the crop shrunk so that the doubled first octave has at most that many pixels (the
-    # ~200 x 200 px search region here: about 0.6 of the doubled size). Keypoints mapped back.
+    # both frames shrunk so that the doubled first octave of the search region (~224 x 224 px
+    # here) has at most that many pixels, about 0.7 of its size. Keypoints mapped back.
     config = SiftConfig(upsample=upsample, max_octave_pixels=max_octave_pixels)
     matches = match_sift(scene["image_t"], scene["image_t1"], scene["mask_t"], config=config)
     assert len(matches) >= min_matches

@@ -467,6 +467,27 @@ def _detector(config: SiftConfig):
     )
 
 
+def _octave_factor(config: SiftConfig, crop_pixels: int) -> float:
+    """Factor by which a crop of ``crop_pixels`` pixels is shrunk before OpenCV's SIFT."""
+    factor = 1.0 if config.upsample else 0.5
+    if config.max_octave_pixels and crop_pixels > 0:
+        factor = min(factor, math.sqrt(config.max_octave_pixels / (4.0 * crop_pixels)))
+    return factor
+
+
+def _crop_pixels(roi: tuple, config: SiftConfig, width: int, height: int) -> int:
+    x0, y0, x1, y1 = _grow_roi(roi, config.context_margin_px, width, height)
+    return (x1 - x0) * (y1 - y0)
+
+
+def search_octave_pixels(box: tuple, config: SiftConfig, width: int, height: int) -> int:
+    """``octave_pixels`` of :func:`detect_sift` for features of an object region ``box`` that
+    are to be matched into later frames: the size of the search region
+    :func:`match_sift` gives that box (``config.roi_margin_px`` around it), so that both sides
+    are detected at the same scale."""
+    return _crop_pixels(_grow_roi(box, config.roi_margin_px, width, height), config, width, height)
+
+
 def detect_sift(
     image_grey: np.ndarray,
     roi: tuple,
@@ -474,6 +495,7 @@ def detect_sift(
     region_mask: np.ndarray | None = None,
     max_keypoints: int = 0,
     detector=None,
+    octave_pixels: int | None = None,
 ) -> SiftFeatures:
     """SIFT keypoints and descriptors inside ``roi`` (and ``region_mask``) of a grey image.
 
@@ -488,6 +510,10 @@ def detect_sift(
         Keypoints are kept only where it is true.
     max_keypoints : int
         Keep the strongest ones (``0``: all).
+    detector : cv2.SIFT, optional
+    octave_pixels : int, optional
+        Size (pixels) of the crop whose first octave ``config.max_octave_pixels`` limits; default
+        this crop's. Frames matched to each other should be detected at the same scale.
 
     Returns
     -------
@@ -507,9 +533,7 @@ def detect_sift(
     detector = detector if detector is not None else _detector(config)
     # OpenCV always doubles its input first: the crop shrunk by `factor` makes the first octave
     # 2 * factor times the image's resolution (0.5: the image's own, VLFeat's first_octave = 0).
-    factor = 1.0 if config.upsample else 0.5
-    if config.max_octave_pixels:
-        factor = min(factor, math.sqrt(config.max_octave_pixels / (4.0 * crop.size)))
+    factor = _octave_factor(config, crop.size if octave_pixels is None else octave_pixels)
     scale = None
     if factor >= 1.0:
         keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
@@ -965,7 +989,17 @@ def match_sift(
         features_t = _restrict_features(cached, box_t, covered, config.max_keypoints)
         stats["cache_hit"] = True
     else:
-        features_t = detect_sift(grey_t, box_t, config, box_mask, config.max_keypoints, detector)
+        # at the scale frame t+1's search region gets (``max_octave_pixels``): descriptors of
+        # two scales match less reliably
+        features_t = detect_sift(
+            grey_t,
+            box_t,
+            config,
+            box_mask,
+            config.max_keypoints,
+            detector,
+            octave_pixels=_crop_pixels(search_roi, config, width, height),
+        )
         stats["cache_hit"] = False
     stats["time_detect_t_ms"] = (time.perf_counter() - tick) * 1e3
 
@@ -1016,6 +1050,7 @@ def match_sift(
         search_mask(region_t1, shift_t1, margin_t1),
         2 * config.max_keypoints,
         detector,
+        octave_pixels=_crop_pixels(search_roi, config, width, height),
     )
     stats["time_detect_t1_ms"] = (time.perf_counter() - tick) * 1e3
     stats["keypoints_t"] = len(features_t)

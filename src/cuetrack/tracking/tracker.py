@@ -746,14 +746,18 @@ class Tracker:
     def _keyframe_features(self, renders: list[TrackingRender]) -> list:
         """SIFT keypoints of the first frame with their surface points (rigid models): matched
         against every later frame they give drift-free correspondences. Not in the paper."""
-        from cuetrack.cues.sift import detect_sift
+        from cuetrack.cues.sift import detect_sift, search_octave_pixels
 
         out = []
         for c, render in enumerate(renders):
             if not render.mask.any():
                 out.append(None)
                 continue
-            features = detect_sift(self._previous_u8[c], render.roi, self.config.sift, region_mask=render.mask)
+            height, width = self._previous_u8[c].shape
+            octave_pixels = search_octave_pixels(render.roi, self.config.sift, width, height)
+            features = detect_sift(
+                self._previous_u8[c], render.roi, self.config.sift, region_mask=render.mask, octave_pixels=octave_pixels
+            )
             q = np.round(features.points)
             points, segments, valid = render.lookup(q)
             out.append((features.descriptors[valid], points[valid], segments[valid], (q - features.points)[valid]))
