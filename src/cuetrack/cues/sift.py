@@ -131,10 +131,13 @@ class SiftConfig:
     max_octave_pixels : int
         Largest number of pixels of SIFT's first octave (the doubled crop with ``upsample``):
         a larger region is shrunk to fit before detection (keypoints mapped back), which bounds
-        the cost of SIFT for objects that fill much of the image. ``0``: no limit. Default
-        200 000 (a 224 x 224 px region keeps the full doubled octave). Measured on the
-        RBOT-style set (4 objects x 4 variants, 100 frames, all cues), success at S = 1/2/3/4:
-        97.2 / 95.9 / 94.1 / 86.5 % with this default and the silhouette-shaped search,
+        the cost of SIFT for objects that fill much of the image. In :func:`match_sift` both
+        frames get the factor of frame ``t+1``'s search region: descriptors of two scales match
+        less reliably (``benchmarks/bench_sift.py``: one pair of 18 gave 14 consistent wrong
+        matches when only frame ``t+1`` was shrunk). ``0``: no limit. Default 200 000 (a
+        224 x 224 px region keeps the full doubled octave). Measured on the RBOT-style set
+        (4 objects x 4 variants, 100 frames, all cues), success at S = 1 / 2 / 3 / 4:
+        97.1 / 95.8 / 93.7 / 86.7 % with this default and the silhouette-shaped search,
         97.5 / 96.1 / 93.7 / 86.5 % with neither; teabox-fast at 640x480 (search regions of
         about 250 x 220 px): 19.6 instead of 24.1 ms per SIFT call, 67 instead of 72 matches.
     search_shape : {"silhouette", "box"}
@@ -478,14 +481,6 @@ def _octave_factor(config: SiftConfig, crop_pixels: int) -> float:
 def _crop_pixels(roi: tuple, config: SiftConfig, width: int, height: int) -> int:
     x0, y0, x1, y1 = _grow_roi(roi, config.context_margin_px, width, height)
     return (x1 - x0) * (y1 - y0)
-
-
-def search_octave_pixels(box: tuple, config: SiftConfig, width: int, height: int) -> int:
-    """``octave_pixels`` of :func:`detect_sift` for features of an object region ``box`` that
-    are to be matched into later frames: the size of the search region
-    :func:`match_sift` gives that box (``config.roi_margin_px`` around it), so that both sides
-    are detected at the same scale."""
-    return _crop_pixels(_grow_roi(box, config.roi_margin_px, width, height), config, width, height)
 
 
 def detect_sift(

@@ -746,18 +746,16 @@ class Tracker:
     def _keyframe_features(self, renders: list[TrackingRender]) -> list:
         """SIFT keypoints of the first frame with their surface points (rigid models): matched
         against every later frame they give drift-free correspondences. Not in the paper."""
-        from cuetrack.cues.sift import detect_sift, search_octave_pixels
+        from cuetrack.cues.sift import detect_sift
 
         out = []
         for c, render in enumerate(renders):
             if not render.mask.any():
                 out.append(None)
                 continue
-            height, width = self._previous_u8[c].shape
-            octave_pixels = search_octave_pixels(render.roi, self.config.sift, width, height)
-            features = detect_sift(
-                self._previous_u8[c], render.roi, self.config.sift, region_mask=render.mask, octave_pixels=octave_pixels
-            )
+            # at the object region's own scale: on occluders (anchors matched after the occluder
+            # has passed) 0.78 deg mean, against 1.28 deg at the scale of the later search regions
+            features = detect_sift(self._previous_u8[c], render.roi, self.config.sift, region_mask=render.mask)
             q = np.round(features.points)
             points, segments, valid = render.lookup(q)
             out.append((features.descriptors[valid], points[valid], segments[valid], (q - features.points)[valid]))
