@@ -137,7 +137,7 @@ class SiftConfig:
         matches when only frame ``t+1`` was shrunk). ``0``: no limit. Default 200 000 (a
         224 x 224 px region keeps the full doubled octave). Measured on the RBOT-style set
         (4 objects x 4 variants, 100 frames, all cues), success at S = 1 / 2 / 3 / 4:
-        97.1 / 95.8 / 93.7 / 86.7 % with this default and the silhouette-shaped search,
+        97.1 / 95.3 / 94.1 / 86.5 % with this default and the silhouette-shaped search,
         97.5 / 96.1 / 93.7 / 86.5 % with neither; teabox-fast at 640x480 (search regions of
         about 250 x 220 px): 19.6 instead of 24.1 ms per SIFT call, 67 instead of 72 matches.
     search_shape : {"silhouette", "box"}
@@ -400,15 +400,6 @@ def _grow_roi(roi: tuple, margin: int, width: int, height: int) -> tuple:
     )
 
 
-def _roi_contains(outer: tuple, inner: tuple) -> bool:
-    return (
-        outer[0] <= inner[0]
-        and outer[1] <= inner[1]
-        and outer[2] >= inner[2]
-        and outer[3] >= inner[3]
-    )
-
-
 def mask_bounding_box(mask: np.ndarray) -> tuple | None:
     """Bounding box ``(x0, y0, x1, y1)`` (exclusive end) of a boolean mask, ``None`` if empty."""
     rows = np.flatnonzero(mask.any(axis=1))
@@ -534,8 +525,8 @@ def detect_sift(
         keypoints, descriptors = detector.detectAndCompute(crop, detection_mask)
     else:
         size = (
-            max(1, round(crop.shape[1] * factor)),
-            max(1, round(crop.shape[0] * factor)),
+            max(1, math.floor(crop.shape[1] * factor + 0.5)),
+            max(1, math.floor(crop.shape[0] * factor + 0.5)),
         )
         small = cv2.resize(crop, size, interpolation=cv2.INTER_AREA)
         small_mask = cv2.resize(detection_mask, size, interpolation=cv2.INTER_NEAREST)
