@@ -19,10 +19,10 @@ Then the median time per frame (all cues) for the full body in four views and th
 (``waving-2cam``) in two views, and a plot of the elbow and knee angles against ground truth
 (paper Fig. 17) for all cues at 120 fps and at the lowest rate.
 
-Configuration (paper VI-B): robust flow smoothness (alpha = 50, beta = 3), SIFT without the
-homography check (``geometric_model="none"``: one homography cannot describe articulated motion),
-region cue on grey values for the grey-scale sequence, flow correspondences at the visible
-vertices as in the paper (``flow_sampling="vertices"``; see ``--flow-sampling``).
+Configuration: the tracker's defaults (those of ``cuetrack bench --suite paper``), with the region
+cue on grey values for the grey-scale sequence. ``--paper-config`` uses the paper's VI-B settings
+instead: robust flow smoothness (alpha = 50, beta = 3) and SIFT without the homography check
+(``geometric_model="none"``: one homography cannot describe articulated motion).
 
 Two options try changes beyond the paper:
 
@@ -89,18 +89,22 @@ LIMBS = {
 
 
 def articulated_config(
-    cues, *, grey: bool, flow_sampling: str = "vertices", flow_weight: float = 1.0
+    cues, *, grey: bool, flow_sampling: str = "auto", flow_weight: float = 1.0, paper: bool = False
 ) -> TrackerConfig:
-    """The tracker configuration for articulated models (see the module docstring)."""
+    """The tracker's defaults for these cues, grey region statistics for grey cameras; with
+    ``paper``, robust flow smoothness and no SIFT homography check (see the module docstring)."""
     config = TrackerConfig().with_cues(",".join(cues))
-    return dataclasses.replace(
+    config = dataclasses.replace(
         config,
-        flow=FlowConfig(robust_smoothness=True),
-        sift=SiftConfig(geometric_model="none"),
         region_grey=grey,
         flow_sampling=flow_sampling,
         fusion=FusionConfig(flow_weight_factor=flow_weight),
     )
+    if paper:
+        config = dataclasses.replace(
+            config, flow=FlowConfig(robust_smoothness=True), sift=SiftConfig(geometric_model="none")
+        )
+    return config
 
 
 class PredictionTracker(Tracker):
@@ -245,7 +249,11 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rates", default="120,40,30,24")
     parser.add_argument("--combinations", default=",".join(COMBINATIONS))
-    parser.add_argument("--flow-sampling", default="vertices", choices=("vertices", "pixels"))
+    parser.add_argument("--flow-sampling", default="auto", choices=("auto", "vertices", "pixels"))
+    parser.add_argument(
+        "--paper-config", action="store_true",
+        help="robust flow smoothness and no SIFT homography check instead of the tracker's defaults",
+    )
     parser.add_argument(
         "--prediction-passes", type=int, default=1,
         help="flow passes of the motion-cue prediction (1: the tracker as it is)",
@@ -291,7 +299,7 @@ def main(argv=None) -> int:
         for combination in combinations:
             config = articulated_config(
                 COMBINATIONS[combination], grey=True, flow_sampling=args.flow_sampling,
-                flow_weight=args.flow_weight,
+                flow_weight=args.flow_weight, paper=args.paper_config,
             )
             t0 = time.perf_counter()
             results[(rate, combination)] = track(
@@ -373,7 +381,7 @@ def main(argv=None) -> int:
             scene = build_preset("running-4cam", seed=args.seed, frames=timing_frames, size=size)
             config = articulated_config(
                 COMBINATIONS["all"], grey=True, flow_sampling=args.flow_sampling,
-                flow_weight=args.flow_weight,
+                flow_weight=args.flow_weight, paper=args.paper_config,
             )
             full = track(
                 scene,
@@ -387,7 +395,7 @@ def main(argv=None) -> int:
         scene = build_preset("waving-2cam", seed=args.seed, frames=timing_frames, size=size)
         config = articulated_config(
             COMBINATIONS["all"], grey=False, flow_sampling=args.flow_sampling,
-            flow_weight=args.flow_weight,
+            flow_weight=args.flow_weight, paper=args.paper_config,
         )
         upper = track(
             scene, render_sequence(scene), list(scene.cameras), config, every=1,

@@ -11,7 +11,7 @@ import pytest
 
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.sift import SiftConfig
-from cuetrack.errors import InputError
+from cuetrack.errors import ConfigError, InputError
 from cuetrack.geometry.chain import Pose
 from cuetrack.io.sequence import open_sequence
 from cuetrack.model.body import (
@@ -265,3 +265,46 @@ def test_tracks_running_elbows(running_track):
     scene, estimates = running_track
     tracked, still = _errors(scene, estimates, ELBOW_JOINTS)
     assert tracked.mean() < 0.5 * still.mean()
+
+
+def test_articulated_flow_smoothness_applies_to_bodies_only(running_track, monkeypatch):
+    import cuetrack.cues.flow as flow_module
+
+    used = []
+    compute_flow = flow_module.compute_flow
+
+    def recording(*args, **kwargs):
+        used.append(kwargs["config"].smoothness_weight)
+        return compute_flow(*args, **kwargs)
+
+    monkeypatch.setattr(flow_module, "compute_flow", recording)
+    scene, _ = running_track
+    config = dataclasses.replace(TrackerConfig().with_cues("flow"), articulated_flow_smoothness=50.0)
+    tracker = Tracker(scene.target.model, list(scene.cameras)[:1], config)
+    tracker.start(render_frame(scene, 0).images[:1], scene.target.poses[0])
+    tracker.step(render_frame(scene, 1).images[:1])
+    tracker.close()
+    assert used == [50.0]
+    assert TrackerConfig().flow.smoothness_weight != 50.0  # rigid models keep the flow's own
+    with pytest.raises(ConfigError, match="articulated_flow_smoothness"):
+        TrackerConfig(articulated_flow_smoothness=-1.0)
+
+
+def test_sift_pose_seeds_the_flow_of_a_body_only_when_asked(running_track, monkeypatch):
+    scene, _ = running_track
+    seeds = []
+    flow_correspondences = Tracker._flow_correspondences
+
+    def recording(self, grey, guess=None):
+        seeds.append(guess)
+        return flow_correspondences(self, grey, guess)
+
+    monkeypatch.setattr(Tracker, "_flow_correspondences", recording)
+    for seeded in (False, True):
+        config = dataclasses.replace(TrackerConfig(), articulated_sift_guess=seeded, min_sift_for_flow_guess=4)
+        tracker = Tracker(scene.target.model, list(scene.cameras), config)
+        tracker.start(render_frame(scene, 0).images, scene.target.poses[0])
+        result = tracker.step(render_frame(scene, 1).images)
+        tracker.close()
+        assert result.diagnostics["cues"]["sift"]["count"] >= 4
+        assert (seeds[-1] is not None) == seeded

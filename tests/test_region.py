@@ -249,6 +249,24 @@ def test_closest_point_recovers_normal_shift_of_square():
     assert np.median(np.abs(displacement[vertical, 1])) == pytest.approx(0.0)
 
 
+def test_thin_parts_give_no_contour_correspondences_when_asked():
+    # a disc with a 2 px wide arm sticking out; the segmentation is the disc alone, so the
+    # arm's contour pixels would be matched back onto the disc (shortening the arm)
+    disc = _disc((70, 80), 30)
+    arm = np.zeros_like(disc)
+    arm[79:81, 100:140] = True
+    model = disc | arm
+    on_arm = lambda c: c.info["source_pixels"][:, 0] > 102  # noqa: E731
+    kept, _ = _match(model, disc, "closest")
+    assert on_arm(kept).sum() > 20  # (the far end lies beyond max_match_distance)
+    thin, _ = _match(model, disc, "closest", min_part_width_px=5)
+    assert on_arm(thin).sum() == 0
+    # the disc's own contour is untouched
+    assert len(thin) >= len(kept) - on_arm(kept).sum() - 8
+    with pytest.raises(ConfigError, match="min_part_width_px"):
+        RegionConfig(min_part_width_px=-1.0)
+
+
 def test_regularised_matching_recovers_full_shift_better_than_closest():
     model = _disc((80, 80), 45)
     segmented = _disc((83, 78), 45)  # shift (3, -2)

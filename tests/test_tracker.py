@@ -378,3 +378,50 @@ def test_first_frame_starts_from_densities_learnt_at_the_initial_pose(teabox):
     tracker.reset(sequence.images(3), gt[3], 3)
     result = tracker.step(sequence.images(4))
     assert all(d["previous_frame_densities"] for d in result.diagnostics["region"].values())
+
+
+def test_motion_model_extrapolates_the_last_motion_and_forgets_it_on_reset(teabox):
+    from cuetrack.geometry.twist import rotation_angle_between
+    from cuetrack.tracking.tracker import _motion_between
+
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    config = dataclasses.replace(TrackerConfig().with_cues("flow"), motion_model=1.0)
+    tracker = Tracker(sequence.model, list(sequence.cameras), config)
+    tracker.start(sequence.images(0), gt[0])
+    assert tracker._extrapolated(gt[0]) is gt[0]  # no motion known after a start
+    result = tracker.step(sequence.images(1))
+    relative, _ = tracker._last_motion
+    np.testing.assert_allclose(gt[0].object2world @ relative, result.pose.object2world, atol=1e-9)
+    # constant velocity: the root moves on in its own frame by the last frame's motion
+    tracker._last_motion = _motion_between(gt[0], gt[1])
+    expected = gt[1].object2world @ np.linalg.inv(gt[0].object2world) @ gt[1].object2world
+    np.testing.assert_allclose(tracker._extrapolated(gt[1]).object2world, expected, atol=1e-9)
+    full = rotation_angle_between(gt[1].object2world[:3, :3], expected[:3, :3])
+    tracker.config = dataclasses.replace(config, motion_model=0.5)
+    half = tracker._extrapolated(gt[1]).object2world
+    assert rotation_angle_between(gt[1].object2world[:3, :3], half[:3, :3]) == pytest.approx(0.5 * full, rel=1e-6)
+    tracker.reset(sequence.images(3), gt[3], 3)
+    assert tracker._last_motion is None
+    for bad in (-0.1, 1.5, "fast"):
+        with pytest.raises(ConfigError, match="motion_model"):
+            TrackerConfig(motion_model=bad)
+
+
+def test_sift_boundary_margin_drops_keypoints_near_the_silhouette_contour(teabox):
+    from cuetrack.cues.sift import SiftMatches
+
+    sequence = open_sequence(teabox)
+    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig().with_cues("sift"))
+    tracker.start(sequence.images(0), sequence.gt_poses[0])
+    render = tracker._renders[0]
+    ys, xs = np.nonzero(render.mask)
+    depth = render.sdf[ys, xs]
+    pick = np.concatenate([np.flatnonzero(depth < 2)[:20], np.flatnonzero(depth > 6)[:20]])
+    points = np.stack([xs[pick], ys[pick]], axis=1).astype(float) + render.offset
+    matches = SiftMatches(points, points + (1.5, -0.5), np.full(len(pick), 0.5))
+    every = Tracker._sift_pixel_correspondences(matches, render, 0)
+    inner = Tracker._sift_pixel_correspondences(matches, render, 0, boundary_margin_px=3.0)
+    assert len(every) == 40 and len(inner) == 20
+    np.testing.assert_allclose(inner.pixels, points[20:] + (1.5, -0.5))
+    tracker.close()

@@ -114,6 +114,12 @@ class RegionConfig:
         default "regularised" (better on every measured case, see Notes).
     max_match_distance : float
         Matches longer than this are dropped, pixels; default 20.
+    min_part_width_px : float
+        Contour pixels of parts of the projected silhouette narrower than this (fingers, thin
+        handles: what a morphological opening with a disc of this diameter removes) give no
+        correspondence. The level set's smoothed Heaviside and curvature term cannot follow such
+        parts, so their matches point inward and shorten the part. 0 keeps every contour pixel
+        (the paper). Not in the paper; see the tracker's Notes for measurements.
     matching_smoothness : float
         α of Eq. (15); paper (Fig. 4): 10.
     matching_epsilon : float
@@ -161,6 +167,7 @@ class RegionConfig:
     initial_density_margin: float = 0.0
     matching: str = "regularised"
     max_match_distance: float = 20.0
+    min_part_width_px: float = 0.0
     matching_smoothness: float = 10.0
     matching_epsilon: float = 0.001
     matching_levels: int = 8
@@ -185,7 +192,8 @@ class RegionConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a finite number > 0 for `{name}`, got {value!r}")
         for name in (
-            "shape_weight", "curvature_weight", "density_prior_weight", "initial_density_margin"
+            "shape_weight", "curvature_weight", "density_prior_weight", "initial_density_margin",
+            "min_part_width_px",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):

@@ -477,6 +477,15 @@ def regularised_targets(
     return out
 
 
+def wide_parts(mask: np.ndarray, width_px: float) -> np.ndarray:
+    """(h, w) bool: the pixels of ``mask`` within one pixel of its morphological opening by a
+    disc of diameter ``width_px``, i.e. ``mask`` without its parts narrower than that."""
+    size = max(int(round(width_px)), 1)
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))
+    opened = cv2.morphologyEx(np.asarray(mask, np.uint8), cv2.MORPH_OPEN, disc)
+    return (cv2.dilate(opened, np.ones((3, 3), np.uint8)) > 0) & np.asarray(mask, bool)
+
+
 def contour_correspondences(
     mask: np.ndarray,
     sdf: np.ndarray,
@@ -536,6 +545,10 @@ def contour_correspondences(
         segment_ids = check_array(segment_ids, (h, w), "segment_ids", np.int64)
     x0, y0 = _check_roi(roi, (h, w))
     ys, xs = _source_contour(np.ascontiguousarray(mask), segment_ids)
+    if config.min_part_width_px > 0 and ys.size:
+        wide = wide_parts(mask, config.min_part_width_px)
+        keep = wide[ys, xs]
+        ys, xs = ys[keep], xs[keep]
     contour_points = points_model[ys, xs].astype(np.float64)
     valid = np.all(np.isfinite(contour_points), axis=1)
     if not valid.all():

@@ -54,6 +54,12 @@ class TrackerConfig:
         vertices, as in the paper; ``"auto"``: pixels for rigid models, vertices for articulated ones
         (running-4cam 320x240, 16 frames, all cues: knee/elbow error 0.60/6.45 deg with vertices,
         1.11/8.62 with pixels; rigid teabox-fast: pixels removed the 3-5 px contour bias of vertex flow).
+    articulated_flow_smoothness : float
+        The flow's smoothness weight alpha for articulated models; 0 uses ``flow.smoothness_weight``
+        as for rigid ones. A body's motion discontinuities lie inside its region (an arm swinging
+        in front of the torso), where a large alpha makes the fast part take on the slow part's
+        motion; the paper also smooths less for bodies (robust, alpha = 50). See the tracker's
+        Notes for measurements.
     flow_boundary_margin_px : float
         Pixel samples keep at least this distance from the silhouette contour, where the flow mixes
         object and background motion (measured: errors of 3-5 px within 5 px of the contour, 0.1-0.2 px
@@ -64,6 +70,11 @@ class TrackerConfig:
     sift_transfer : str
         ``"pixels"``: a match p -> p' takes the surface point at round(p) (Fig. 3 at pixel scale);
         ``"vertices"``: the nearest projected visible vertex, as in the paper.
+    sift_boundary_margin_px : float
+        With ``sift_transfer="pixels"``, SIFT keypoints of frame t closer than this to the
+        silhouette's contour give no correspondence: their descriptors see the background too,
+        and where the background stays still they lag behind the object. See the tracker's
+        Notes for measurements.
     sift_keyframe : bool
         Rigid models: also match the first frame's SIFT keypoints (with their surface points)
         into every new frame, PnP-RANSAC filtered, as extra SIFT correspondences that do not
@@ -86,6 +97,13 @@ class TrackerConfig:
         With at least this many SIFT matches, their pose seeds the optical flow (the projected
         model motion is the flow's initial value). Not in the paper; it extends the flow's reach
         to motions beyond its coarse-to-fine capture range.
+    articulated_sift_guess : bool
+        Whether SIFT's pose seeds the flow for articulated models too. Off by default: a body's
+        few dozen matches per view leave most joints undetermined, and the flow, started from
+        that pose with a shallow pyramid, does not get back. Measured on running-4cam at 24 fps
+        (640x480, 4 cameras, all cues, one step from the true pose, frames 1-8): mean joint /
+        knee+elbow error 6.1 / 9.1 deg with the seed, 3.0 / 4.0 without (flow alone: 3.0 / 4.2);
+        at 120 fps (frames 2, 6, ..., 58) 0.44 / 0.48 with it, 0.42 / 0.45 without.
     flow_translation_search : float
         Rigid models, when no SIFT pose seeds the flow: the object's image translation, found by
         template matching (:func:`cuetrack.cues.flow.translation_search`) within this many times
@@ -128,6 +146,17 @@ class TrackerConfig:
         Not in the paper, which applies r(x) to the motion cues only.
     occlusion_contour_margin_px : float
         The occluded area is grown by this before masking contour pixels.
+    motion_model : float
+        How much of the last frame's motion the next frame starts with: 0 starts at the last pose
+        (the paper), 1 extrapolates the last motion at constant velocity (root motion in the
+        object's frame, joint angles linearly, clipped to the limits). The extrapolated pose is
+        the start of the SIFT and prediction solves, seeds the flow (its projected motion is the
+        flow's initial value) where SIFT gives no pose, and starts the refinement where no motion
+        cue runs. Every cue underestimates a motion it has to find (the level set stays near its
+        start, the smoothed flow and SIFT blobs lag on thin fast parts), so starting near the new
+        pose leaves them only the change of velocity. Not in the paper; the velocity is forgotten
+        after a (re)start, a skipped frame and a lost frame. Default 0: it helped the running body
+        but cost the RBOT-style set at large frame steps (see the tracker's Notes).
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -177,13 +206,16 @@ class TrackerConfig:
     roi_margin_px: int = 24
     region_grey: bool = False
     flow_sampling: str = "auto"
+    articulated_flow_smoothness: float = 50.0
     flow_boundary_margin_px: float = 6.0
     flow_max_points: int = 400
     sift_transfer: str = "pixels"
     sift_keyframe: bool = True
+    sift_boundary_margin_px: float = 3.0
     sift_search_motion: tuple = (2.0, 12.0)
     sift_min_matches_per_camera: int = 5
     min_sift_for_flow_guess: int = 8
+    articulated_sift_guess: bool = False
     flow_translation_search: float = 1.5
     flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
@@ -191,6 +223,7 @@ class TrackerConfig:
     region_window_range_px: tuple = (4.0, 24.0)
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
+    motion_model: float = 0.0
     arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.5
@@ -225,6 +258,12 @@ class TrackerConfig:
             raise ConfigError(f"expected max_refinement_iter >= 1, got {self.max_refinement_iter}")
         if not self.refinement_tol > 0:
             raise ConfigError(f"expected refinement_tol > 0, got {self.refinement_tol}")
+        if not (isinstance(self.articulated_flow_smoothness, (int, float)) and self.articulated_flow_smoothness >= 0):
+            raise ConfigError(
+                f"expected a number >= 0 for `articulated_flow_smoothness`, got {self.articulated_flow_smoothness!r}"
+            )
+        if not (isinstance(self.motion_model, (int, float)) and 0.0 <= self.motion_model <= 1.0):
+            raise ConfigError(f"expected a number in [0, 1] for `motion_model`, got {self.motion_model!r}")
         if not (isinstance(self.flow_translation_search, (int, float)) and self.flow_translation_search >= 0):
             raise ConfigError(f"expected a number >= 0 for `flow_translation_search`, got {self.flow_translation_search!r}")
 

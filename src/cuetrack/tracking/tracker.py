@@ -7,7 +7,8 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 1. SIFT matches t -> t+1 in the unoccluded object region (III-D); each keypoint p -> p' gives
    the correspondence (round(p) + p' - p, X) with X the rendered surface point at round(p)
    (Fig. 3 at pixel scale); for rigid models the first frame's keypoints are matched too
-   (drift-free anchors). Their pose, if enough matches agree with it, seeds step 2. Frame
+   (drift-free anchors). Their pose, if enough matches agree with it, seeds step 2 (rigid
+   models by default: ``articulated_sift_guess``). Frame
    t+1 is searched in the object's box grown by a margin that follows the object's last motion
    (``sift_search_motion``), widened again when that finds too few matches.
 2. Optical flow I_t -> I_{t+1} inside the object region (III-A), data term off where the
@@ -47,6 +48,38 @@ rotation error 81.6 deg (lost at frame 1) -> 1.6 deg; puncher-noise 640x480, 40 
 up to 130 px, noise sigma 60), all cues: lost at frame 5 -> tracked, 7.3 deg / 6.1 mm mean; ~10 ms
 per camera where it runs. Sequences where SIFT seeds the flow are unchanged.
 
+Articulated bodies (``sift_boundary_margin_px``, ``articulated_flow_smoothness``,
+``articulated_sift_guess``, ``region.min_part_width_px``, ``motion_model``). Measured on
+running-4cam at 640x480, four cameras, all cues; "one step" tracks frame k once from the true pose
+of k-1 (frames 2, 6, ..., 58) and gives the mean root rotation / joint angle / knee+elbow error in
+degrees:
+
+- before these options: 0.72 / 0.52 / 0.45; flow alone 0.36 / 0.33 / 0.32, and with the true
+  flow the solver recovers the step exactly, so the other cues added error to the flow;
+- SIFT correspondences lagged the true motion by 0.17 px on average (1.5 px median motion),
+  most within 2 px of the silhouette's contour, where the descriptor sees the still background;
+  dropping keypoints closer than 3 px to it: 0.60 / 0.47 / 0.47. With the flow smoothed less it
+  also stopped an ankle from turning to its limit within 10 frames (the foot's keypoints on the
+  gravel held it back);
+- flow smoothness alpha = 50 for bodies instead of 200 (the arm's swing was underestimated by
+  1-4 deg per frame at 6 deg of motion with 200): 0.71 / 0.46 / 0.41;
+- SIFT's pose no longer seeds the flow of a body (``articulated_sift_guess``): at 24 fps
+  (frames 1-8, with the two changes above) 3.40 / 6.15 / 9.12 -> 1.72 / 3.04 / 4.00;
+- the three together (the defaults): 0.56 / 0.42 / 0.45 at 120 fps; 320x240: 0.86 / 0.74 / 0.78
+  -> 0.65 / 0.61 / 0.71. Every frame rate of the Table II analogue still loses a limb: at 120 fps
+  the right arm's swing (6 deg per frame, on the far side of the torso in the side views) from
+  frame 36-46, where once the model's arm lies over the torso its flow samples take the torso's
+  motion. On the RBOT-style set (rigid; only the SIFT margin applies) success at S = 1-4 went from
+  97.1 / 95.3 / 94.1 / 86.5 to 97.4 / 95.9 / 93.0 / 86.7 % (together with ``min_part_width_px`` 5).
+- ``region.min_part_width_px`` (off): leaving out contour pixels of parts narrower than 5 px
+  (fingers) gave 0.72 / 0.50 / 0.40 one step at 640x480, but at 320x240, where an arm is about
+  5 px wide, it removes the arms' contour: waving-2cam (2 views) mean joint error 8.9 -> 10.9 deg.
+- ``motion_model`` (constant velocity, off): it helped the body (Table II analogue, mean
+  knee+elbow error at 120 / 40 / 30 / 24 fps, with the SIFT margin, alpha = 50 and
+  ``min_part_width_px`` 5: 15.4 / 34.6 / 31.4 / 28.4 deg, with 0.5: 11.5 / 24.9 / 34.8 / 34.0)
+  but cost the RBOT-style set at large frame steps (S = 4: 86.7 -> 79.2 % with 0.5; 1, measured
+  before those options: 86.5 -> 84.7 %), whose motion changes direction within a few frames.
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
 when no pose could be estimated and no contour was found, or when the model leaves every view;
@@ -72,7 +105,7 @@ from cuetrack.correspondences import Correspondences
 from cuetrack.errors import InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
-from cuetrack.geometry.twist import rotation_angle_between
+from cuetrack.geometry.twist import exp_twist, log_transform, rotation_angle_between
 from cuetrack.model.mesh import Model
 from cuetrack.render.tracking import TrackingRender, render_tracking
 from cuetrack.solver import GaussNewtonSolver
@@ -162,6 +195,9 @@ class Tracker:
         self._box_motion: list = [None] * len(self.cameras)
         self._sift_counts: list = [None] * len(self.cameras)
         self._sift_margins: list = [None] * len(self.cameras)
+        # the last frame's motion (root in the object's frame, joint-angle change) for
+        # ``motion_model``; None after a (re)start, a skipped or a lost frame
+        self._last_motion: tuple[np.ndarray, np.ndarray] | None = None
         threads = self.config.num_threads or min(len(self.cameras), os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 and len(self.cameras) > 1 else None
 
@@ -249,6 +285,7 @@ class Tracker:
         self._keep_maps = [None] * len(self.cameras)
         self._keyframes = self._keyframe_features(self._renders) if self._use_keyframes else None
         self._track_boxes(self._renders, restart=True)
+        self._last_motion = None
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             for c, render in enumerate(self._renders):
@@ -276,6 +313,7 @@ class Tracker:
         self.pose = pose
         self._renders = renders
         self._track_boxes(renders, restart=True)
+        self._last_motion = None
         self._previous_images = images
         self._previous_grey = grey
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
@@ -338,14 +376,15 @@ class Tracker:
         grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]  # SIFT now, frame t next time
         timings["input"] = 1e3 * (time.perf_counter() - t0)
         previous_pose = self.pose
+        extrapolated = self._extrapolated(previous_pose)
 
         # Steps 2-4: motion cues between t and t+1, then the prediction.
-        # SIFT runs first: where it yields a pose, that pose seeds the flow (initial flow =
-        # the model's projected motion), which lets the variational flow handle motions
-        # beyond its coarse-to-fine reach.
+        # SIFT runs first: where it yields a pose (rigid models; ``articulated_sift_guess``),
+        # that pose seeds the flow (initial flow = the model's projected motion), which lets
+        # the variational flow handle motions beyond its coarse-to-fine reach.
         flow_corrs: list[Correspondences] = []
         sift_corrs: list[Correspondences] = []
-        pose = previous_pose
+        pose = extrapolated
         t0 = time.perf_counter()
         if "sift" in cfg.cues:
             sift_corrs = self._sift_correspondences(grey_u8)
@@ -353,7 +392,8 @@ class Tracker:
         timings["sift"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
         guess = None
-        if sum(len(c) for c in sift_corrs) >= cfg.min_sift_for_flow_guess:
+        seeds = cfg.articulated_sift_guess or not self.model.is_articulated
+        if seeds and sum(len(c) for c in sift_corrs) >= cfg.min_sift_for_flow_guess:
             guess, sift_corrs = self._robust_solve([], [], sift_corrs, pose)
             if guess is not None and not self._consistent(guess, sift_corrs):
                 diagnostics["sift_guess_rejected"] = True
@@ -361,7 +401,8 @@ class Tracker:
         timings["sift_pose"] = 1e3 * (time.perf_counter() - t0)
         t0 = time.perf_counter()
         if "flow" in cfg.cues:
-            flow_corrs = self._flow_correspondences(grey, guess.pose if guess is not None else None)
+            seed = guess.pose if guess is not None else (None if extrapolated is previous_pose else extrapolated)
+            flow_corrs = self._flow_correspondences(grey, seed)
         timings["flow"] = 1e3 * (time.perf_counter() - t0)
 
         t0 = time.perf_counter()
@@ -490,6 +531,7 @@ class Tracker:
             }
         )
         self.frame += 1
+        self._last_motion = None if status == "lost" else _motion_between(previous_pose, pose)
         self.pose = pose
         self._previous_images = images
         self._previous_grey = grey
@@ -497,6 +539,18 @@ class Tracker:
         self._renders = renders
         self._track_boxes(renders)
         return FrameResult(self.frame, pose, status, diagnostics, renders)
+
+    def _extrapolated(self, pose: Pose) -> Pose:
+        """``pose`` moved on by ``motion_model`` times the last frame's motion (itself where
+        there is none)."""
+        factor = float(self.config.motion_model)
+        if factor <= 0 or self._last_motion is None:
+            return pose
+        relative, joints = self._last_motion
+        if factor < 1:
+            relative = exp_twist(factor * log_transform(relative))
+        angles = self.model.tree.clip_to_limits(pose.joint_angles + factor * joints)
+        return Pose(pose.object2world @ relative, angles)
 
     def _track_boxes(self, renders: list[TrackingRender], restart: bool = False) -> None:
         """Remember each camera's object box and how far its corners moved since the last frame
@@ -518,6 +572,7 @@ class Tracker:
     def skip_frame(self, reason: str) -> FrameResult:
         """Account for an unusable frame: keep the pose, flag it (the next step uses the last good images)."""
         self.frame += 1
+        self._last_motion = None
         return FrameResult(self.frame, self.pose, "bad_frame", {"frame": self.frame, "status": "bad_frame", "reason": reason}, self._renders or [])
 
     # -- cues -----------------------------------------------------------------------------
@@ -540,10 +595,12 @@ class Tracker:
                     initial_flow = np.empty(render.mask.shape + (2,), np.float32)
                     initial_flow[...] = shift[:2]
             flow_config = cfg.flow
+            if self.model.is_articulated and cfg.articulated_flow_smoothness > 0:
+                flow_config = replace(flow_config, smoothness_weight=cfg.articulated_flow_smoothness)
             if initial_flow is not None:
                 # Only the residual motion is left: a shallow pyramid keeps the coarse levels, where
                 # object and background mix, from pulling the good start away.
-                flow_config = replace(cfg.flow, max_levels=min(cfg.flow.max_levels, cfg.flow_levels_with_guess))
+                flow_config = replace(flow_config, max_levels=min(cfg.flow.max_levels, cfg.flow_levels_with_guess))
             keep_map = self._keep_maps[c]
             weights = None if keep_map is None else render.paste(keep_map, fill=1.0)
             result = compute_flow(
@@ -723,7 +780,7 @@ class Tracker:
             self._sift_counts[c] = len(matches)
             self._sift_margins[c] = margin
             if cfg.sift_transfer == "pixels":
-                corr = self._sift_pixel_correspondences(matches, render, c)
+                corr = self._sift_pixel_correspondences(matches, render, c, cfg.sift_boundary_margin_px)
                 if self._keyframes is not None:
                     corr = _concat(corr, self._keyframe_correspondences(c))
                 return corr
@@ -790,14 +847,19 @@ class Tracker:
         return Correspondences(c, pixels[inliers], points[inliers], key[2][index_key][inliers], 1.0, "sift")
 
     @staticmethod
-    def _sift_pixel_correspondences(matches, render: TrackingRender, camera_index: int) -> Correspondences:
+    def _sift_pixel_correspondences(matches, render: TrackingRender, camera_index: int,
+                                    boundary_margin_px: float = 0.0) -> Correspondences:
         """Fig. 3 at pixel scale: keypoint p -> p' gives the surface point X of the pixel q = round(p)
-        and the correspondence (q + p' - p, X); the render knows X at every pixel, so no vertex is needed."""
+        and the correspondence (q + p' - p, X); the render knows X at every pixel, so no vertex is needed.
+        Keypoints closer than ``boundary_margin_px`` to the silhouette's contour are left out."""
         p, p1 = np.asarray(matches.points_t, float), np.asarray(matches.points_t1, float)
         if len(p) == 0:
             return Correspondences.empty(camera_index, "sift")
         q = np.round(p)
         points, segments, valid = render.lookup(q)
+        if boundary_margin_px > 0 and valid.any():
+            local = (q[valid] - render.offset).astype(np.int64)
+            valid[valid] = render.sdf[local[:, 1], local[:, 0]] >= boundary_margin_px
         return Correspondences(
             camera_index, (q + p1 - p)[valid], points[valid], segments[valid], np.ones(int(valid.sum())), "sift"
         )
@@ -812,6 +874,15 @@ def _concat(a: Correspondences, b: Correspondences) -> Correspondences:
         a.camera_index, np.vstack([a.pixels, b.pixels]), np.vstack([a.points_model, b.points_model]),
         np.concatenate([a.segment_ids, b.segment_ids]), np.concatenate([a.weights, b.weights]), a.cue,
     )
+
+
+def _motion_between(a: Pose, b: Pose) -> tuple[np.ndarray, np.ndarray]:
+    """The motion from ``a`` to ``b``: the root's in ``a``'s object frame and the joint-angle change."""
+    relative = np.linalg.solve(a.object2world, b.object2world)
+    relative[3] = (0.0, 0.0, 0.0, 1.0)
+    u, _, vt = np.linalg.svd(relative[:3, :3])  # re-orthonormalise against round-off
+    relative[:3, :3] = u @ vt
+    return relative, b.joint_angles - a.joint_angles
 
 
 def _pose_change(model: Model, a: Pose, b: Pose) -> float:
