@@ -196,7 +196,7 @@ class Tracker:
         self._sift_counts: list = [None] * len(self.cameras)
         self._sift_margins: list = [None] * len(self.cameras)
         # the last frame's motion (root in the object's frame, joint-angle change) for
-        # ``motion_model``; None after a (re)start, a skipped or a lost frame
+        # ``motion_model`` (kept only when it is on); None after a (re)start, a skipped or a lost frame
         self._last_motion: tuple[np.ndarray, np.ndarray] | None = None
         threads = self.config.num_threads or min(len(self.cameras), os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 and len(self.cameras) > 1 else None
@@ -531,7 +531,8 @@ class Tracker:
             }
         )
         self.frame += 1
-        self._last_motion = None if status == "lost" else _motion_between(previous_pose, pose)
+        keep_motion = cfg.motion_model > 0 and status != "lost"
+        self._last_motion = _motion_between(previous_pose, pose) if keep_motion else None
         self.pose = pose
         self._previous_images = images
         self._previous_grey = grey
