@@ -35,6 +35,7 @@ from cuetrack.cues.region import (
     signed_distance,
 )
 from cuetrack.cues.shape_match import contour_correspondences
+from cuetrack.tracking.config import TrackerConfig
 
 HEIGHT, WIDTH = 360, 480
 MARGIN = 20
@@ -135,6 +136,13 @@ def bench_timing(repeats: int) -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     variants = [
         ("default (regularised, rgb+texture, stats 1/4)", {}),
+        (
+            "the tracker's (CIELAB, no texture)",
+            {
+                field.name: getattr(TrackerConfig().region, field.name)
+                for field in dataclasses.fields(RegionConfig)
+            },
+        ),
         ("closest point", {"matching": "closest"}),
         ("regularised, finest level 1/2", {"matching_finest_level": 1}),
         ("regularised, 5 SOR sweeps", {"matching_sor_iter": 5}),

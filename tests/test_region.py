@@ -508,3 +508,18 @@ def test_first_densities_of_a_displaced_render_leave_out_the_contour_band(rng):
     assert cue.densities(0) is not learnt
     with pytest.raises(ConfigError):
         RegionConfig(initial_density_margin=-1.0)
+
+
+@pytest.mark.parametrize("texture_sigma", [1.0, 1.5, 2.5])
+def test_features_of_a_region_are_those_of_a_larger_region(rng, texture_sigma):
+    # the refinement rounds read features from a cached larger region: every feature must
+    # depend on the image only within the margin image_features reads around its region
+    image = rng.uniform(0, 255, (90, 100, 3)).astype(np.float32)
+    config = RegionConfig(texture_sigma=texture_sigma)
+    small, big = (30, 25, 70, 60), (10, 5, 95, 85)
+    inner = image_features(image, small, config)
+    outer = image_features(image, big, config)[20:55, 20:60]
+    np.testing.assert_allclose(inner, outer, rtol=0, atol=1e-4)
+    cue = RegionCue(config)
+    cached = cue._image_features(0, image, big)
+    np.testing.assert_array_equal(cue._image_features(0, image, small), cached[20:55, 20:60])

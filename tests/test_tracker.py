@@ -425,3 +425,31 @@ def test_sift_boundary_margin_drops_keypoints_near_the_silhouette_contour(teabox
     assert len(every) == 40 and len(inner) == 20
     np.testing.assert_allclose(inner.pixels, points[20:] + (1.5, -0.5))
     tracker.close()
+
+
+def test_refinement_stops_when_the_next_round_is_predicted_below_the_tolerance(teabox, monkeypatch):
+    import cuetrack.tracking.tracker as tracker_module
+
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    tol = TrackerConfig().refinement_tol * sequence.model.diameter
+
+    def rounds(changes, extrapolate):
+        # round k moves the pose by changes[k] tolerances (the solver runs as usual)
+        script = iter(changes)
+        monkeypatch.setattr(tracker_module, "_pose_change", lambda *_: next(script) * tol)
+        config = dataclasses.replace(TrackerConfig().with_cues("region"), refinement_extrapolate=extrapolate)
+        tracker = Tracker(sequence.model, list(sequence.cameras), config)
+        tracker.start(sequence.images(0), gt[0])
+        return tracker.step(sequence.images(1)).diagnostics["refinement_iterations"]
+
+    # 10 -> 1.8: the next round would move about 1.8^2 / 10 = 0.32 tolerances, so stop
+    assert rounds([10, 1.8, 0.3, 0.1], True) == 2
+    assert rounds([10, 1.8, 0.3, 0.1], False) == 3
+    # 3 -> 1.9: predicted 1.2 tolerances, go on; 10 -> 2.5: predicted 0.63, but a round that
+    # moved 2 tolerances or more is never the last before one below the tolerance
+    assert rounds([3, 1.9, 1.3, 0.5, 0.1], True) == 3
+    assert rounds([10, 2.5, 1.5, 0.5, 0.1], True) == 3
+    assert rounds([2, 3, 2.9, 0.9, 0.1], True) == 4
+    # a first round below the tolerance stops at once either way
+    assert rounds([0.5, 0.1], True) == 1

@@ -120,7 +120,9 @@ class FlowConfig:
         (its energy and confidence are still computed): in tracking with all cues at 640x480,
         the flow stage takes 29 instead of 40 ms (teabox-fast) and 25 instead of 36 ms
         (stereo-noise), the RBOT-style success rates at S = 1 / 2 / 3 / 4 are 96.9 / 95.9 /
-        93.2 / 87.0 % against 97.2 / 95.9 / 94.1 / 86.5 % with 2.
+        93.2 / 87.0 % against 97.2 / 95.9 / 94.1 / 86.5 % with 2; in the paper suite the teapot
+        turntables went from 1.38 to 1.47 deg (clean) and 2.88 to 3.14 deg (50 % uniform
+        noise); the other rigid experiments moved by at most 0.12 deg.
     num_inner : int
         Inner fixed-point iterations (lagged Ψ') per warp. Default 2.
     num_sor : int

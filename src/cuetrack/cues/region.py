@@ -276,6 +276,18 @@ def signed_distance(mask: np.ndarray) -> np.ndarray:
     return _render_signed_distance(mask)
 
 
+def _check_image(image) -> np.ndarray:
+    """A grey (H, W) or RGB (H, W, 3) numeric image ((H, W, 1) becomes (H, W))."""
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3)):
+        raise ShapeError(f"expected shape (H, W) or (H, W, 3) for `image`, got {image.shape}")
+    if image.dtype.kind not in "uif":
+        raise ShapeError(f"expected a numeric array for `image`, got dtype {image.dtype}")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[..., 0]
+    return image
+
+
 def _check_roi(roi, image_shape) -> tuple[int, int, int, int]:
     try:
         x0, y0, x1, y1 = (int(value) for value in roi)
@@ -310,46 +322,42 @@ def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
     (h, w, C) float32
         Colour (3) or grey (1) channels, then 3 texture channels when ``config.texture``.
     """
-    image = np.asarray(image)
-    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] not in (1, 3)):
-        raise ShapeError(f"expected shape (H, W) or (H, W, 3) for `image`, got {image.shape}")
-    if image.dtype.kind not in "uif":
-        raise ShapeError(f"expected a numeric array for `image`, got dtype {image.dtype}")
-    if image.ndim == 3 and image.shape[2] == 1:
-        image = image[..., 0]
+    image = _check_image(image)
     x0, y0, x1, y1 = _check_roi(roi, image.shape)
     # texture needs context beyond the region of interest
-    margin = math.ceil(3.0 * config.texture_sigma) + 2 if config.texture else 0
+    margin = _feature_margin(config)
     cx0, cy0 = max(x0 - margin, 0), max(y0 - margin, 0)
     cx1, cy1 = min(x1 + margin, image.shape[1]), min(y1 + margin, image.shape[0])
+    inner = (slice(y0 - cy0, y1 - cy0), slice(x0 - cx0, x1 - cx0))
     crop = np.ascontiguousarray(image[cy0:cy1, cx0:cx1], dtype=np.float32)
-    if crop.ndim == 2:
-        grey = crop
-        colour = [crop]
-    else:
+    grey = crop if crop.ndim == 2 else None
+    if grey is None and (config.texture or config.color_space == "grey"):
         grey = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
-        if config.color_space == "rgb":
-            colour = [crop[..., 0], crop[..., 1], crop[..., 2]]
-        elif config.color_space == "lab":
-            lab = cv2.cvtColor(crop / 255.0, cv2.COLOR_RGB2Lab)
-            colour = [lab[..., 0] * 2.55, lab[..., 1], lab[..., 2]]
+    # colour channels, (h, w, 1 or 3) float32
+    if crop.ndim == 2 or config.color_space == "grey":
+        colour = grey[inner][..., None]
+    elif config.color_space == "rgb":
+        colour = crop[inner]
+    else:
+        colour = cv2.cvtColor(crop[inner] / np.float32(255.0), cv2.COLOR_RGB2Lab)
+        colour[..., 0] *= np.float32(2.55)
+    if not config.texture:
+        colour = np.ascontiguousarray(colour)
+        # a float32 image's crop may be a view of the caller's array
+        return colour.copy() if np.shares_memory(colour, image) else colour
+    num_colour = colour.shape[2]
+    out = np.empty((y1 - y0, x1 - x0, num_colour + 3), np.float32)
+    out[..., :num_colour] = colour
+    # structure tensor J = K_sigma * (grad I grad I^T), central differences
+    gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
+    gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
+    for index, product in enumerate((gx * gx, gy * gy, gx * gy)):
+        smooth = cv2.GaussianBlur(product, (0, 0), config.texture_sigma)[inner]
+        if index < 2:
+            np.sqrt(np.maximum(smooth, 0), out=out[..., num_colour + index])
         else:
-            colour = [grey]
-    channels = list(colour)
-    if config.texture:
-        # structure tensor J = K_sigma * (grad I grad I^T), central differences
-        gx = cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=1, scale=0.5)
-        gy = cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=1, scale=0.5)
-        tensor = cv2.GaussianBlur(
-            np.dstack([gx * gx, gy * gy, gx * gy]), (0, 0), config.texture_sigma
-        )
-        channels += [
-            np.sqrt(np.maximum(tensor[..., 0], 0)),
-            np.sqrt(np.maximum(tensor[..., 1], 0)),
-            np.sign(tensor[..., 2]) * np.sqrt(np.abs(tensor[..., 2])),
-        ]
-    features = np.dstack(channels)[y0 - cy0 : y1 - cy0, x0 - cx0 : x1 - cx0]
-    return np.ascontiguousarray(features, dtype=np.float32)
+            out[..., num_colour + 2] = np.sign(smooth) * np.sqrt(np.abs(smooth))
+    return out
 
 
 # --------------------------------------------------------------------------- densities
@@ -1195,15 +1203,12 @@ class RegionCue:
             if not cache.finite:
                 _check_finite_features(features)
             return features
-        features = image_features(image, roi, self.config)  # validates image and roi
+        _check_roi(roi, _check_image(image).shape)
         height, width = image.shape[:2]
         grow = _FEATURE_CACHE_GROWTH
         big = (max(x0 - grow, 0), max(y0 - grow, 0), min(x1 + grow, width), min(y1 + grow, height))
-        if big != tuple(roi):
-            big_features = image_features(image, big, self.config)
-            features = big_features[y0 - big[1] : y1 - big[1], x0 - big[0] : x1 - big[0]]
-        else:
-            big_features = features
+        big_features = image_features(image, big, self.config)
+        features = big_features[y0 - big[1] : y1 - big[1], x0 - big[0] : x1 - big[0]]
         margin = _feature_margin(self.config)
         crop = (
             max(big[0] - margin, 0),
@@ -1384,8 +1389,13 @@ _FEATURE_CACHE_GROWTH = 16
 
 
 def _feature_margin(config: RegionConfig) -> int:
-    """Reach of :func:`image_features`: pixels of the image around a pixel its features read."""
-    return math.ceil(3.0 * config.texture_sigma) + 2 if config.texture else 0
+    """Reach of :func:`image_features`: pixels of the image around a pixel its features read
+    (the central differences, 1, plus the radius of OpenCV's Gaussian kernel for float images,
+    size round(8 sigma + 1) made odd)."""
+    if not config.texture:
+        return 0
+    size = int(np.rint(8.0 * config.texture_sigma + 1.0)) | 1
+    return size // 2 + 1
 
 
 @dataclass

@@ -44,6 +44,15 @@ class TrackerConfig:
         rotation errors of five sequences (teapot and car turntables, teabox-fast, stereo-noise
         sigma 60, rbot-style) moved by -0.2..+0.06 deg, 15-20 % less time per frame; one camera
         rarely settles below 0.0005 (teabox-fast: 6.4 of at most 8 rounds).
+    refinement_extrapolate : bool
+        Also stop when the next round is predicted to move less than ``refinement_tol``: with
+        the vertex motions d1, d2 of the last two rounds and d2 below twice the tolerance, the
+        refinement converges about linearly, so the next round would move about d2 * d2 / d1.
+        Saves the round that would only confirm convergence: region only on stereo-noise
+        (one camera), 2.64 -> 2.21 rounds per frame; all cues on teabox-fast 2.4 -> 2.3. Off by
+        default: the RBOT-style set (4 objects x 4 variants, 100 frames) went from
+        97.2 / 96.0 / 92.8 / 88.8 % to 97.6 / 95.6 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4
+        (without the cap of twice the tolerance: 96.9 / 95.4 / 92.0 / 84.9 %).
     roi_margin_px : int
         Margin around the projected model for every region of interest.
     region_grey : bool
@@ -203,6 +212,7 @@ class TrackerConfig:
     occlusion_detection: bool = True
     max_refinement_iter: int = 16
     refinement_tol: float = 2e-3
+    refinement_extrapolate: bool = False
     roi_margin_px: int = 24
     region_grey: bool = False
     flow_sampling: str = "auto"

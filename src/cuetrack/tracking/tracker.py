@@ -460,6 +460,7 @@ class Tracker:
                 regions[c].config = self._region_config(render)
                 return regions[c].step(c, region_images[c], render)
 
+            last_change = math.inf
             for round_index in range(cfg.max_refinement_iter):
                 if round_index > 0:
                     renders = self._render_all(pose)
@@ -488,6 +489,15 @@ class Tracker:
                 pose = result.pose
                 if change < tol:
                     break
+                if (
+                    cfg.refinement_extrapolate
+                    and round_index > 0
+                    and change < 2 * tol
+                    and change * change < tol * last_change
+                ):
+                    # linear convergence: the next round would move about change^2 / last_change
+                    break
+                last_change = change
         timings["refinement"] = 1e3 * (time.perf_counter() - t0)
         diagnostics["refinement_iterations"] = num_refinements
         diagnostics["solver"] = _solver_summary(last_solve)
