@@ -49,7 +49,8 @@ class TrackerConfig:
         the vertex motions d1, d2 of the last two rounds and d2 below twice the tolerance, the
         refinement converges about linearly, so the next round would move about d2 * d2 / d1.
         Saves the round that would only confirm convergence: region only on stereo-noise
-        (one camera), 2.64 -> 2.21 rounds per frame; all cues on teabox-fast 2.4 -> 2.3. Off by
+        (one camera, 640x480), 2.64 -> 2.21 rounds and 47 -> 39 ms per frame; all cues on
+        teabox-fast 2.4 -> 2.3 rounds (no measurable time). Off by
         default: the RBOT-style set (4 objects x 4 variants, 100 frames) went from
         97.2 / 96.0 / 92.8 / 88.8 % to 97.6 / 95.6 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4
         (without the cap of twice the tolerance: 96.9 / 95.4 / 92.0 / 84.9 %).
