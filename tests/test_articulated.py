@@ -12,7 +12,7 @@ import pytest
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.sift import SiftConfig
 from cuetrack.errors import ConfigError, InputError
-from cuetrack.geometry.chain import Pose
+from cuetrack.geometry.chain import Joint, KinematicTree, Pose
 from cuetrack.io.sequence import open_sequence
 from cuetrack.model.body import (
     BODY_JOINTS,
@@ -32,7 +32,7 @@ from cuetrack.synth.human import (
 )
 from cuetrack.synth.scenes import render_frame
 from cuetrack.tracking.config import TrackerConfig
-from cuetrack.tracking.tracker import Tracker
+from cuetrack.tracking.tracker import Tracker, flow_groups, segment_parents
 
 SIZE = (160, 120)
 FRAMES = 7
@@ -308,3 +308,52 @@ def test_sift_pose_seeds_the_flow_of_a_body_only_when_asked(running_track, monke
         tracker.close()
         assert result.diagnostics["cues"]["sift"]["count"] >= 4
         assert (seeds[-1] is not None) == seeded
+
+
+def test_flow_groups_split_a_body_into_its_core_and_chains():
+    tree = build_body_model().tree
+    names = [s.name for s in tree.segments]
+    group = dict(zip(names, flow_groups(tree, "chains")))
+    assert group["pelvis"] == group["torso"]
+    assert group["l_upper_arm"] == group["l_forearm"] != group["r_upper_arm"] == group["r_forearm"]
+    assert group["l_thigh"] == group["l_shin"] == group["l_foot"] != group["r_thigh"]
+    limbs = ["pelvis", "head", "l_upper_arm", "r_upper_arm", "l_thigh", "r_thigh"]
+    assert len({group[n] for n in limbs}) == 6 == len(set(group.values()))
+    assert list(flow_groups(tree, "segments")) == list(range(len(names)))
+    assert not flow_groups(tree, "none").any()
+    # a serial chain: the root alone, and everything hanging from it
+    axis, point = np.array([0.0, 0.0, 1.0]), np.zeros(3)
+    chain = KinematicTree([Joint(f"j{i}", i - 1, axis, point) for i in range(3)])
+    assert list(segment_parents(chain)) == [-1, 0, 1, 2]
+    assert list(flow_groups(chain, "chains")) == [0, 1, 1, 1]
+
+
+def test_grouped_flow_smooths_within_each_group(running_track, monkeypatch):
+    import cuetrack.cues.flow as flow_module
+
+    masks = []
+    compute_flow = flow_module.compute_flow
+
+    def recording(*args, **kwargs):
+        masks.append(kwargs["mask"].copy())
+        return compute_flow(*args, **kwargs)
+
+    monkeypatch.setattr(flow_module, "compute_flow", recording)
+    scene, _ = running_track
+    model, camera = scene.target.model, next(iter(scene.cameras))
+    config = dataclasses.replace(TrackerConfig().with_cues("flow"), articulated_flow_groups="chains")
+    tracker = Tracker(model, [camera], config)
+    tracker.start(render_frame(scene, 0).images[:1], scene.target.poses[0])
+    result = tracker.step(render_frame(scene, 1).images[:1])
+    tracker.close()
+    render = render_tracking(model, scene.target.poses[0], camera, roi=None, compute_sdf=False)
+    pixel_groups = np.where(render.mask, flow_groups(model.tree, "chains")[np.maximum(render.segment_ids, 0)], -1)
+    assert len(masks) >= 4
+    assert sum(m.astype(int) for m in masks).max() == 1  # disjoint
+    for m in masks:
+        assert len(np.unique(pixel_groups[m])) == 1 and pixel_groups[m][0] >= 0  # one group each
+    covered = np.logical_or.reduce(masks)
+    assert np.count_nonzero(covered) >= 0.95 * np.count_nonzero(render.mask)
+    assert result.diagnostics["cues"]["flow"]["count"] > 50
+    with pytest.raises(ConfigError, match="articulated_flow_groups"):
+        TrackerConfig(articulated_flow_groups="limbs")

@@ -167,6 +167,21 @@ class TrackerConfig:
         pose leaves them only the change of velocity. Not in the paper; the velocity is forgotten
         after a (re)start, a skipped frame and a lost frame. Default 0: it helped the running body
         but cost the RBOT-style set at large frame steps (see the tracker's Notes).
+    articulated_flow_groups : {"none", "chains", "segments"}
+        Articulated models: ``"none"`` computes one optical flow over the whole silhouette;
+        ``"chains"`` one per group of segments (the core, and each chain hanging from it: head,
+        arms, legs; :func:`cuetrack.tracking.tracker.flow_groups`), each smoothed only within
+        its own pixels of frame t's render, so the smoothness does not carry the torso's motion
+        into a swinging arm (the motion discontinuities the paper's robust smoothness is for);
+        ``"segments"`` one per segment. Vertices sample their own group's flow. Not in the paper.
+        Default "none". Measured on running-4cam (640x480, 4 cameras, all cues): one step from
+        the true pose (frames 2, 6, ..., 58 at 120 fps), mean joint / knee+elbow error 0.415 /
+        0.450 -> 0.389 / 0.345 deg; the right shoulder's lag on its swing (frames 30-41, flow
+        only) 0.97 -> 0.61 deg per frame. But tracking Table II, first failure and mean
+        knee+elbow error at 120 / 40 / 30 / 24 fps: frames 46 / 39 / 40 / 20, 13.0 / 21.1 / 28.0
+        / 46.8 deg without; 47 / 39 / 16 / 10, 10.2 / 21.4 / 32.0 / 32.4 deg with "chains": a
+        thin limb's own mask vanishes at the pyramid's coarse levels, which shortens the flow's
+        reach on large motions.
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -235,6 +250,7 @@ class TrackerConfig:
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
     motion_model: float = 0.0
+    articulated_flow_groups: str = "none"
     arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.5
@@ -272,6 +288,11 @@ class TrackerConfig:
         if not (isinstance(self.articulated_flow_smoothness, (int, float)) and self.articulated_flow_smoothness >= 0):
             raise ConfigError(
                 f"expected a number >= 0 for `articulated_flow_smoothness`, got {self.articulated_flow_smoothness!r}"
+            )
+        if self.articulated_flow_groups not in ("none", "chains", "segments"):
+            raise ConfigError(
+                "expected 'none', 'chains' or 'segments' for `articulated_flow_groups`, got "
+                f"{self.articulated_flow_groups!r}"
             )
         if not (isinstance(self.motion_model, (int, float)) and 0.0 <= self.motion_model <= 1.0):
             raise ConfigError(f"expected a number in [0, 1] for `motion_model`, got {self.motion_model!r}")

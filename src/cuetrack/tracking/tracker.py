@@ -141,6 +141,59 @@ class FrameResult:
     renders: list = field(default_factory=list)
 
 
+_MIN_FLOW_GROUP_PIXELS = 20  # smaller groups (a hand at the image border) give no flow
+
+
+def segment_parents(tree) -> np.ndarray:
+    """Per segment, the index of the segment it hangs from (-1 for the root)."""
+    segment_of_joint = {seg.joint: i for i, seg in enumerate(tree.segments)}
+    parents = np.full(len(tree.segments), -1, int)
+    for i, seg in enumerate(tree.segments):
+        joint = seg.joint
+        while joint >= 0:  # up the joint chain to the next joint that moves a segment
+            joint = tree.joints[joint].parent
+            if joint in segment_of_joint:
+                parents[i] = segment_of_joint[joint]
+                break
+    return parents
+
+
+def flow_groups(tree, mode: str) -> np.ndarray:
+    """Per segment, the group whose pixels share one optical flow (``articulated_flow_groups``).
+
+    ``"chains"``: the core (the root and every segment hanging from the core that branches
+    into two or more segments: pelvis and torso of a body) is one group, and each chain hanging
+    from the core (head, an arm, a leg) is another. ``"segments"``: one group per segment.
+    ``"none"``: a single group.
+    """
+    n = len(tree.segments)
+    if mode == "none":
+        return np.zeros(n, int)
+    if mode == "segments":
+        return np.arange(n)
+    parents = segment_parents(tree)
+    children = np.bincount(parents[parents >= 0], minlength=n)
+    group = np.full(n, -1, int)
+    core = np.zeros(n, bool)
+    count = 1
+    for i in np.argsort([_depth(parents, k) for k in range(n)], kind="stable"):
+        p = parents[i]
+        if p < 0 or (core[p] and children[i] >= 2):
+            core[i], group[i] = True, 0
+        elif core[p]:
+            group[i], count = count, count + 1
+        else:
+            group[i] = group[p]
+    return group
+
+
+def _depth(parents: np.ndarray, index: int) -> int:
+    depth = 0
+    while parents[index] >= 0:
+        index, depth = parents[index], depth + 1
+    return depth
+
+
 def to_grey(image: np.ndarray) -> np.ndarray:
     """float32 grey values on the 0-255 scale."""
     image = np.asarray(image)
@@ -179,6 +232,7 @@ class Tracker:
         self._previous_images = None
         self._previous_grey = None
         self._renders: list[TrackingRender] | None = None
+        self._segment_flow_groups: np.ndarray | None = None
         self._occluded_vertices: list[np.ndarray] | None = None
         self._keep_maps: list[np.ndarray | None] = [None] * len(self.cameras)
         self._sift_caches = None
@@ -614,6 +668,8 @@ class Tracker:
                 flow_config = replace(flow_config, max_levels=min(cfg.flow.max_levels, cfg.flow_levels_with_guess))
             keep_map = self._keep_maps[c]
             weights = None if keep_map is None else render.paste(keep_map, fill=1.0)
+            if self.model.is_articulated and cfg.articulated_flow_groups != "none":
+                return self._grouped_flow(c, render, grey, weights, flow_config, initial_flow)
             result = compute_flow(
                 self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False), weights=weights,
                 roi=render.roi, config=flow_config, initial_flow=initial_flow,
@@ -631,6 +687,42 @@ class Tracker:
 
         out = self._map(one_camera, range(len(self._renders)), self._renders)
         return [c for c in out if c is not None and len(c)]
+
+    def _flow_groups(self) -> np.ndarray:
+        """Per segment, its flow group (``articulated_flow_groups``)."""
+        if self._segment_flow_groups is None:
+            self._segment_flow_groups = flow_groups(self.model.tree, self.config.articulated_flow_groups)
+        return self._segment_flow_groups
+
+    def _grouped_flow(self, c, render, grey, weights, flow_config, initial_flow):
+        """Flow correspondences of an articulated model with one flow per segment group: each
+        group's flow is smoothed only within the group's pixels, and its visible vertices sample
+        it."""
+        from cuetrack.cues.flow import compute_flow, flow_correspondences
+
+        group_of = self._flow_groups()
+        pixel_groups = np.where(render.mask, group_of[np.maximum(render.segment_ids, 0)], -1)
+        vertex_groups = group_of[self.model.vertex_segments]
+        parts = []
+        for g in np.unique(pixel_groups[pixel_groups >= 0]):
+            local = pixel_groups == g
+            if np.count_nonzero(local) < _MIN_FLOW_GROUP_PIXELS:
+                continue
+            result = compute_flow(
+                self._previous_grey[c], grey[c], mask=render.paste(local, fill=False), weights=weights,
+                config=flow_config, initial_flow=None if initial_flow is None else render.paste(initial_flow, fill=0.0),
+            )
+            visible = render.visible_vertices & (vertex_groups == g)
+            parts.append(flow_correspondences(result, render.vertices_pixels, visible, self.model.vertices,
+                                              self.model.vertex_segments, c, occluded=self._occluded_vertices[c]))
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return None
+        return Correspondences(
+            c, np.concatenate([p.pixels for p in parts]), np.concatenate([p.points_model for p in parts]),
+            np.concatenate([p.segment_ids for p in parts]), np.concatenate([p.weights for p in parts]), "flow",
+            info={"vertex_index": np.concatenate([p.info["vertex_index"] for p in parts])},
+        )
 
     def _surface_samples(self, render: TrackingRender, keep_map: np.ndarray | None):
         """Pixels on a grid inside the silhouette, at least ``flow_boundary_margin_px`` from its
