@@ -176,8 +176,8 @@ class TrackerConfig:
         ``"segments"`` one per segment. Vertices sample their own group's flow. Not in the paper.
         Default "none". Measured on running-4cam (640x480, 4 cameras, all cues): one step from
         the true pose (frames 2, 6, ..., 58 at 120 fps), mean joint / knee+elbow error 0.415 /
-        0.450 -> 0.389 / 0.345 deg; the right shoulder's lag on its swing (frames 30-41, flow
-        only) 0.97 -> 0.61 deg per frame. But tracking Table II, first failure and mean
+        0.450 -> 0.390 / 0.345 deg; the right shoulder's lag on its swing (frames 30-41, flow
+        only) 0.97 -> 0.62 deg per frame. But tracking Table II, first failure and mean
         knee+elbow error at 120 / 40 / 30 / 24 fps: frames 46 / 39 / 40 / 20, 13.0 / 21.1 / 28.0
         / 46.8 deg without; 47 / 39 / 16 / 10, 10.2 / 21.4 / 32.0 / 32.4 deg with "chains": a
         thin limb's own mask vanishes at the pyramid's coarse levels, which shortens the flow's
