@@ -284,7 +284,7 @@ def test_articulated_flow_smoothness_applies_to_bodies_only(running_track, monke
     tracker.start(render_frame(scene, 0).images[:1], scene.target.poses[0])
     tracker.step(render_frame(scene, 1).images[:1])
     tracker.close()
-    assert used == [50.0]
+    assert used and set(used) == {50.0}  # one flow per segment chain, all with the body's alpha
     assert TrackerConfig().flow.smoothness_weight != 50.0  # rigid models keep the flow's own
     with pytest.raises(ConfigError, match="articulated_flow_smoothness"):
         TrackerConfig(articulated_flow_smoothness=-1.0)
@@ -357,3 +357,21 @@ def test_grouped_flow_smooths_within_each_group(running_track, monkeypatch):
     assert result.diagnostics["cues"]["flow"]["count"] > 50
     with pytest.raises(ConfigError, match="articulated_flow_groups"):
         TrackerConfig(articulated_flow_groups="limbs")
+
+
+def test_articulated_defaults_apply_to_bodies_only(running_track):
+    from cuetrack.synth.objects import occluder_box
+
+    scene, _ = running_track
+    camera = next(iter(scene.cameras))
+    config = dataclasses.replace(TrackerConfig(), motion_model=0.25, articulated_motion_model=0.75)
+    body = Tracker(scene.target.model, [camera], config)
+    rigid = Tracker(occluder_box(), [camera], config)
+    render = render_tracking(scene.target.model, scene.target.poses[0], camera, compute_sdf=False)
+    assert body._motion_factor() == 0.75 and rigid._motion_factor() == 0.25
+    assert body._region_config(render).prior_relative_curvature
+    assert not rigid._region_config(render).prior_relative_curvature
+    body.close()
+    rigid.close()
+    with pytest.raises(ConfigError, match="articulated_motion_model"):
+        TrackerConfig(articulated_motion_model=1.5)

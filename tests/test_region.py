@@ -523,3 +523,25 @@ def test_features_of_a_region_are_those_of_a_larger_region(rng, texture_sigma):
     cue = RegionCue(config)
     cached = cue._image_features(0, image, big)
     np.testing.assert_array_equal(cue._image_features(0, image, small), cached[20:55, 20:60])
+
+
+def test_prior_relative_curvature_keeps_a_thin_part_of_the_prior():
+    """On a featureless image the contour-length term retracts the tip of a 3 px wide arm of
+    the prior; measured relative to the prior's own curvature it leaves the prior in place."""
+    prior = _square((80, 60), 20)
+    prior[78:81, 80:130] = True  # the arm
+    image = np.full((SIZE, SIZE, 3), 120.0, np.float32)
+    roi = (0, 0, SIZE, SIZE)
+    arm = np.zeros_like(prior)
+    arm[:, 100:] = True
+    kept = {}
+    for relative in (False, True):
+        config = RegionConfig(texture=False, prior_relative_curvature=relative)
+        features = image_features(image, roi, config)
+        phi0 = signed_distance(prior)
+        densities = estimate_densities(features, phi0, config, roi=roi)
+        phi = evolve_level_set(features, phi0, densities, config, num_iter=15)
+        kept[relative] = np.count_nonzero((phi > 0) & arm) / np.count_nonzero(prior & arm)
+        assert _iou(phi > 0, prior) > 0.9
+    assert kept[False] < 0.97  # about 2 px of the tip lost
+    assert kept[True] > 0.99

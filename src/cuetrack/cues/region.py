@@ -63,6 +63,12 @@ class RegionConfig:
         λ, weight of the shape prior (Eq. 11); paper: 0.05.
     curvature_weight : float
         ν, weight of the contour length (Eq. 11); default 2 (chosen by experiment, see Notes).
+    prior_relative_curvature : bool
+        Replace the curvature κ(Φ) of Eq. (13) by κ(Φ) − κ(Φ0): the contour-length term then
+        smooths the contour's departures from the shape prior instead of shortening the prior
+        itself, which retracts thin parts (a forearm's tip) and rounds corners wherever the
+        image is ambiguous. Not in the paper; default False (see TrackerConfig for where it is
+        used).
     time_step : float
         τ of the gradient descent (Eq. 13); default 1.
     max_step : float
@@ -152,6 +158,7 @@ class RegionConfig:
     window_sigma: float = 12.0
     shape_weight: float = 0.05
     curvature_weight: float = 2.0
+    prior_relative_curvature: bool = False
     time_step: float = 1.0
     max_step: float = 1.0
     num_iter: int = 10
@@ -792,6 +799,7 @@ def _density_fields(
 def _band_iterations(
     phi,
     phi0,
+    kappa0,
     band_radius,
     num_iter,
     time_step,
@@ -808,6 +816,9 @@ def _band_iterations(
     inv_spacing,
 ):
     """Explicit steps of Eq. (13) on the narrow band, Neumann borders; returns the new Φ.
+
+    ``kappa0`` is subtracted from the curvature of Φ (zeros: Eq. 13 as it stands; the prior's
+    curvature: ``RegionConfig.prior_relative_curvature``).
 
     The log-likelihood ratio is evaluated where first needed and kept in `log_ratio`.
     """
@@ -870,6 +881,7 @@ def _band_iterations(
                     current,
                     nxt,
                     phi0,
+                    kappa0,
                     log_ratio,
                     y,
                     0,
@@ -902,7 +914,7 @@ def _band_iterations(
                 curvature = (pxx * py * py - two * px * py * pxy + pyy * px * px) * (
                     inv_norm * inv_norm * inv_norm
                 )
-                curvature = min(max(curvature, -one), one)
+                curvature = min(max(curvature, -one), one) - kappa0[y, x]
                 dirac = width_over_pi / (eps2 + c * c)
                 speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
                     two_shape * (phi0[y, x] - c)
@@ -914,6 +926,7 @@ def _band_iterations(
                     current,
                     nxt,
                     phi0,
+                    kappa0,
                     log_ratio,
                     y,
                     w - 1,
@@ -938,6 +951,7 @@ def _band_update(
     current,
     nxt,
     phi0,
+    kappa0,
     log_ratio,
     y,
     x,
@@ -968,7 +982,7 @@ def _band_update(
     curvature = (pxx * py * py - two * px * py * pxy + pyy * px * px) * (
         inv_norm * inv_norm * inv_norm
     )
-    curvature = min(max(curvature, -one), one)
+    curvature = min(max(curvature, -one), one) - kappa0[y, x]
     # H'(phi) of H(s) = 1/2 + arctan(s / eps) / pi
     dirac = width * inv_pi / (eps2 + c * c)
     speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
@@ -976,6 +990,31 @@ def _band_update(
     )
     step = min(max(time_step * speed, -max_step), max_step)
     nxt[y, x] = c + step
+
+
+@njit(cache=True, nogil=True)
+def _curvature_map(phi):
+    """div(grad Φ / |grad Φ|) clipped to [-1, 1] as in the level-set step, Neumann borders."""
+    h, w = phi.shape
+    out = np.zeros((h, w), np.float32)
+    for y in range(h):
+        ym = max(y - 1, 0)
+        yp = min(y + 1, h - 1)
+        for x in range(w):
+            xm = max(x - 1, 0)
+            xp = min(x + 1, w - 1)
+            c = phi[y, x]
+            px = np.float32(0.5) * (phi[y, xp] - phi[y, xm])
+            py = np.float32(0.5) * (phi[yp, x] - phi[ym, x])
+            pxx = phi[y, xp] - np.float32(2.0) * c + phi[y, xm]
+            pyy = phi[yp, x] - np.float32(2.0) * c + phi[ym, x]
+            pxy = np.float32(0.25) * (phi[yp, xp] - phi[yp, xm] - phi[ym, xp] + phi[ym, xm])
+            inv_norm = np.float32(1.0) / np.sqrt(px * px + py * py + np.float32(1e-8))
+            k = (pxx * py * py - np.float32(2.0) * px * py * pxy + pyy * px * px) * (
+                inv_norm * inv_norm * inv_norm
+            )
+            out[y, x] = min(max(k, np.float32(-1.0)), np.float32(1.0))
+    return out
 
 
 @njit(cache=True, nogil=True)
@@ -1028,12 +1067,15 @@ def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=Non
     # a pixel can change sign only within reach of the per-iteration bound
     band_radius = config.reinit_interval * config.max_step + 2.0
     grid = densities._grid_args(roi)
+    phi0 = np.ascontiguousarray(phi0, dtype=np.float32)
+    kappa0 = _curvature_map(phi0) if config.prior_relative_curvature else np.zeros((h, w), np.float32)
     remaining = num_iter
     while remaining > 0:
         count = min(config.reinit_interval, remaining)
         phi = _band_iterations(
             phi,
             phi0,
+            kappa0,
             np.float32(band_radius),
             count,
             np.float32(config.time_step),

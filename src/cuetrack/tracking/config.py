@@ -165,23 +165,34 @@ class TrackerConfig:
         cue runs. Every cue underestimates a motion it has to find (the level set stays near its
         start, the smoothed flow and SIFT blobs lag on thin fast parts), so starting near the new
         pose leaves them only the change of velocity. Not in the paper; the velocity is forgotten
-        after a (re)start, a skipped frame and a lost frame. Default 0: it helped the running body
-        but cost the RBOT-style set at large frame steps (see the tracker's Notes).
+        after a (re)start, a skipped frame and a lost frame. Rigid models only (articulated ones
+        use ``articulated_motion_model``). Default 0: it cost the RBOT-style set at large frame
+        steps (see the tracker's Notes).
+    articulated_motion_model : float
+        ``motion_model`` for articulated models. Default 1: every cue lags a limb's swing by a
+        similar fraction from frame to frame (one step from the true pose, the right shoulder's
+        swing of 5.6 deg per frame came out 1.3 deg short), and constant-velocity extrapolation
+        removes most of that lag before it adds up; see the tracker's Notes for the measurements.
     articulated_flow_groups : {"none", "chains", "segments"}
         Articulated models: ``"none"`` computes one optical flow over the whole silhouette;
-        ``"chains"`` one per group of segments (the core, and each chain hanging from it: head,
-        arms, legs; :func:`cuetrack.tracking.tracker.flow_groups`), each smoothed only within
-        its own pixels of frame t's render, so the smoothness does not carry the torso's motion
-        into a swinging arm (the motion discontinuities the paper's robust smoothness is for);
-        ``"segments"`` one per segment. Vertices sample their own group's flow. Not in the paper.
-        Default "none". Measured on running-4cam (640x480, 4 cameras, all cues): one step from
-        the true pose (frames 2, 6, ..., 58 at 120 fps), mean joint / knee+elbow error 0.415 /
-        0.450 -> 0.390 / 0.345 deg; the right shoulder's lag on its swing (frames 30-41, flow
-        only) 0.97 -> 0.62 deg per frame. But tracking Table II, first failure and mean
-        knee+elbow error at 120 / 40 / 30 / 24 fps: frames 46 / 39 / 40 / 20, 13.0 / 21.1 / 28.0
-        / 46.8 deg without; 47 / 39 / 16 / 10, 10.2 / 21.4 / 32.0 / 32.4 deg with "chains": a
-        thin limb's own mask vanishes at the pyramid's coarse levels, which shortens the flow's
-        reach on large motions.
+        ``"chains"`` (default) one per group of segments (the core, and each chain hanging from
+        it: head, arms, legs; :func:`cuetrack.tracking.tracker.flow_groups`), each smoothed only
+        within its own pixels of frame t's render, so the smoothness does not carry the torso's
+        motion into a swinging arm (the motion discontinuities the paper's robust smoothness is
+        for); ``"segments"`` one per segment. Vertices sample their own group's flow. Not in the
+        paper. One step from the true pose (running-4cam, 640x480, 4 cameras, all cues, frames
+        2, 6, ..., 58): mean joint / knee+elbow error 0.415 / 0.450 -> 0.390 / 0.345 deg; the
+        right shoulder's lag on its swing (frames 30-41, flow only) 0.97 -> 0.62 deg per frame.
+        A thin limb's own mask vanishes at the flow pyramid's coarse levels, which shortens the
+        flow's reach on large motions; tracking measurements in the tracker's Notes.
+    articulated_prior_relative_curvature : bool
+        Articulated models use ``RegionConfig.prior_relative_curvature`` (the level set's
+        curvature term measured relative to the shape prior's curvature). Default True: with the
+        absolute curvature the contour-length term retracts the tips of thin limbs, and the
+        refinement bent the elbows by 0.7 deg per frame (one step from the true pose, frames
+        38-49, left and right elbow: refinement added +0.71 / +0.76 deg to the prediction's
+        error; relative: +0.24 / +0.14). On rigid objects it did not help: RBOT-style set,
+        success at S = 1 / 2 / 3 / 4, 97.2 / 96.0 / 92.8 / 88.8 % -> 97.1 / 95.1 / 93.0 / 86.4 %.
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -250,7 +261,9 @@ class TrackerConfig:
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
     motion_model: float = 0.0
-    articulated_flow_groups: str = "none"
+    articulated_motion_model: float = 1.0
+    articulated_flow_groups: str = "chains"
+    articulated_prior_relative_curvature: bool = True
     arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.5
@@ -294,8 +307,10 @@ class TrackerConfig:
                 "expected 'none', 'chains' or 'segments' for `articulated_flow_groups`, got "
                 f"{self.articulated_flow_groups!r}"
             )
-        if not (isinstance(self.motion_model, (int, float)) and 0.0 <= self.motion_model <= 1.0):
-            raise ConfigError(f"expected a number in [0, 1] for `motion_model`, got {self.motion_model!r}")
+        for name in ("motion_model", "articulated_motion_model"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
+                raise ConfigError(f"expected a number in [0, 1] for `{name}`, got {value!r}")
         if not (isinstance(self.flow_translation_search, (int, float)) and self.flow_translation_search >= 0):
             raise ConfigError(f"expected a number >= 0 for `flow_translation_search`, got {self.flow_translation_search!r}")
 

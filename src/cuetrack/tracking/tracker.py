@@ -74,11 +74,39 @@ degrees:
 - ``region.min_part_width_px`` (off): leaving out contour pixels of parts narrower than 5 px
   (fingers) gave 0.72 / 0.50 / 0.40 one step at 640x480, but at 320x240, where an arm is about
   5 px wide, it removes the arms' contour: waving-2cam (2 views) mean joint error 8.9 -> 10.9 deg.
-- ``motion_model`` (constant velocity, off): it helped the body (Table II analogue, mean
-  knee+elbow error at 120 / 40 / 30 / 24 fps, with the SIFT margin, alpha = 50 and
-  ``min_part_width_px`` 5: 15.4 / 34.6 / 31.4 / 28.4 deg, with 0.5: 11.5 / 24.9 / 34.8 / 34.0)
-  but cost the RBOT-style set at large frame steps (S = 4: 86.7 -> 79.2 % with 0.5; 1, measured
-  before those options: 86.5 -> 84.7 %), whose motion changes direction within a few frames.
+- ``motion_model`` (constant velocity, off for rigid models): it cost the RBOT-style set at
+  large frame steps (S = 4: 86.7 -> 79.2 % with 0.5; 1, measured before the options above:
+  86.5 -> 84.7 %), whose motion changes direction within a few frames.
+
+The lag of a swinging limb (``articulated_motion_model``, ``articulated_flow_groups``,
+``articulated_prior_relative_curvature``, all on for bodies). One step from the true pose at
+frames 30-41, where the right shoulder swings 5.6 deg per frame, every cue came out short by a
+similar amount every frame: the prediction (flow and SIFT) by 1.07 deg, and the refinement
+added 0.25 deg (more refinement rounds made it worse, 1.79 deg). Such a lag adds up: the arm ended 10 deg
+behind by frame 35, and from there its flow samples fell on the torso. Three causes, three
+changes: the flow's smoothness carried the torso's motion into the arm (one flow per chain of
+segments: flow-only lag 0.97 -> 0.62 deg); the level set's curvature term retracted the tips of
+the thin limbs, which bent the elbows in every refinement (the curvature relative to the
+prior's); and what is left is removed by constant-velocity extrapolation. Table II analogue
+(running-4cam, 640x480 PNG sequences, 4 cameras, all cues, 180 frames at 120 fps subsampled for
+the lower rates): first frame (120 fps numbering) with a knee or elbow error above 30 deg or a
+root error above 10 deg, and the mean knee+elbow error over the sequence, at 120 / 40 / 30 / 24
+fps:
+
+| articulated options | first failure | mean knee+elbow (deg) |
+|---|---|---|
+| none (before) | 46 / 39 / 40 / 20 | 13.0 / 21.1 / 28.0 / 46.8 |
+| relative curvature | 46 / 42 / 16 / 15 | 9.8 / 23.8 / 28.4 / 32.0 |
+| flow per chain | 47 / 39 / 16 / 10 | 10.2 / 21.4 / 32.0 / 32.4 |
+| motion model 1 | 47 / 39 / 40 / 20 | 9.4 / 25.3 / 28.4 / 31.8 |
+| flow per chain + motion model 1 | 47 / 39 / 32 / 10 | 6.4 / 16.0 / 28.2 / 40.9 |
+| all three (the defaults) | 47 / 39 / 40 / 10 | 4.6 / 12.9 / 30.1 / 38.7 |
+
+waving-2cam (320x240, 2 cameras, 30 fps, 100 frames), mean joint / knee+elbow error: 8.85 /
+15.4 deg before, 5.48 / 16.8 with the three. At 120 fps the right arm is now held (within 5 deg
+at frame 40, where it was 35 deg behind); the failure at frame 47 is the left elbow: its true
+shoulder twist turns by 27 deg while the elbow is straight, where the twist cannot be seen, and
+when the elbow bends again the model bends it in the wrong plane.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
@@ -595,7 +623,7 @@ class Tracker:
             }
         )
         self.frame += 1
-        keep_motion = cfg.motion_model > 0 and status != "lost"
+        keep_motion = self._motion_factor() > 0 and status != "lost"
         self._last_motion = _motion_between(previous_pose, pose) if keep_motion else None
         self.pose = pose
         self._previous_images = images
@@ -605,10 +633,15 @@ class Tracker:
         self._track_boxes(renders)
         return FrameResult(self.frame, pose, status, diagnostics, renders)
 
+    def _motion_factor(self) -> float:
+        """``motion_model``, or ``articulated_motion_model`` for an articulated model."""
+        cfg = self.config
+        return float(cfg.articulated_motion_model if self.model.is_articulated else cfg.motion_model)
+
     def _extrapolated(self, pose: Pose) -> Pose:
-        """``pose`` moved on by ``motion_model`` times the last frame's motion (itself where
-        there is none)."""
-        factor = float(self.config.motion_model)
+        """``pose`` moved on by :meth:`_motion_factor` times the last frame's motion (itself
+        where there is none)."""
+        factor = self._motion_factor()
         if factor <= 0 or self._last_motion is None:
             return pose
         relative, joints = self._last_motion
@@ -751,7 +784,10 @@ class Tracker:
 
     def _region_config(self, render: TrackingRender):
         """The region config for one render (window rho scaled to its silhouette)."""
-        return self.config.region_for_silhouette(int(np.count_nonzero(render.mask)))
+        config = self.config.region_for_silhouette(int(np.count_nonzero(render.mask)))
+        if self.model.is_articulated and self.config.articulated_prior_relative_curvature:
+            config = replace(config, prior_relative_curvature=True)
+        return config
 
     def _occluded_pixels(self, renders: list[TrackingRender], grey) -> list[np.ndarray | None]:
         """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
