@@ -968,21 +968,9 @@ def _band_update(
     shape_weight,
 ):
     """One step of Eq. (13) at a pixel with the given (clamped) neighbours (float32)."""
-    half = np.float32(0.5)
     two = np.float32(2.0)
-    one = np.float32(1.0)
     c = current[y, x]
-    # curvature div(grad phi / |grad phi|), central differences
-    px = half * (current[y, xp] - current[y, xm])
-    py = half * (current[yp, x] - current[ym, x])
-    pxx = current[y, xp] - two * c + current[y, xm]
-    pyy = current[yp, x] - two * c + current[ym, x]
-    pxy = np.float32(0.25) * (current[yp, xp] - current[yp, xm] - current[ym, xp] + current[ym, xm])
-    inv_norm = one / np.sqrt(px * px + py * py + np.float32(1e-8))
-    curvature = (pxx * py * py - two * px * py * pxy + pyy * px * px) * (
-        inv_norm * inv_norm * inv_norm
-    )
-    curvature = min(max(curvature, -one), one) - kappa0[y, x]
+    curvature = _clipped_curvature(current, y, x, ym, yp, xm, xp) - kappa0[y, x]
     # H'(phi) of H(s) = 1/2 + arctan(s / eps) / pi
     dirac = width * inv_pi / (eps2 + c * c)
     speed = dirac * (log_ratio[y, x] + curvature_weight * curvature) + (
@@ -992,28 +980,36 @@ def _band_update(
     nxt[y, x] = c + step
 
 
+@njit(cache=True, inline="always")
+def _clipped_curvature(phi, y, x, ym, yp, xm, xp):
+    """div(grad Φ / |grad Φ|) at (y, x) by central differences over the given (clamped)
+    neighbours, clipped to [-1, 1] (float32)."""
+    half = np.float32(0.5)
+    two = np.float32(2.0)
+    one = np.float32(1.0)
+    c = phi[y, x]
+    px = half * (phi[y, xp] - phi[y, xm])
+    py = half * (phi[yp, x] - phi[ym, x])
+    pxx = phi[y, xp] - two * c + phi[y, xm]
+    pyy = phi[yp, x] - two * c + phi[ym, x]
+    pxy = np.float32(0.25) * (phi[yp, xp] - phi[yp, xm] - phi[ym, xp] + phi[ym, xm])
+    inv_norm = one / np.sqrt(px * px + py * py + np.float32(1e-8))
+    curvature = (pxx * py * py - two * px * py * pxy + pyy * px * px) * (
+        inv_norm * inv_norm * inv_norm
+    )
+    return min(max(curvature, -one), one)
+
+
 @njit(cache=True, nogil=True)
 def _curvature_map(phi):
-    """div(grad Φ / |grad Φ|) clipped to [-1, 1] as in the level-set step, Neumann borders."""
+    """The curvature of every level line of Φ, as in the level-set step (Neumann borders)."""
     h, w = phi.shape
     out = np.zeros((h, w), np.float32)
     for y in range(h):
-        ym = max(y - 1, 0)
-        yp = min(y + 1, h - 1)
         for x in range(w):
-            xm = max(x - 1, 0)
-            xp = min(x + 1, w - 1)
-            c = phi[y, x]
-            px = np.float32(0.5) * (phi[y, xp] - phi[y, xm])
-            py = np.float32(0.5) * (phi[yp, x] - phi[ym, x])
-            pxx = phi[y, xp] - np.float32(2.0) * c + phi[y, xm]
-            pyy = phi[yp, x] - np.float32(2.0) * c + phi[ym, x]
-            pxy = np.float32(0.25) * (phi[yp, xp] - phi[yp, xm] - phi[ym, xp] + phi[ym, xm])
-            inv_norm = np.float32(1.0) / np.sqrt(px * px + py * py + np.float32(1e-8))
-            k = (pxx * py * py - np.float32(2.0) * px * py * pxy + pyy * px * px) * (
-                inv_norm * inv_norm * inv_norm
+            out[y, x] = _clipped_curvature(
+                phi, y, x, max(y - 1, 0), min(y + 1, h - 1), max(x - 1, 0), min(x + 1, w - 1)
             )
-            out[y, x] = min(max(k, np.float32(-1.0)), np.float32(1.0))
     return out
 
 
