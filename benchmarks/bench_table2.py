@@ -34,6 +34,9 @@ Two options try changes beyond the paper:
 * ``--flow-weight F`` sets ``FusionConfig.flow_weight_factor`` (the flow's weight against the
   contour in the refinement; paper: 1).
 
+``--set KEY=VALUE`` (repeatable) overrides any tracker config key as in ``cuetrack track``, e.g.
+``--set articulated_motion_model=0`` to measure the tracker without one of its body options.
+
 Measured (320x240, 4 cameras, all cues, knees / elbows in deg), the effect depends on the
 version of the cue modules (flow, region, SIFT). On one version: at 24 fps (12 frames)
 3 prediction passes took the knees from 24.2 to 2.8; at 120 fps (16 frames) they changed nothing; flow weight 3 took the 120 fps elbows
@@ -61,11 +64,11 @@ import numpy as np
 
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.sift import SiftConfig
-from cuetrack.fusion import FusionConfig
 from cuetrack.model.body import ELBOW_JOINTS, KNEE_JOINTS
 from cuetrack.synth import build_preset
 from cuetrack.synth.scenes import render_frame
 from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.run import build_config
 from cuetrack.tracking.tracker import Tracker
 
 COMBINATIONS = {
@@ -89,16 +92,23 @@ LIMBS = {
 
 
 def articulated_config(
-    cues, *, grey: bool, flow_sampling: str = "auto", flow_weight: float = 1.0, paper: bool = False
+    cues,
+    *,
+    grey: bool,
+    flow_sampling: str = "auto",
+    flow_weight: float = 1.0,
+    paper: bool = False,
+    overrides=(),
 ) -> TrackerConfig:
-    """The tracker's defaults for these cues, grey region statistics for grey cameras; with
-    ``paper``, robust flow smoothness and no SIFT homography check (see the module docstring)."""
-    config = TrackerConfig().with_cues(",".join(cues))
+    """The tracker's defaults for these cues (after ``overrides``, ``KEY=VALUE`` as in
+    ``cuetrack track --set``), grey region statistics for grey cameras; with ``paper``, robust
+    flow smoothness and no SIFT homography check (see the module docstring)."""
+    config = build_config(None, list(overrides), ",".join(cues))
     config = dataclasses.replace(
         config,
         region_grey=grey,
         flow_sampling=flow_sampling,
-        fusion=FusionConfig(flow_weight_factor=flow_weight),
+        fusion=dataclasses.replace(config.fusion, flow_weight_factor=flow_weight),
     )
     if paper:
         config = dataclasses.replace(
@@ -264,6 +274,10 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--out", type=Path, default=Path("table2_out"), help="folder for the plot")
     parser.add_argument("--no-timing", action="store_true", help="skip the per-frame timing runs")
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE",
+        help="tracker config override, as for `cuetrack track --set` (repeatable)",
+    )
     args = parser.parse_args(argv)
     size = args.size or "320x240"
     frames = args.frames or (12 if args.quick else 60)
@@ -281,7 +295,9 @@ def main(argv=None) -> int:
     print(
         f"# Table II analogue: running-4cam, {size}, {num_cameras} cameras, {frames} source frames "
         f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling}, "
-        f"prediction passes {args.prediction_passes}, flow weight {args.flow_weight:g}\n"
+        f"prediction passes {args.prediction_passes}, flow weight {args.flow_weight:g}"
+        + "".join(f", {o}" for o in args.set)
+        + "\n"
     )
     scenes, results = {}, {}
     for rate in rates:
@@ -299,7 +315,7 @@ def main(argv=None) -> int:
         for combination in combinations:
             config = articulated_config(
                 COMBINATIONS[combination], grey=True, flow_sampling=args.flow_sampling,
-                flow_weight=args.flow_weight, paper=args.paper_config,
+                flow_weight=args.flow_weight, paper=args.paper_config, overrides=args.set,
             )
             t0 = time.perf_counter()
             results[(rate, combination)] = track(
@@ -381,7 +397,7 @@ def main(argv=None) -> int:
             scene = build_preset("running-4cam", seed=args.seed, frames=timing_frames, size=size)
             config = articulated_config(
                 COMBINATIONS["all"], grey=True, flow_sampling=args.flow_sampling,
-                flow_weight=args.flow_weight, paper=args.paper_config,
+                flow_weight=args.flow_weight, paper=args.paper_config, overrides=args.set,
             )
             full = track(
                 scene,
@@ -395,7 +411,7 @@ def main(argv=None) -> int:
         scene = build_preset("waving-2cam", seed=args.seed, frames=timing_frames, size=size)
         config = articulated_config(
             COMBINATIONS["all"], grey=False, flow_sampling=args.flow_sampling,
-            flow_weight=args.flow_weight, paper=args.paper_config,
+            flow_weight=args.flow_weight, paper=args.paper_config, overrides=args.set,
         )
         upper = track(
             scene, render_sequence(scene), list(scene.cameras), config, every=1,
