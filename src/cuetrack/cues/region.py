@@ -1064,7 +1064,8 @@ def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=Non
     band_radius = config.reinit_interval * config.max_step + 2.0
     grid = densities._grid_args(roi)
     phi0 = np.ascontiguousarray(phi0, dtype=np.float32)
-    kappa0 = _curvature_map(phi0) if config.prior_relative_curvature else np.zeros((h, w), np.float32)
+    relative = config.prior_relative_curvature
+    kappa0 = _curvature_map(phi0) if relative else np.zeros((h, w), np.float32)
     remaining = num_iter
     while remaining > 0:
         count = min(config.reinit_interval, remaining)

@@ -175,16 +175,17 @@ class TrackerConfig:
         removes most of that lag before it adds up; see the tracker's Notes for the measurements.
     articulated_flow_groups : {"none", "chains", "segments"}
         Articulated models: ``"none"`` computes one optical flow over the whole silhouette;
-        ``"chains"`` (default) one per group of segments (the core, and each chain hanging from
-        it: head, arms, legs; :func:`cuetrack.tracking.tracker.flow_groups`), each smoothed only
-        within its own pixels of frame t's render, so the smoothness does not carry the torso's
-        motion into a swinging arm (the motion discontinuities the paper's robust smoothness is
-        for); ``"segments"`` one per segment. Vertices sample their own group's flow. Not in the
-        paper. One step from the true pose (running-4cam, 640x480, 4 cameras, all cues, frames
-        2, 6, ..., 58): mean joint / knee+elbow error 0.415 / 0.450 -> 0.390 / 0.345 deg; the
-        right shoulder's lag on its swing (frames 30-41, flow only) 0.97 -> 0.62 deg per frame.
-        A thin limb's own mask vanishes at the flow pyramid's coarse levels, which shortens the
-        flow's reach on large motions; tracking measurements in the tracker's Notes.
+        ``"chains"`` (default) one per group of segments (the core, and each chain hanging from it:
+        head, arms, legs; :func:`cuetrack.tracking.tracker.flow_groups`), each smoothed only within
+        its own pixels of frame t's render, so the smoothness does not carry the torso's motion into
+        a swinging arm (the motion discontinuities the paper's robust smoothness is for);
+        ``"segments"`` one per segment. Vertices sample their own group's flow (whatever
+        ``flow_sampling`` says). Not in the paper. One step from the true pose (running-4cam,
+        640x480, 4 cameras, all cues, frames 2, 6, ..., 58): mean joint / knee+elbow error 0.415 /
+        0.450 -> 0.390 / 0.345 deg; the right shoulder's lag on its swing (frames 30-41, flow only)
+        0.97 -> 0.62 deg per frame. A thin limb's own mask vanishes at the flow pyramid's coarse
+        levels, which shortens the flow's reach on large motions; tracking measurements in the
+        tracker's Notes.
     articulated_prior_relative_curvature : bool
         Articulated models use ``RegionConfig.prior_relative_curvature`` (the level set's
         curvature term measured relative to the shape prior's curvature). Default True: with the

@@ -81,9 +81,9 @@ degrees:
 The lag of a swinging limb (``articulated_motion_model``, ``articulated_flow_groups``,
 ``articulated_prior_relative_curvature``, all on for bodies). One step from the true pose at
 frames 30-41, where the right shoulder swings 5.6 deg per frame, every cue came out short by a
-similar amount every frame: the prediction (flow and SIFT) by 1.07 deg, and the refinement
-added 0.25 deg (more refinement rounds made it worse, 1.79 deg). Such a lag adds up: the arm ended 10 deg
-behind by frame 35, and from there its flow samples fell on the torso. Three causes, three
+similar amount every frame: the prediction (flow and SIFT) by 1.07 deg, and the refinement added
+0.25 deg (more refinement rounds made it worse, 1.79 deg). Such a lag adds up: the arm ended 10
+deg behind by frame 35, and from there its flow samples fell on the torso. Three causes, three
 changes: the flow's smoothness carried the torso's motion into the arm (one flow per chain of
 segments: flow-only lag 0.97 -> 0.62 deg); the level set's curvature term retracted the tips of
 the thin limbs, which bent the elbows in every refinement (the curvature relative to the
@@ -106,7 +106,10 @@ waving-2cam (320x240, 2 cameras, 30 fps, 100 frames), mean joint / knee+elbow er
 15.4 deg before, 5.48 / 16.8 with the three. At 120 fps the right arm is now held (within 5 deg
 at frame 40, where it was 35 deg behind); the failure at frame 47 is the left elbow: its true
 shoulder twist turns by 27 deg while the elbow is straight, where the twist cannot be seen, and
-when the elbow bends again the model bends it in the wrong plane.
+when the elbow bends again the model bends it in the wrong plane. At 320x240 (``cuetrack bench
+--suite paper``, all cues), where an arm is 4-5 px wide, a limb is lost at 51 / 17 / 14 / 11
+instead of 53 / 16 / 11 / 10, mean 27.1 / 21.2 / 19.8 / 23.5 instead of 19.3 / 27.7 / 44.1 /
+32.0 deg: better except at 120 fps.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
@@ -636,7 +639,8 @@ class Tracker:
     def _motion_factor(self) -> float:
         """``motion_model``, or ``articulated_motion_model`` for an articulated model."""
         cfg = self.config
-        return float(cfg.articulated_motion_model if self.model.is_articulated else cfg.motion_model)
+        articulated = self.model.is_articulated
+        return float(cfg.articulated_motion_model if articulated else cfg.motion_model)
 
     def _extrapolated(self, pose: Pose) -> Pose:
         """``pose`` moved on by :meth:`_motion_factor` times the last frame's motion (itself
@@ -724,7 +728,8 @@ class Tracker:
     def _flow_groups(self) -> np.ndarray:
         """Per segment, its flow group (``articulated_flow_groups``)."""
         if self._segment_flow_groups is None:
-            self._segment_flow_groups = flow_groups(self.model.tree, self.config.articulated_flow_groups)
+            mode = self.config.articulated_flow_groups
+            self._segment_flow_groups = flow_groups(self.model.tree, mode)
         return self._segment_flow_groups
 
     def _grouped_flow(self, c, render, grey, weights, flow_config, initial_flow):
@@ -741,21 +746,25 @@ class Tracker:
             local = pixel_groups == g
             if np.count_nonzero(local) < _MIN_FLOW_GROUP_PIXELS:
                 continue
+            start = None if initial_flow is None else render.paste(initial_flow, fill=0.0)
             result = compute_flow(
-                self._previous_grey[c], grey[c], mask=render.paste(local, fill=False), weights=weights,
-                config=flow_config, initial_flow=None if initial_flow is None else render.paste(initial_flow, fill=0.0),
+                self._previous_grey[c], grey[c], mask=render.paste(local, fill=False),
+                weights=weights, config=flow_config, initial_flow=start,
             )
             visible = render.visible_vertices & (vertex_groups == g)
-            parts.append(flow_correspondences(result, render.vertices_pixels, visible, self.model.vertices,
-                                              self.model.vertex_segments, c, occluded=self._occluded_vertices[c]))
+            parts.append(flow_correspondences(
+                result, render.vertices_pixels, visible, self.model.vertices,
+                self.model.vertex_segments, c, occluded=self._occluded_vertices[c],
+            ))
         parts = [p for p in parts if len(p)]
         if not parts:
             return None
-        return Correspondences(
-            c, np.concatenate([p.pixels for p in parts]), np.concatenate([p.points_model for p in parts]),
-            np.concatenate([p.segment_ids for p in parts]), np.concatenate([p.weights for p in parts]), "flow",
-            info={"vertex_index": np.concatenate([p.info["vertex_index"] for p in parts])},
-        )
+        joined = {
+            name: np.concatenate([getattr(p, name) for p in parts])
+            for name in ("pixels", "points_model", "segment_ids", "weights")
+        }
+        vertex_index = np.concatenate([p.info["vertex_index"] for p in parts])
+        return Correspondences(c, cue="flow", info={"vertex_index": vertex_index}, **joined)
 
     def _surface_samples(self, render: TrackingRender, keep_map: np.ndarray | None):
         """Pixels on a grid inside the silhouette, at least ``flow_boundary_margin_px`` from its
