@@ -100,6 +100,7 @@ fps:
 | flow per chain | 47 / 39 / 16 / 10 | 10.2 / 21.4 / 32.0 / 32.4 |
 | motion model 1 | 47 / 39 / 40 / 20 | 9.4 / 25.3 / 28.4 / 31.8 |
 | flow per chain + motion model 1 | 47 / 39 / 32 / 10 | 6.4 / 16.0 / 28.2 / 40.9 |
+| relative curvature + flow per chain | 51 / 39 / 20 / 10 | 10.1 / 26.6 / 28.4 / 35.1 |
 | all three (the defaults) | 47 / 39 / 40 / 10 | 4.6 / 12.9 / 30.1 / 38.7 |
 
 waving-2cam (320x240, 2 cameras, 30 fps, 100 frames), mean joint / knee+elbow error: 8.85 /
