@@ -1052,8 +1052,19 @@ def _reinitialise(phi: np.ndarray) -> np.ndarray:
     return out
 
 
-def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=None, known=None):
-    """Eq. (13) for `num_iter` iterations; returns (Φ, log ratio, where it is known)."""
+def _prior_curvature(phi0: np.ndarray, config: RegionConfig) -> np.ndarray:
+    """The κ0 subtracted from the level set's curvature: the prior's own curvature with
+    ``prior_relative_curvature``, else zeros."""
+    if config.prior_relative_curvature:
+        return _curvature_map(np.ascontiguousarray(phi0, dtype=np.float32))
+    return np.zeros(phi0.shape, np.float32)
+
+
+def _evolve(
+    features, densities, roi, phi0, phi, num_iter, config, log_ratio=None, known=None, kappa0=None
+):
+    """Eq. (13) for `num_iter` iterations; returns (Φ, log ratio, where it is known).
+    ``kappa0``: :func:`_prior_curvature` of ``phi0``, computed when not given."""
     h, w = phi0.shape
     if log_ratio is None:
         log_ratio = np.zeros((h, w), np.float32)
@@ -1064,8 +1075,8 @@ def _evolve(features, densities, roi, phi0, phi, num_iter, config, log_ratio=Non
     band_radius = config.reinit_interval * config.max_step + 2.0
     grid = densities._grid_args(roi)
     phi0 = np.ascontiguousarray(phi0, dtype=np.float32)
-    relative = config.prior_relative_curvature
-    kappa0 = _curvature_map(phi0) if relative else np.zeros((h, w), np.float32)
+    if kappa0 is None:
+        kappa0 = _prior_curvature(phi0, config)
     remaining = num_iter
     while remaining > 0:
         count = min(config.reinit_interval, remaining)
@@ -1364,6 +1375,7 @@ class RegionCue:
 
         start = time.perf_counter()
         phi = phi0
+        kappa0 = _prior_curvature(phi0, config)  # phi0 is fixed for both evolutions below
         previous = self._densities.get(camera_index)
         from_previous_frame = camera_index in self._from_previous_frame
         self._from_previous_frame.discard(camera_index)
@@ -1374,7 +1386,8 @@ class RegionCue:
         ):
             # Section IV-A: a few iterations with the previous frame's densities first
             phi, _, _ = _evolve(
-                features, previous, roi, phi0, phi, config.num_iter_previous, config
+                features, previous, roi, phi0, phi, config.num_iter_previous, config,
+                kappa0=kappa0,
             )
         timings["level_set_previous"] = time.perf_counter() - start
 
@@ -1388,7 +1401,7 @@ class RegionCue:
 
         start = time.perf_counter()
         phi, log_ratio, known = _evolve(
-            features, densities, roi, phi0, phi, config.num_iter, config
+            features, densities, roi, phi0, phi, config.num_iter, config, kappa0=kappa0
         )
         timings["level_set"] = time.perf_counter() - start
         self._densities[camera_index] = densities
