@@ -10,7 +10,10 @@ region+SIFT, region+flow and all cues. For every run it prints
 * the frame where a limb failed, if one did. **Failure criterion**: a knee or elbow angle error
   above 30 degrees, or a limb (upper arm + forearm, thigh + shin + foot) whose mean vertex
   error exceeds 10 cm, for 3 consecutive frames; the first of those frames is reported, counted
-  in frames of the 120 fps source (``@120``) so that rates compare;
+  in frames of the 120 fps source (``@120``) so that rates compare. A first failure moves by
+  tens of frames with small changes of the input; ``--reset`` measures more steadily: every
+  frame over the limits (one frame is enough) is counted as a failure and the tracker restarts
+  from the true pose there (the RBOT protocol), and the cell gives the number of failures;
 * knees and elbows apart (the pooled number hides which limb fails);
 * the mean 3D error of the 26 joint positions (``KinematicTree.joint_positions_world``), mm;
 * per-frame errors of every run in ``OUT/table2_errors.json``.
@@ -164,15 +167,19 @@ def limb_vertex_errors(model, estimate, truth) -> dict:
     return out
 
 
-def track(scene, images, cameras, config, *, every: int, prediction_passes: int = 1) -> dict:
-    """Track the rendered ``images``; per-frame errors, the failure frame and timings."""
+def track(
+    scene, images, cameras, config, *, every: int, prediction_passes: int = 1, reset: bool = False
+) -> dict:
+    """Track the rendered ``images``; per-frame errors, the failure frame and timings. With
+    ``reset``, every frame over the failure limits is a failure, and the tracker restarts from
+    the true pose of that frame (the RBOT protocol)."""
     model = scene.target.model
     tree = model.tree
     limb_index = [tree.joint_index(n) for n in LIMB_JOINTS]
     tracker = PredictionTracker(model, cameras, config, prediction_passes=prediction_passes)
     tracker.start(images[0], scene.target.poses[0])
     angle_errors, joint_mm, estimates, times = [], [], [scene.target.poses[0]], []
-    bad_run, failure, failure_cause = 0, None, None
+    bad_run, failure, failure_cause, resets = 0, None, None, []
     for frame in range(1, len(images)):
         t0 = time.perf_counter()
         result = tracker.step(images[frame])
@@ -187,6 +194,11 @@ def track(scene, images, cameras, config, *, every: int, prediction_passes: int 
         limbs = limb_vertex_errors(model, result.pose, truth)
         causes = [n for n, e in zip(LIMB_JOINTS, errors) if e > FAIL_ANGLE_DEG]
         causes += [n for n, e in limbs.items() if e > FAIL_LIMB_M]
+        if reset:
+            if causes:
+                resets.append({"frame": frame, "source_frame": frame * every, "cause": causes})
+                tracker.start(images[frame], truth, frame=frame)
+            continue
         bad_run = bad_run + 1 if causes else 0
         if bad_run >= FAIL_CONSECUTIVE and failure is None:
             failure, failure_cause = frame - FAIL_CONSECUTIVE + 1, causes
@@ -199,13 +211,16 @@ def track(scene, images, cameras, config, *, every: int, prediction_passes: int 
         "failure_source_frame": None if failure is None else failure * every,
         "estimates": estimates,
         "median_s": float(np.median(times)) if times else float("nan"),
+        "resets": resets if reset else None,
     }
 
 
 def _cell(result) -> str:
     errors = result["angle_errors"]
     text = f"{errors.mean():.2f} ± {errors.std():.2f}"
-    if result["failure"] is not None:
+    if result["resets"] is not None:
+        text += f" ({len(result['resets'])} failures in {len(errors)} frames)"
+    elif result["failure"] is not None:
         cause = "/".join(result["failure_cause"])
         text += f" (fails at {result['failure']}, @120: {result['failure_source_frame']}, {cause})"
     return text
@@ -275,6 +290,10 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=Path("table2_out"), help="folder for the plot")
     parser.add_argument("--no-timing", action="store_true", help="skip the per-frame timing runs")
     parser.add_argument(
+        "--reset", action="store_true",
+        help="restart from the true pose after every failed frame and count the failures",
+    )
+    parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="tracker config override, as for `cuetrack track --set` (repeatable)",
     )
@@ -320,7 +339,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             results[(rate, combination)] = track(
                 scene, images, cameras, config, every=every,
-                prediction_passes=args.prediction_passes,
+                prediction_passes=args.prediction_passes, reset=args.reset,
             )
             print(
                 f"  {combination}: {_cell(results[(rate, combination)])} "
@@ -338,10 +357,18 @@ def main(argv=None) -> int:
             + " | ".join(_cell(results[(r, combination)]) for r in rates)
             + " |"
         )
+    limits = (
+        f"a knee/elbow error > {FAIL_ANGLE_DEG:.0f} deg or a limb's mean vertex error > "
+        f"{100 * FAIL_LIMB_M:.0f} cm"
+    )
+    if args.reset:
+        failure = (f"\nFailure: {limits} in a frame; the tracker then restarts from the true pose "
+                   "of that frame (the mean includes the failed frames).")
+    else:
+        failure = (f"\nFailure: {limits} for {FAIL_CONSECUTIVE} consecutive frames (first such "
+                   "frame; @120: in 120 fps frames).")
     print(
-        f"\nFailure: a knee/elbow error > {FAIL_ANGLE_DEG:.0f} deg or a limb's mean vertex error > "
-        f"{100 * FAIL_LIMB_M:.0f} cm for {FAIL_CONSECUTIVE} consecutive frames (first such frame; "
-        "@120: in 120 fps frames). Paper (all cues): 4.46±3.38 / 4.29±3.38 / 4.73±3.99 / 5.83±4.91; "
+        failure + " Paper (all cues): 4.46±3.38 / 4.29±3.38 / 4.73±3.99 / 5.83±4.91; "
         "region only fails at 40 fps.\n"
     )
     print("## Knees and elbows apart (deg, mean over the tracked frames): knees / elbows\n")
@@ -374,6 +401,7 @@ def main(argv=None) -> int:
             "failure": result["failure"],
             "failure_source_frame": result["failure_source_frame"],
             "failure_cause": result["failure_cause"],
+            "resets": result["resets"],
         }
         for (rate, combination), result in results.items()
     }

@@ -331,12 +331,13 @@ def test_flow_groups_split_a_body_into_its_core_and_chains():
 def test_grouped_flow_smooths_within_each_group(running_track, monkeypatch):
     import cuetrack.cues.flow as flow_module
 
-    masks = []
+    calls = []
     compute_flow = flow_module.compute_flow
 
     def recording(*args, **kwargs):
-        masks.append(kwargs["mask"].copy())
-        return compute_flow(*args, **kwargs)
+        result = compute_flow(*args, **kwargs)
+        calls.append((kwargs["mask"].copy(), kwargs.get("initial_flow"), result))
+        return result
 
     monkeypatch.setattr(flow_module, "compute_flow", recording)
     scene, _ = running_track
@@ -348,15 +349,70 @@ def test_grouped_flow_smooths_within_each_group(running_track, monkeypatch):
     tracker.close()
     render = render_tracking(model, scene.target.poses[0], camera, roi=None, compute_sdf=False)
     pixel_groups = np.where(render.mask, flow_groups(model.tree, "chains")[np.maximum(render.segment_ids, 0)], -1)
+    # first the whole silhouette (articulated_flow_group_seed), then one flow per group from it
+    (whole_mask, _, whole), groups = calls[0], calls[1:]
+    np.testing.assert_array_equal(whole_mask, render.mask)
+    masks = [m for m, _, _ in groups]
     assert len(masks) >= 4
     assert sum(m.astype(int) for m in masks).max() == 1  # disjoint
     for m in masks:
         assert len(np.unique(pixel_groups[m])) == 1 and pixel_groups[m][0] >= 0  # one group each
     covered = np.logical_or.reduce(masks)
     assert np.count_nonzero(covered) >= 0.95 * np.count_nonzero(render.mask)
+    seed = np.nan_to_num(whole.full_flow(fill=0.0))
+    for _, start, _ in groups:
+        np.testing.assert_allclose(start, seed)
     assert result.diagnostics["cues"]["flow"]["count"] > 50
     with pytest.raises(ConfigError, match="articulated_flow_groups"):
         TrackerConfig(articulated_flow_groups="limbs")
+
+
+def _arm_flow_error(scene, config, step: int) -> float:
+    """Median endpoint error (px) of the flow correspondences on the arms, one step of ``step``
+    frames from the true pose, 2 cameras; and the median true motion (px) of those points."""
+    captured = []
+    original = Tracker._flow_correspondences
+
+    def capture(self, grey, guess=None):
+        captured.append(original(self, grey, guess))
+        return captured[-1]
+
+    model, cameras = scene.target.model, list(scene.cameras)[:2]
+    tree, truth = model.tree, scene.target.poses
+    names = [s.name for s in tree.segments]
+    arms = [names.index(n) for n in ("l_upper_arm", "l_forearm", "r_upper_arm", "r_forearm")]
+    tracker = Tracker(model, cameras, config)
+    tracker._flow_correspondences = capture.__get__(tracker)
+    tracker.start(render_frame(scene, 0).images[:2], truth[0])
+    tracker.step(render_frame(scene, step).images[:2])
+    tracker.close()
+    errors, motions = [], []
+    for corr in captured[0]:
+        on_arm = np.isin(corr.segment_ids, arms)
+        points, segments = corr.points_model[on_arm], corr.segment_ids[on_arm]
+        target = cameras[corr.camera_index].project(tree.posed_points(truth[step], points, segments))
+        start = cameras[corr.camera_index].project(tree.posed_points(truth[0], points, segments))
+        errors.append(np.linalg.norm(corr.pixels[on_arm] - target, axis=1))
+        motions.append(np.linalg.norm(target - start, axis=1))
+    return float(np.median(np.concatenate(errors))), float(np.median(np.concatenate(motions)))
+
+
+@pytest.fixture(scope="module")
+def running_fast_step():
+    """Frames 0 and 5 of running-4cam at 400x300: one 24 fps step."""
+    return build_preset("running-4cam", frames=6, size=(400, 300))
+
+
+def test_seeded_group_flows_reach_a_fast_arm(running_fast_step):
+    """Five 120 fps frames in one step (24 fps): an arm's own flow pyramid, cut short by its
+    small ROI, misses most of the swing; started from the whole silhouette's flow it does not."""
+    scene = running_fast_step
+    config = TrackerConfig().with_cues("flow")
+    seeded, motion = _arm_flow_error(scene, config, 5)
+    alone, _ = _arm_flow_error(scene, dataclasses.replace(config, articulated_flow_group_seed=False), 5)
+    # measured: true motion 14.5 px, seeded 3.5 px, alone 17.5 px
+    assert motion > 8.0
+    assert seeded < 0.4 * motion and seeded < 0.5 * alone
 
 
 def test_articulated_defaults_apply_to_bodies_only(running_track):

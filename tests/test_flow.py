@@ -484,6 +484,42 @@ def test_smoothness_does_not_couple_across_mask_gaps(rng):
     assert joined_error[(left_mask | right_mask) & near_gap].mean() > 0.15
 
 
+def _solve_one_warp(kernels, mask, warped, image0_x, image0_y):
+    """One warp of ``kernels.solve_warp`` from zero flow on a small level (all pixels active)."""
+    height, width = mask.shape
+    flow_u, flow_v = np.zeros((height + 2, width + 2)), np.zeros((height + 2, width + 2))
+    kernels.solve_warp(
+        warped, image0_x, image0_y, np.zeros((height, width), np.float32),
+        np.ones((height, width)), mask, np.zeros((height, width)), np.zeros((height, width)),
+        flow_u, flow_v, 5.0, 50.0, 0.001, False, 2, 6, 1.95,
+        np.empty((height, width, 9), np.float32), np.ones((height + 2, width + 2)),
+        np.ones((height, width), np.bool_),
+    )
+    return flow_u[1:-1, 1:-1], flow_v[1:-1, 1:-1]
+
+
+def test_mask_pixel_without_mask_neighbours_takes_the_extension():
+    """A mask pixel touching the mask only diagonally (a thin limb's render) has no smoothness
+    to regularise its data term; where that term is nearly singular along an image edge, solving
+    it alone sent the flow to ~1e8 px. It takes the harmonic extension of its neighbours."""
+    from cuetrack.cues import flow_kernels
+
+    mask = np.zeros((7, 7), np.bool_)
+    mask[1:3, 1:3] = True  # a 2x2 block ...
+    mask[4, 4] = True  # ... and a pixel touching nothing
+    warped = np.zeros((7, 7, 6))
+    warped[..., 1] = 1.0  # I1x: a vertical edge
+    warped[..., 2] = 1e-3  # I1y: barely any vertical structure, not matched by image 0
+    warped[..., 5] = 1e-5  # I1yy
+    image0_x = np.ones((7, 7), np.float32)
+    image0_y = np.zeros((7, 7), np.float32)
+    u, v = _solve_one_warp(flow_kernels, mask, warped, image0_x, image0_y)
+    assert np.all(np.isfinite(u)) and np.all(np.isfinite(v))
+    assert abs(u[4, 4]) < 1.0 and abs(v[4, 4]) < 1.0
+    # the 2x2 block keeps its own (smoothness-regularised) solution: small and finite
+    assert np.abs(v[1:3, 1:3]).max() < 1.0
+
+
 def test_extension_band_leaves_the_mask_flow_unchanged(rng):
     """The harmonic extension only in a band around the mask: nearly the same flow inside the
     mask as with the extension over the whole ROI, the start value beyond the band."""

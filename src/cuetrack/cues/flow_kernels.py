@@ -225,7 +225,8 @@ def solve_warp(
     couples only mask pixels with mask pixels, so inside the mask the result is the minimiser
     of the energy restricted to the mask; ``active`` ROI pixels outside the mask receive the
     harmonic extension of the flow (pure smoothness, one-way coupling, no feedback into the
-    mask within this step); inactive pixels are skipped.
+    mask within this step), and so do mask pixels without a 4-neighbour in the mask (alone,
+    their data term is singular along an image edge); inactive pixels are skipped.
 
     Parameters
     ----------
@@ -290,8 +291,16 @@ def solve_warp(
                 yp = y + 1
                 xp = x + 1
                 c = coef[y, x]
-                if not mask[y, x]:
-                    # Harmonic extension: unit weights to every ROI neighbour.
+                isolated = mask[y, x] and not (
+                    (x > 0 and mask[y, x - 1])
+                    or (x < width - 1 and mask[y, x + 1])
+                    or (y > 0 and mask[y - 1, x])
+                    or (y < height - 1 and mask[y + 1, x])
+                )
+                if not mask[y, x] or isolated:
+                    # Harmonic extension: unit weights to every ROI neighbour. A mask pixel without
+                    # mask neighbours gets it too: its data term alone is singular along the
+                    # image edges (aperture problem) and the SOR would blow it up.
                     ww = 1.0 if x > 0 else 0.0
                     we = 1.0 if x < width - 1 else 0.0
                     wn = 1.0 if y > 0 else 0.0

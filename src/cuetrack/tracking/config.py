@@ -184,8 +184,17 @@ class TrackerConfig:
         640x480, 4 cameras, all cues, frames 2, 6, ..., 58): mean joint / knee+elbow error 0.415 /
         0.450 -> 0.390 / 0.345 deg; the right shoulder's lag on its swing (frames 30-41, flow only)
         0.97 -> 0.62 deg per frame. A thin limb's own mask vanishes at the flow pyramid's coarse
-        levels, which shortens the flow's reach on large motions; tracking measurements in the
-        tracker's Notes.
+        levels, which shortens the flow's reach on large motions: see
+        ``articulated_flow_group_seed``; tracking measurements in the tracker's Notes.
+    articulated_flow_group_seed : bool
+        With ``articulated_flow_groups`` other than ``"none"``: one flow over the whole silhouette
+        is computed first and each group's flow starts from it; groups too small for a flow of
+        their own sample it. Default True: a thin limb's own mask vanishes at the coarse levels
+        of its pyramid, so its own flow misses large motions. Not in the paper. One step of 5
+        frames (24 fps) from the true pose (running-4cam, 640x480, 4 cameras, flow only): the
+        arms' flow found 19 % of their motion (median 19 px) on its own, 50 % with one flow over
+        the whole silhouette (``"none"``), 63 % seeded; over 1 frame, seeded and unseeded agree
+        (knee+elbow error 0.20 / 0.21 deg). Tracking measurements in the tracker's Notes.
     articulated_prior_relative_curvature : bool
         Articulated models use ``RegionConfig.prior_relative_curvature`` (the level set's
         curvature term measured relative to the shape prior's curvature). Default True: with the
@@ -264,6 +273,7 @@ class TrackerConfig:
     motion_model: float = 0.0
     articulated_motion_model: float = 1.0
     articulated_flow_groups: str = "chains"
+    articulated_flow_group_seed: bool = True
     articulated_prior_relative_curvature: bool = True
     arbitrate_predictions: bool = True
     num_threads: int = 0

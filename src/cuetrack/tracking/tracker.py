@@ -112,6 +112,33 @@ when the elbow bends again the model bends it in the wrong plane. At 320x240 (``
 instead of 53 / 16 / 11 / 10, mean 27.1 / 21.2 / 19.8 / 23.5 instead of 19.3 / 27.7 / 44.1 /
 32.0 deg: better except at 120 fps.
 
+The reach of the per-chain flows (``articulated_flow_group_seed``, on for bodies). A chain's own
+pyramid stops where its ROI gets small, and a thin limb's mask vanishes at the coarse levels:
+one step of 5 frames (24 fps) from the true pose, flow only, the arms' flow found 19 % of their
+motion (median 19 px) on its own, 50 % with one flow over the whole silhouette, 63 % when each
+chain's flow starts from that whole-silhouette flow. The same measurement showed a flow kernel
+fault: a mask pixel without a 4-neighbour in the mask (a thin part of a chain's render touching
+the rest only diagonally) was solved from its data term alone, which is nearly singular along an
+image edge, and sent one core flow to 1e8 px; such pixels now take the harmonic extension of
+their neighbours (rigid results unchanged: the demo's poses are identical). The first failure
+of the Table II analogue moves by tens of frames with any small change, so ``bench_table2.py
+--reset`` counts failures instead: every frame with a knee or elbow error above 30 deg or a
+limb's mean vertex error above 10 cm is one, and tracking restarts from the true pose there.
+640x480, 4 cameras, all cues, 180 frames at 120 fps, at 120 / 40 / 30 / 24 fps:
+
+| chain flows | failures | mean knee+elbow (deg), failed frames included |
+|---|---|---|
+| on their own | 5 / 18 / 22 / 24 (of 179 / 59 / 44 / 35 frames) | 1.47 / 3.83 / 5.77 / 8.65 |
+| started from the whole silhouette's flow | 3 / 12 / 14 / 17 | 1.46 / 3.17 / 4.99 / 6.20 |
+
+Almost every failure is an arm (a limb's vertex error, not a knee), at each rate in the same
+phases of the gait. Two causes seen: the dark, weakly shaded forearm in front of the dark torso
+or behind it, where the flow finds a fraction of a 16-20 px motion at a confidence no lower than
+where it is right (40 fps, one step, per camera: 1 % and 25 % of the motion found in two views,
+84 % and 71 % in the others); and the shoulder twist while an elbow is straight (above). Without
+restarts (3 consecutive frames over the limits): first failure 44 / 6 / 8 / 5 -> 45 / 30 / 28 /
+20, mean 8.1 / 22.9 / 27.9 / 39.7 -> 6.3 / 13.4 / 28.9 / 30.1 deg.
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
 when no pose could be estimated and no contour was found, or when the model leaves every view;
@@ -742,12 +769,25 @@ class Tracker:
         group_of = self._flow_groups()
         pixel_groups = np.where(render.mask, group_of[np.maximum(render.segment_ids, 0)], -1)
         vertex_groups = group_of[self.model.vertex_segments]
-        parts = []
+        whole = None
+        if self.config.articulated_flow_group_seed:
+            # One flow over the whole silhouette first: its coarse levels reach motions that a
+            # thin limb's own pyramid, cut short by the limb's small ROI, cannot.
+            whole = compute_flow(
+                self._previous_grey[c], grey[c], mask=render.paste(render.mask, fill=False),
+                weights=weights, roi=render.roi, config=flow_config, initial_flow=initial_flow,
+            )
+            start = np.nan_to_num(whole.full_flow(fill=0.0))
+        elif initial_flow is not None:
+            start = render.paste(initial_flow, fill=0.0)
+        else:
+            start = None
+        parts, skipped = [], np.zeros(len(vertex_groups), bool)
         for g in np.unique(pixel_groups[pixel_groups >= 0]):
             local = pixel_groups == g
             if np.count_nonzero(local) < _MIN_FLOW_GROUP_PIXELS:
+                skipped |= vertex_groups == g
                 continue
-            start = None if initial_flow is None else render.paste(initial_flow, fill=0.0)
             result = compute_flow(
                 self._previous_grey[c], grey[c], mask=render.paste(local, fill=False),
                 weights=weights, config=flow_config, initial_flow=start,
@@ -756,6 +796,13 @@ class Tracker:
             parts.append(flow_correspondences(
                 result, render.vertices_pixels, visible, self.model.vertices,
                 self.model.vertex_segments, c, occluded=self._occluded_vertices[c],
+            ))
+        if whole is not None and skipped.any():
+            # groups too small for a flow of their own sample the whole silhouette's flow
+            parts.append(flow_correspondences(
+                whole, render.vertices_pixels, render.visible_vertices & skipped,
+                self.model.vertices, self.model.vertex_segments, c,
+                occluded=self._occluded_vertices[c],
             ))
         parts = [p for p in parts if len(p)]
         if not parts:
