@@ -120,7 +120,10 @@ chain's flow starts from that whole-silhouette flow. The same measurement showed
 fault: a mask pixel without a 4-neighbour in the mask (a thin part of a chain's render touching
 the rest only diagonally) was solved from its data term alone, which is nearly singular along an
 image edge, and sent one core flow to 1e8 px; such pixels now take the harmonic extension of
-their neighbours (rigid results unchanged: the demo's poses are identical). The first failure
+their neighbours. Rigid objects rarely have such pixels: the demo's poses are identical, the
+RBOT-style set went from 97.2 / 96.0 / 92.8 / 88.8 to 97.3 / 96.1 / 93.2 / 88.3 % success at S =
+1 / 2 / 3 / 4, and the teapot among moving occluders, without occlusion detection, is now lost
+at frame 89, where an occluder had disturbed it to 3 deg before. The first failure
 of the Table II analogue moves by tens of frames with any small change, so ``bench_table2.py
 --reset`` counts failures instead: every frame with a knee or elbow error above 30 deg or a
 limb's mean vertex error above 10 cm is one, and tracking restarts from the true pose there.
