@@ -219,7 +219,8 @@ def _cell(result) -> str:
     errors = result["angle_errors"]
     text = f"{errors.mean():.2f} ± {errors.std():.2f}"
     if result["resets"] is not None:
-        text += f" ({len(result['resets'])} failures in {len(errors)} frames)"
+        count = len(result["resets"])
+        text += f" ({count} failure{'s' if count != 1 else ''} in {len(errors)} frames)"
     elif result["failure"] is not None:
         cause = "/".join(result["failure_cause"])
         text += f" (fails at {result['failure']}, @120: {result['failure_source_frame']}, {cause})"
