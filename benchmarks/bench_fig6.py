@@ -16,6 +16,14 @@ diameter, rounds used, median time per region step) and writes a plot of error a
 Run: ``python benchmarks/bench_fig6.py [--quick] [--plot fig6.png] [--json out.json]
 [--set field=value ...]`` (``--set`` overrides RegionConfig fields, e.g. ``--set
 num_iter=10``; ``--compare before.json`` adds the columns of an earlier run).
+
+``--scales 0.25,0.5,1`` refines coarse to fine instead (not what the tracker does): the same
+rounds on images and cameras scaled to 1/4, then 1/2, then full size, each level from the
+pose of the coarser one; ``--rounds`` and ``--tol`` set each level's limits. Measured (30
+rounds, tol 2e-4, % of the diameter after refinement, θ = 1 / 2 / 5 / 10 / 15 / 20): puncher
+0.44 / 0.42 / 1.08 / 1.08 / 0.98 / 0.99 against 0.43 / 0.44 / 0.35 / 3.31 / 39.2 / 30.7 at full
+size only (15 rounds); the tea box does not gain (its bottom band has the table's colour at
+every scale).
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ import json
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from cuetrack.cues.region import RegionConfig, RegionCue
@@ -70,42 +79,61 @@ def vertex_error_mm(model, a, b) -> float:
     )
 
 
-def refine(sequence, theta: float, base: RegionConfig, tracker: TrackerConfig) -> dict:
-    """One Fig. 6 refinement of frame 0; errors in mm, rounds, step times."""
-    model, cameras = sequence.model, list(sequence.cameras)
-    images = sequence.images(0)
+def scaled_views(cameras, images, scale: float):
+    """The cameras and images of a coarser level: sizes times ``scale`` (area averaging)."""
+    if scale == 1:
+        return list(cameras), list(images)
+    views = [c.with_size(max(round(c.width * scale), 1), max(round(c.height * scale), 1)) for c in cameras]
+    resized = [
+        cv2.resize(np.asarray(image), (view.width, view.height), interpolation=cv2.INTER_AREA)
+        for image, view in zip(images, views)
+    ]
+    return views, resized
+
+
+def refine(
+    sequence, theta: float, base: RegionConfig, tracker: TrackerConfig, *,
+    scales=(1.0,), max_rounds: int = MAX_ROUNDS, tol: float | None = None,
+) -> dict:
+    """One Fig. 6 refinement of frame 0; errors in mm, rounds, step times. With several
+    ``scales`` (e.g. 0.25, 0.5, 1), the rounds run on images and cameras scaled down first,
+    each level starting from the pose of the coarser one (``max_rounds`` per level)."""
+    model = sequence.model
     truth = sequence.gt_poses[0]
-    cues = [RegionCue(base) for _ in cameras]
     solver = GaussNewtonSolver(tracker.solver)
     pose = perturbed_pose(truth, theta, model)
     initial = vertex_error_mm(model, pose, truth)
-    tol = tracker.refinement_tol * model.diameter
+    tol = (tracker.refinement_tol if tol is None else tol) * model.diameter
     curve = [initial]
     step_ms = []
     rounds = 0
-    for _ in range(MAX_ROUNDS):
-        contour = []
-        for c, camera in enumerate(cameras):
-            render = render_tracking(model, pose, camera, margin=tracker.roi_margin_px)
-            if not render.mask.any():
-                continue
-            cues[c].config = region_config(base, render)
-            start = time.perf_counter()
-            correspondences, _ = cues[c].step(c, images[c], render)
-            step_ms.append(1e3 * (time.perf_counter() - start))
-            contour.append(correspondences)
-        fused = fuse(contour, [], [], tracker.fusion)
-        if not fused:
-            break
-        result = solver.solve(model, cameras, fused, pose)
-        if not result.pose_estimated:
-            break
-        rounds += 1
-        moved = 1e-3 * vertex_error_mm(model, pose, result.pose)
-        pose = result.pose
-        curve.append(vertex_error_mm(model, pose, truth))
-        if moved < tol:
-            break
+    for scale in scales:
+        cameras, images = scaled_views(sequence.cameras, sequence.images(0), scale)
+        cues = [RegionCue(base) for _ in cameras]
+        margin = max(4, round(tracker.roi_margin_px * scale))
+        for _ in range(max_rounds):
+            contour = []
+            for c, camera in enumerate(cameras):
+                render = render_tracking(model, pose, camera, margin=margin)
+                if not render.mask.any():
+                    continue
+                cues[c].config = region_config(base, render)
+                start = time.perf_counter()
+                correspondences, _ = cues[c].step(c, images[c], render)
+                step_ms.append(1e3 * (time.perf_counter() - start))
+                contour.append(correspondences)
+            fused = fuse(contour, [], [], tracker.fusion)
+            if not fused:
+                break
+            result = solver.solve(model, cameras, fused, pose)
+            if not result.pose_estimated:
+                break
+            rounds += 1
+            moved = 1e-3 * vertex_error_mm(model, pose, result.pose)
+            pose = result.pose
+            curve.append(vertex_error_mm(model, pose, truth))
+            if moved < tol:
+                break
     return {
         "initial_mm": initial,
         "final_mm": curve[-1],
@@ -138,6 +166,15 @@ def main(argv=None) -> dict:
     parser.add_argument(
         "--window", default="", help="ρ relative to sqrt(area) and its upper bound, e.g. 0.09,24"
     )
+    parser.add_argument(
+        "--scales", default="1", help="image scales refined in turn, coarse first, e.g. 0.25,0.5,1"
+    )
+    parser.add_argument("--rounds", type=int, default=MAX_ROUNDS, help="most rounds per scale")
+    parser.add_argument(
+        "--tol", type=float, default=None,
+        help="stop a scale when a round moves the vertices less than this times the diameter "
+        "(default: TrackerConfig.refinement_tol)",
+    )
     args = parser.parse_args(argv)
     if args.window:
         relative, high = (float(v) for v in args.window.split(","))
@@ -158,6 +195,9 @@ def main(argv=None) -> dict:
         for label, spec in OBJECTS.items()
         if not args.objects or spec[0] in args.objects.split(",")
     }
+    scales = tuple(float(v) for v in args.scales.split(","))
+    if not all(0 < v <= 1 for v in scales):
+        parser.error(f"expected scales in (0, 1], got {args.scales!r}")
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
     results = {"config": {k: str(v) for k, v in overrides.items()}, "runs": {}}
@@ -165,10 +205,14 @@ def main(argv=None) -> dict:
         sequence = open_sequence(sequence_dir(preset, options, cache))
         # warm up the compiled kernels outside the timings
         refine(sequence, 1, base, tracker)
-        results["runs"][label] = {str(t): refine(sequence, t, base, tracker) for t in thetas}
+        options = {"scales": scales, "max_rounds": args.rounds, "tol": args.tol}
+        results["runs"][label] = {
+            str(t): refine(sequence, t, base, tracker, **options) for t in thetas
+        }
 
     previous = json.loads(Path(args.compare).read_text())["runs"] if args.compare else {}
-    print(f"RegionConfig overrides: {overrides or 'none'}\n")
+    print(f"RegionConfig overrides: {overrides or 'none'}; scales {args.scales}, at most "
+          f"{args.rounds} rounds per scale, tol {args.tol or tracker.refinement_tol:g}\n")
     header = "| object | θ | before mm (%d) | after mm (%d) | rounds | step ms |"
     rule = "|---|---|---|---|---|---|"
     if previous:
