@@ -367,7 +367,7 @@ def test_grouped_flow_smooths_within_each_group(running_track, monkeypatch):
         TrackerConfig(articulated_flow_groups="limbs")
 
 
-def _arm_flow_error(scene, config, step: int) -> float:
+def _arm_flow_error(scene, config, step: int) -> tuple[float, float]:
     """Median endpoint error (px) of the flow correspondences on the arms, one step of ``step``
     frames from the true pose, 2 cameras; and the median true motion (px) of those points."""
     captured = []
