@@ -98,21 +98,23 @@ def articulated_config(
     cues,
     *,
     grey: bool,
-    flow_sampling: str = "auto",
-    flow_weight: float = 1.0,
+    flow_sampling: str | None = None,
+    flow_weight: float | None = None,
     paper: bool = False,
     overrides=(),
 ) -> TrackerConfig:
     """The tracker's defaults for these cues (after ``overrides``, ``KEY=VALUE`` as in
-    ``cuetrack track --set``), grey region statistics for grey cameras; with ``paper``, robust
-    flow smoothness and no SIFT homography check (see the module docstring)."""
+    ``cuetrack track --set``), grey region statistics for grey cameras; ``flow_sampling`` and
+    ``flow_weight`` (``FusionConfig.flow_weight_factor``) replace the config's where given; with
+    ``paper``, robust flow smoothness and no SIFT homography check (see the module docstring)."""
     config = build_config(None, list(overrides), ",".join(cues))
-    config = dataclasses.replace(
-        config,
-        region_grey=grey,
-        flow_sampling=flow_sampling,
-        fusion=dataclasses.replace(config.fusion, flow_weight_factor=flow_weight),
-    )
+    config = dataclasses.replace(config, region_grey=grey)
+    if flow_sampling is not None:
+        config = dataclasses.replace(config, flow_sampling=flow_sampling)
+    if flow_weight is not None:
+        config = dataclasses.replace(
+            config, fusion=dataclasses.replace(config.fusion, flow_weight_factor=flow_weight)
+        )
     if paper:
         config = dataclasses.replace(
             config, flow=FlowConfig(robust_smoothness=True), sift=SiftConfig(geometric_model="none")
@@ -275,7 +277,10 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rates", default="120,40,30,24")
     parser.add_argument("--combinations", default=",".join(COMBINATIONS))
-    parser.add_argument("--flow-sampling", default="auto", choices=("auto", "vertices", "pixels"))
+    parser.add_argument(
+        "--flow-sampling", default=None, choices=("auto", "vertices", "pixels"),
+        help="TrackerConfig.flow_sampling (default: the config's)",
+    )
     parser.add_argument(
         "--paper-config", action="store_true",
         help="robust flow smoothness and no SIFT homography check instead of the tracker's defaults",
@@ -285,8 +290,8 @@ def main(argv=None) -> int:
         help="flow passes of the motion-cue prediction (1: the tracker as it is)",
     )
     parser.add_argument(
-        "--flow-weight", type=float, default=1.0,
-        help="FusionConfig.flow_weight_factor (paper: 1)",
+        "--flow-weight", type=float, default=None,
+        help="FusionConfig.flow_weight_factor (default: the config's, 1 as in the paper)",
     )
     parser.add_argument("--out", type=Path, default=Path("table2_out"), help="folder for the plot")
     parser.add_argument("--no-timing", action="store_true", help="skip the per-frame timing runs")
@@ -314,8 +319,9 @@ def main(argv=None) -> int:
 
     print(
         f"# Table II analogue: running-4cam, {size}, {num_cameras} cameras, {frames} source frames "
-        f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling}, "
-        f"prediction passes {args.prediction_passes}, flow weight {args.flow_weight:g}"
+        f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling or 'default'}, "
+        f"prediction passes {args.prediction_passes}, flow weight "
+        f"{'default' if args.flow_weight is None else f'{args.flow_weight:g}'}"
         + "".join(f", {o}" for o in args.set)
         + "\n"
     )
