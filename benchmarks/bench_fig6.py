@@ -83,7 +83,10 @@ def scaled_views(cameras, images, scale: float):
     """The cameras and images of a coarser level: sizes times ``scale`` (area averaging)."""
     if scale == 1:
         return list(cameras), list(images)
-    views = [c.with_size(max(round(c.width * scale), 1), max(round(c.height * scale), 1)) for c in cameras]
+    views = [
+        c.with_size(max(round(c.width * scale), 1), max(round(c.height * scale), 1))
+        for c in cameras
+    ]
     resized = [
         cv2.resize(np.asarray(image), (view.width, view.height), interpolation=cv2.INTER_AREA)
         for image, view in zip(images, views)
@@ -100,6 +103,7 @@ def refine(
     each level starting from the pose of the coarser one (``max_rounds`` per level)."""
     model = sequence.model
     truth = sequence.gt_poses[0]
+    full_images = sequence.images(0)
     solver = GaussNewtonSolver(tracker.solver)
     pose = perturbed_pose(truth, theta, model)
     initial = vertex_error_mm(model, pose, truth)
@@ -108,7 +112,7 @@ def refine(
     step_ms = []
     rounds = 0
     for scale in scales:
-        cameras, images = scaled_views(sequence.cameras, sequence.images(0), scale)
+        cameras, images = scaled_views(sequence.cameras, full_images, scale)
         cues = [RegionCue(base) for _ in cameras]
         margin = max(4, round(tracker.roi_margin_px * scale))
         for _ in range(max_rounds):

@@ -194,7 +194,7 @@ class TrackerConfig:
         frames (24 fps) from the true pose (running-4cam, 640x480, 4 cameras, flow only): the
         arms' flow found 19 % of their motion (median 19 px) on its own, 50 % with one flow over
         the whole silhouette (``"none"``), 63 % seeded; over 1 frame, seeded and unseeded agree
-        (knee+elbow error 0.20 / 0.21 deg). It costs one more flow per camera and frame: full
+        (knee+elbow error 0.202 deg seeded, 0.206 unseeded). It costs one more flow per camera and frame: full
         body, 4 views at 640x480, 0.43 -> 0.56-0.62 s per frame. Tracking measurements in the
         tracker's Notes.
     articulated_prior_relative_curvature : bool
