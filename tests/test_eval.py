@@ -198,7 +198,7 @@ def test_evaluate_run_and_report(tmp_path, box, camera, rng):
             json.dumps(
                 {
                     "frame": f,
-                    "status": "lost" if f >= 6 else "ok",
+                    "status": "lost" if f in (2, 6, 7) else "ok",
                     "timings_ms": {"flow": 500.0},
                     "ms_per_frame": 1500.0,
                 }
@@ -211,10 +211,18 @@ def test_evaluate_run_and_report(tmp_path, box, camera, rng):
     assert evaluation.failure_frame == 6
     assert evaluation.errors.missing.tolist() == [False] * 9 + [True]
     assert evaluation.diagnostics["lost_frames"] == 3
+    # frames 6-8 are over the failure limits, 1-5 within them (0 is the start, 9 missing)
+    assert evaluation.summary["lost_detector"] == {
+        "frames_over_limits": 3,
+        "flagged_over_limits": 2,
+        "frames_within_limits": 5,
+        "flagged_within_limits": 1,
+    }
     assert evaluation.diagnostics["mean_timings_ms"] == {"flow": 500.0, "per_frame": 1500.0}
     paths = write_report(evaluation, run)
     text = paths["markdown"].read_text()
     assert "failed at frame: **6**" in text and "rotation error 15.0 deg" in text
+    assert "flagged 2 of 3 frames over them and 1 of 5 frames within them" in text
     assert paths["plot"].stat().st_size > 1000
     lines = paths["csv"].read_text().splitlines()
     assert (

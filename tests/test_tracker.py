@@ -31,6 +31,11 @@ def _errors(run_dir):
     return np.array([r["rotation_error_deg"] for r in rows]), np.array([r["translation_error_mm"] for r in rows])
 
 
+def _statuses(run_dir):
+    rows = [json.loads(line) for line in (Path(run_dir) / "diagnostics.jsonl").read_text().splitlines()]
+    return np.array([r["status"] for r in rows if "rotation_error_deg" in r])
+
+
 def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     sequence = open_sequence(teabox)
     all_cues = track_sequence(sequence, tmp_path / "all", TrackerConfig(), overlays=False, progress=False)
@@ -42,6 +47,10 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     _, trans_region = _errors(tmp_path / "region")
     # Region cues alone cannot follow ~14 px per frame (paper Fig. 5): measured > 80 mm at frame 1.
     assert trans_region.max() > 30.0
+    # The lost-track detector stays quiet on the tracked run and fires on the lost one.
+    assert not (_statuses(tmp_path / "all") == "lost").any()
+    lost_frames = trans_region > 21.0  # 10 % of the box's diameter
+    assert (_statuses(tmp_path / "region")[lost_frames] == "lost").any()
 
 
 def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):

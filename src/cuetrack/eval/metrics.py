@@ -362,6 +362,9 @@ def evaluate(
             name: _stats(errors.joint_deg[:, j]) for j, name in enumerate(errors.joint_names)
         }
         summary["all_joints_deg"] = _stats(errors.joint_deg.ravel())
+    flagged = (diagnostics or {}).get("lost_frame_numbers")
+    if flagged is not None and errors.frames.size:
+        summary["lost_detector"] = _lost_detector_check(errors, {int(f) for f in flagged})
     criteria = {
         "failure": f"first frame with no estimate, rotation error > {FAILURE_ROTATION_DEG:g} deg, vertex error > "
         f"{FAILURE_VERTEX_FRACTION:.0%} of the diameter ({FAILURE_VERTEX_FRACTION * errors.diameter_mm:.1f}"
@@ -375,8 +378,29 @@ def evaluate(
     )
 
 
+def _lost_detector_check(errors: PoseErrors, flagged: set) -> dict:
+    """How the tracker's lost-track flags (frame numbers) match the frames over the failure
+    limits (rotation or vertex error, as in :func:`failure_frame`; the first frame and frames
+    without an estimate left out)."""
+    later = errors.frames > errors.frames.min()
+    if errors.missing is not None:
+        later &= ~errors.missing
+    with np.errstate(invalid="ignore"):
+        over = (errors.rotation_deg > FAILURE_ROTATION_DEG) | (
+            errors.vertex_mm > FAILURE_VERTEX_FRACTION * errors.diameter_mm
+        )
+    is_flagged = np.array([int(f) in flagged for f in errors.frames], bool)
+    return {
+        "frames_over_limits": int((over & later).sum()),
+        "flagged_over_limits": int((over & later & is_flagged).sum()),
+        "frames_within_limits": int((~over & later).sum()),
+        "flagged_within_limits": int((~over & later & is_flagged).sum()),
+    }
+
+
 def summarize_diagnostics(path) -> dict:
-    """Summary of a run's ``diagnostics.jsonl``: frames, lost-track count, mean timings (ms).
+    """Summary of a run's ``diagnostics.jsonl``: frames, lost-track count and frame numbers,
+    mean timings (ms).
 
     Recognised keys (all optional): ``status`` (``"lost"``, ``"bad_frame"``), ``lost`` /
     ``lost_track`` (bool), ``timings_ms`` (dict, milliseconds per stage), ``timings`` (dict,
@@ -396,9 +420,10 @@ def summarize_diagnostics(path) -> dict:
             if number == len(lines):
                 break  # interrupted write
             raise FileFormatError(path, f"invalid JSON on line {number}") from None
-    lost = sum(
-        1 for r in records if r.get("lost") or r.get("lost_track") or r.get("status") == "lost"
-    )
+    lost_records = [
+        r for r in records if r.get("lost") or r.get("lost_track") or r.get("status") == "lost"
+    ]
+    lost = len(lost_records)
     bad = sum(1 for r in records if r.get("status") == "bad_frame")
     timings: dict[str, list] = {}
     for r in records:
@@ -413,6 +438,7 @@ def summarize_diagnostics(path) -> dict:
     return {
         "frames": len(records),
         "lost_frames": lost,
+        "lost_frame_numbers": [int(r["frame"]) for r in lost_records if isinstance(r.get("frame"), int)],
         "bad_frames": bad,
         "mean_timings_ms": {k: float(np.mean(v)) for k, v in timings.items()},
     }

@@ -65,6 +65,13 @@ def markdown_summary(evaluation: Evaluation) -> str:
             "",
             f"Diagnostics: {d.get('frames', 0)} frames, {d.get('lost_frames', 0)} flagged lost.",
         ]
+        check = evaluation.summary.get("lost_detector")
+        if check:
+            lines.append(
+                f"Lost-track detector against the failure limits: flagged {check['flagged_over_limits']} of "
+                f"{check['frames_over_limits']} frames over them and {check['flagged_within_limits']} of "
+                f"{check['frames_within_limits']} frames within them."
+            )
         timings = d.get("mean_timings_s") or {}
         if timings:
             lines.append(

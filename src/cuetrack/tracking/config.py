@@ -244,7 +244,23 @@ class TrackerConfig:
         Weighted Gauss-Newton, Eqs. (4)-(5).
     lost_agreement_threshold : float
         The lost-track detector fires when the agreement between the segmented region and the
-        projected silhouette (IoU, averaged over cameras) falls below this.
+        projected silhouette (IoU, the lowest over the cameras) falls below this. Default 0.9
+        (see ``lost_if_unconverged`` for the measurement; 0.5 flagged none of the lost frames).
+    lost_if_unconverged : bool
+        The lost-track detector also fires when the refinement used all
+        ``max_refinement_iter`` rounds (at least 2) without the pose settling below
+        ``refinement_tol``: the cues keep pulling the pose in different directions. Measured
+        with ``benchmarks/bench_lost.py`` on 73 runs (the RBOT-style set with restarts;
+        teabox-fast, all cues and region only; stereo-noise σ = 80, all cues and region only;
+        occluders with and without occlusion detection; puncher-noise; the tea box leaving the
+        frame and at a fifth of its size): of 281 lost frames (rotation error over 10° or
+        translation over 10 % of the diameter) and 3 330 tracked ones (under 5° and 5 %), IoU
+        under 0.5 (the former rule) flagged none of either; IoU under 0.9 flags 14 % of the lost
+        frames and no tracked one; with this rule too, 39 % of the lost frames and 0.6 % of the
+        tracked ones (20; 17 of them under noise or occlusion: 6 in puncher-noise and
+        stereo-noise σ = 80, 11 in the RBOT-style noisy and occluded variants). Of the 5 runs
+        lost for good, 3 were flagged at their first lost frame, one 3 frames later
+        (puncher-noise) and one not at all (stereo-noise σ = 80, region only).
     """
 
     cues: tuple = CUES
@@ -279,7 +295,8 @@ class TrackerConfig:
     articulated_prior_relative_curvature: bool = True
     arbitrate_predictions: bool = True
     num_threads: int = 0
-    lost_agreement_threshold: float = 0.5
+    lost_agreement_threshold: float = 0.9
+    lost_if_unconverged: bool = True
     region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False, color_space="lab"))
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
     flow: FlowConfig = field(default_factory=lambda: FlowConfig(smoothness_weight=200.0))

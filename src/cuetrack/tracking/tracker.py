@@ -143,7 +143,9 @@ restarts (3 consecutive frames over the limits): first failure 44 / 6 / 8 / 5 ->
 20, mean 8.1 / 22.9 / 27.9 / 39.7 -> 6.3 / 13.4 / 28.9 / 30.1 deg.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
-projected silhouette by less than ``lost_agreement_threshold`` (IoU averaged over cameras),
+projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
+cameras), when the refinement used every allowed round without settling
+(``lost_if_unconverged``; the config doc has the measured detection and false-alarm rates),
 when no pose could be estimated and no contour was found, or when the model leaves every view;
 in the last case the frame keeps the last pose (``pose_reverted`` in the diagnostics), since an
 object seen in the last frame does not leave every view in one frame.
@@ -560,6 +562,7 @@ class Tracker:
         # Step 5: refinement with region cues.
         t0 = time.perf_counter()
         num_refinements = 0
+        exhausted = False  # every allowed round ran without the pose settling
         region_diag = {}
         last_solve = prediction
         contour_corrs: list[Correspondences] = []
@@ -614,8 +617,11 @@ class Tracker:
                     # linear convergence: the next round would move about change^2 / last_change
                     break
                 last_change = change
+            else:
+                exhausted = cfg.max_refinement_iter > 1
         timings["refinement"] = 1e3 * (time.perf_counter() - t0)
         diagnostics["refinement_iterations"] = num_refinements
+        diagnostics["refinement_converged"] = not exhausted
         diagnostics["solver"] = _solver_summary(last_solve)
 
         # Step 6: renders at the final pose, occlusion detection and appearance update.
@@ -636,6 +642,8 @@ class Tracker:
         lost_measure = _lost_measure(region_diag)
         status = "ok"
         if lost_measure is not None and lost_measure < cfg.lost_agreement_threshold:
+            status = "lost"
+        if exhausted and cfg.lost_if_unconverged:
             status = "lost"
         if last_solve is not None and not last_solve.pose_estimated and not contour_corrs:
             status = "lost"
@@ -1109,8 +1117,9 @@ def _solver_summary(result) -> dict | None:
 
 
 def _lost_measure(region_diag: dict) -> float | None:
+    """The lowest agreement (IoU of segmentation and projected silhouette) over the cameras."""
     values = [v.get("agreement") for v in region_diag.values() if isinstance(v, dict) and v.get("agreement") is not None]
-    return float(np.mean(values)) if values else None
+    return float(np.min(values)) if values else None
 
 
 def pose_error(a: Pose, b: Pose) -> tuple[float, float]:
