@@ -25,15 +25,18 @@ def teabox(tmp_path_factory):
     return path
 
 
-def _errors(run_dir):
+def _tracked_rows(run_dir):
     rows = [json.loads(line) for line in (Path(run_dir) / "diagnostics.jsonl").read_text().splitlines()]
-    rows = [r for r in rows if "rotation_error_deg" in r]
+    return [r for r in rows if "rotation_error_deg" in r]
+
+
+def _errors(run_dir):
+    rows = _tracked_rows(run_dir)
     return np.array([r["rotation_error_deg"] for r in rows]), np.array([r["translation_error_mm"] for r in rows])
 
 
 def _statuses(run_dir):
-    rows = [json.loads(line) for line in (Path(run_dir) / "diagnostics.jsonl").read_text().splitlines()]
-    return np.array([r["status"] for r in rows if "rotation_error_deg" in r])
+    return np.array([r["status"] for r in _tracked_rows(run_dir)])
 
 
 def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
