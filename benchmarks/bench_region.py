@@ -11,7 +11,10 @@ Prints Markdown tables:
 3. the contour-length weight ν (Eq. 11): segmentation overlap with the true silhouette from a
    shifted shape prior, and the drift away from the prior on a featureless image;
 4. a region-only 3D refinement (tracking render, region step, Gauss-Newton solver, repeated)
-   of a textured box in one camera, closest against regularised matching.
+   of a textured box in one camera, closest against regularised matching;
+5. noise-adaptive pre-smoothing of the features (``denoise_per_grey_level``) against noise σ
+   0-80: the estimated noise level, the smoothing, the segmentation's overlap and the 2D
+   tracker's error, with the tracker's region config.
 
 Run: ``python benchmarks/bench_region.py [--quick]``.
 """
@@ -29,7 +32,9 @@ from cuetrack.cues.region import (
     RegionConfig,
     RegionCue,
     RegionRenderArrays,
+    denoise_sigma,
     estimate_densities,
+    estimate_noise_level,
     evolve_level_set,
     image_features,
     signed_distance,
@@ -371,6 +376,60 @@ def bench_region_only_3d(noises, iterations: int) -> None:
     print()
 
 
+# --------------------------------------------------------------------------- 5. denoising
+
+
+def bench_denoising(factors, noises, seeds: int, tracker_iterations: int) -> None:
+    polygon = blob_polygon()
+    truth = pose_matrix(240, 180, 0.0)
+    true_mask = rasterise(polygon, truth)
+    arrays = render(polygon, pose_matrix(246, 175, np.radians(3.0)))
+    x0, y0, x1, y1 = arrays.roi
+    true_local = true_mask[y0:y1, x0:x1]
+    base = TrackerConfig().region_for_silhouette(int(np.count_nonzero(true_mask)))
+    print("### Noise-adaptive pre-smoothing of the features\n")
+    print(
+        "The tracker's region config (CIELAB, no texture, ρ = "
+        f"{base.window_sigma} px) with ``denoise_per_grey_level`` f: estimated noise level of the"
+        " region of interest, the smoothing σ it gives, IoU of the segmentation with the true"
+        " silhouette after 3 steps from the prior 7.8 px and 3° off (prior's IoU "
+        f"{_iou(arrays.mask, true_local):.3f}), and the 2D region-only tracker (as in the matching"
+        f" table, {tracker_iterations} steps from 8 px and 4° off), mean over {seeds} seeds.\n"
+    )
+    print("| noise σ | estimate | f | smoothing px | IoU | tracker px | tracker ° |")
+    print("|---|---|---|---|---|---|---|")
+    for noise in noises:
+        images = [
+            textured_image(np.random.default_rng(400 + seed), true_mask, noise)
+            for seed in range(seeds)
+        ]
+        estimate = np.mean([estimate_noise_level(im, arrays.roi) for im in images])
+        for factor in factors:
+            config = dataclasses.replace(base, denoise_per_grey_level=factor)
+            ious, translations, angles, sigmas = [], [], [], []
+            for image in images:
+                sigmas.append(denoise_sigma(image, arrays.roi, config))
+                cue = RegionCue(config)
+                for _ in range(3):
+                    cue.step(0, image, arrays)
+                ious.append(_iou(cue.segmentation(0)[0] > 0, true_local))
+                pose = pose_matrix(248, 174, np.radians(4.0))
+                cue = RegionCue(config)
+                for _ in range(tracker_iterations):
+                    correspondences, _ = cue.step(0, image, render(polygon, pose))
+                    if len(correspondences) < 10:
+                        break
+                    pose = fit_pose(correspondences.points_model, correspondences.pixels)
+                translation, angle = pose_error(pose, truth)
+                translations.append(translation)
+                angles.append(angle)
+            print(
+                f"| {noise:.0f} | {estimate:.1f} | {factor:g} | {np.mean(sigmas):.2f} | "
+                f"{np.mean(ious):.4f} | {np.mean(translations):.2f} | {np.mean(angles):.2f} |"
+            )
+    print()
+
+
 def _iou(a, b) -> float:
     return float(np.count_nonzero(a & b) / np.count_nonzero(a | b))
 
@@ -380,8 +439,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repetitions and seeds")
     parser.add_argument(
         "--sections",
-        default="timing,matching,nu,3d",
-        help="comma-separated subset of timing, matching, nu, 3d",
+        default="timing,matching,nu,3d,denoise",
+        help="comma-separated subset of timing, matching, nu, 3d, denoise",
     )
     args = parser.parse_args()
     quick = args.quick
@@ -396,6 +455,10 @@ def main() -> None:
         bench_curvature_weight([0, 0.5, 1, 2, 4, 8], [20, 40, 60], seeds=1 if quick else 2)
     if "3d" in sections:
         bench_region_only_3d([0, 40], iterations=15)
+    if "denoise" in sections:
+        bench_denoising(
+            [0, 0.015, 0.025], [0, 20, 40, 60, 80], seeds=2 if quick else 4, tracker_iterations=10
+        )
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ from cuetrack.cues.region import (
     RegionDensities,
     RegionRenderArrays,
     estimate_densities,
+    estimate_noise_level,
     evolve_level_set,
     image_features,
     signed_distance,
@@ -545,3 +546,71 @@ def test_prior_relative_curvature_keeps_a_thin_part_of_the_prior():
         assert _iou(phi > 0, prior) > 0.9
     assert kept[False] < 0.97  # about 2 px of the tip lost
     assert kept[True] > 0.99
+
+
+def _box_on_ramp():
+    """A blue box on a grey background with a brightness ramp (planar: no noise to find)."""
+    yy, xx = np.mgrid[:120, :120]
+    image = np.empty((120, 120, 3), np.float32)
+    image[:] = (120, 110, 100)
+    box = (abs(xx - 60) < 30) & (abs(yy - 60) < 25)
+    image[box] = (60, 70, 150)
+    image += (0.3 * xx)[..., None].astype(np.float32)
+    return image, box
+
+
+def test_noise_level_of_white_noise_beside_edges(rng):
+    clean, _ = _box_on_ramp()
+    assert estimate_noise_level(clean) < 0.5
+    for sigma in (10.0, 30.0, 60.0):
+        noisy = clean + rng.normal(0, sigma, clean.shape).astype(np.float32)
+        assert estimate_noise_level(noisy) == pytest.approx(sigma, rel=0.08)
+        grey_part = estimate_noise_level(noisy[..., 0], (10, 10, 110, 110))
+        assert grey_part == pytest.approx(sigma, rel=0.1)
+    assert estimate_noise_level(clean, (0, 0, 2, 2)) == 0.0
+
+
+def test_denoising_leaves_clean_images_and_improves_noisy_segmentation():
+    clean, box = _box_on_ramp()
+    plain = RegionConfig(texture=False, color_space="lab", window_sigma=8.0)
+    denoised = dataclasses.replace(plain, denoise_per_grey_level=0.025)
+    roi = (0, 0, 120, 120)
+    np.testing.assert_array_equal(
+        image_features(clean, roi, denoised), image_features(clean, roi, plain)
+    )
+
+    def render(mask):
+        points = np.zeros((120, 120, 3), np.float32)
+        return RegionRenderArrays(mask, None, points, np.zeros((120, 120), np.int32), roi)
+
+    shifted = np.roll(box, 4, axis=1)
+    scores = {}
+    for name, config in (("plain", plain), ("denoised", denoised)):
+        ious = []
+        for seed in range(3):
+            noise = np.random.default_rng(seed).normal(0, 60, clean.shape)
+            image = np.clip(clean + noise, 0, 255).astype(np.float32)
+            cue = RegionCue(config)
+            cue.learn(0, image, render(box))
+            cue.step(0, image, render(shifted))
+            inside = cue.segmentation(0)[0] > 0
+            ious.append((inside & box).sum() / (inside | box).sum())
+        scores[name] = float(np.mean(ious))
+    # measured: 0.90 without, 0.95-0.96 with the smoothing (noise of 58 grey values: 1.45 px)
+    assert scores["denoised"] > scores["plain"] + 0.03
+
+
+def test_denoised_features_of_a_region_are_those_of_a_larger_region(rng):
+    # the cache's margin covers the largest smoothing (here every region saturates it)
+    image = rng.uniform(0, 255, (90, 100, 3)).astype(np.float32)
+    config = RegionConfig(texture_sigma=1.5, denoise_per_grey_level=1.0, max_denoise_sigma=2.0)
+    small, big = (30, 25, 70, 60), (10, 5, 95, 85)
+    inner = image_features(image, small, config)
+    outer = image_features(image, big, config)[20:55, 20:60]
+    np.testing.assert_allclose(inner, outer, rtol=0, atol=1e-3)
+    blurred = cv2.GaussianBlur(image, (0, 0), 2.0)
+    plain = dataclasses.replace(config, denoise_per_grey_level=0.0)
+    reference = image_features(blurred, small, plain)
+    np.testing.assert_allclose(inner, reference, rtol=0, atol=1e-3)
+    with pytest.raises(ConfigError, match="denoise_per_grey_level"):
+        RegionConfig(denoise_per_grey_level=-0.1)

@@ -282,6 +282,9 @@ def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
     # Half the pixels replaced by uniform noise (paper Figs. 10-11): with the median filter the
     # tea box stays tracked; without it the error keeps growing. At 640x480: at 320x240 the 5x5
     # median leaves too little of the box's colours (measured 7.6 deg mean with the filter).
+    # The region cue's noise-adaptive smoothing also removes much of this noise when the median
+    # filter is off (2.1 deg mean); it is off in both runs to test the median filter alone. After
+    # the filter the noise level is below its threshold, so the "auto" run is the default one.
     import cv2
 
     from cuetrack.synth.degradations import uniform_noise_pixels
@@ -294,13 +297,14 @@ def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
     sequence = open_sequence(noisy)
     errors = {}
     for mode in ("auto", "never"):
-        track_sequence(sequence, tmp_path / mode, build_config(None, [f"impulse_noise.mode={mode}"]),
+        overrides = [f"impulse_noise.mode={mode}", "region.denoise_per_grey_level=0"]
+        track_sequence(sequence, tmp_path / mode, build_config(None, overrides),
                        overlays=False, progress=False)
         errors[mode] = _errors(tmp_path / mode)
     rows = [json.loads(line) for line in (tmp_path / "auto" / "diagnostics.jsonl").read_text().splitlines()[1:]]
     assert all(set(r["median_filter"]) == {5} for r in rows)
     rotation, translation = errors["auto"]
-    # measured 1.5 deg mean, 1.0 deg / 3 mm at the last frame; without the filter 12 deg mean
+    # measured 1.3 deg mean, 0.9 deg / 4 mm at the last frame; without the filter 5.7 deg mean
     assert rotation.mean() < 3.0 and rotation[-1] < 3.0 and translation[-1] < 10.0
     assert errors["never"][0].mean() > 3 * rotation.mean()
 

@@ -13,10 +13,12 @@ distance of the projected model's silhouette and H a smoothed step.
 - The result is matched to the silhouette (Section IV-B, :mod:`cuetrack.cues.shape_match`),
   giving contour correspondences of weight 1 (Section V): :class:`RegionCue`.
 
-Feature space (:func:`image_features`): colour (RGB as given, CIELAB, or grey) plus, by
-default, three texture channels from the structure tensor J = K_σ * (∇I ∇Iᵀ) of the grey
-image: sqrt(J11), sqrt(J22) and sign(J12) sqrt(|J12|), so they are in grey values per pixel
-like the image gradient. The variances weigh every channel by its discriminative power.
+Feature space (:func:`image_features`): colour (RGB as given, CIELAB, or grey), optionally from
+an image smoothed in proportion to its estimated noise (``denoise_per_grey_level``,
+:func:`estimate_noise_level`; not in the paper), plus, by default, three texture channels from
+the structure tensor J = K_σ * (∇I ∇Iᵀ) of the grey image: sqrt(J11), sqrt(J22) and
+sign(J12) sqrt(|J12|), so they are in grey values per pixel like the image gradient. The
+variances weigh every channel by its discriminative power.
 """
 
 from __future__ import annotations
@@ -39,7 +41,9 @@ __all__ = [
     "RegionCue",
     "RegionDensities",
     "RegionRenderArrays",
+    "denoise_sigma",
     "estimate_densities",
+    "estimate_noise_level",
     "evolve_level_set",
     "heaviside",
     "image_features",
@@ -115,6 +119,15 @@ class RegionConfig:
         1.5 helps the tea box less (θ = 5: 6.7 mm). The tracker learns every camera's densities
         at the given pose (``Tracker.start``), so there it only acts on a camera that first
         sees the object later.
+    denoise_per_grey_level : float
+        Gaussian pre-smoothing of the image before the features, of standard deviation this
+        times the image's noise level (grey values, 0-255 scale; :func:`estimate_noise_level`
+        of the region the features are computed for), at most ``max_denoise_sigma`` pixels and
+        skipped below 0.3 pixels (clean images are left exactly as they are). 0 switches it
+        off (the paper). Not in the paper; default 0 (the tracker's default is in
+        :class:`~cuetrack.tracking.config.TrackerConfig`).
+    max_denoise_sigma : float
+        Upper bound of that smoothing, pixels; default 2.5.
     matching : {"closest", "regularised"}
         Contour matching of Section IV-B: closest point (Eq. 14) or regularised (Eq. 15);
         default "regularised" (better on every measured case, see Notes).
@@ -172,6 +185,8 @@ class RegionConfig:
     statistics_downsample: int = 4
     density_prior_weight: float = 1e-3
     initial_density_margin: float = 0.0
+    denoise_per_grey_level: float = 0.0
+    max_denoise_sigma: float = 2.5
     matching: str = "regularised"
     max_match_distance: float = 20.0
     min_part_width_px: float = 0.0
@@ -200,7 +215,7 @@ class RegionConfig:
                 raise ConfigError(f"expected a finite number > 0 for `{name}`, got {value!r}")
         for name in (
             "shape_weight", "curvature_weight", "density_prior_weight", "initial_density_margin",
-            "min_part_width_px",
+            "min_part_width_px", "denoise_per_grey_level", "max_denoise_sigma",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -322,7 +337,8 @@ def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
     roi : (4,) int
         ``(x0, y0, x1, y1)``, end exclusive, inside the image.
     config : RegionConfig
-        Uses ``color_space``, ``texture``, ``texture_sigma``.
+        Uses ``color_space``, ``texture``, ``texture_sigma``, ``denoise_per_grey_level``
+        (the noise level is that of ``roi``) and ``max_denoise_sigma``.
 
     Returns
     -------
@@ -331,12 +347,15 @@ def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
     """
     image = _check_image(image)
     x0, y0, x1, y1 = _check_roi(roi, image.shape)
-    # texture needs context beyond the region of interest
+    # texture and pre-smoothing need context beyond the region of interest
     margin = _feature_margin(config)
     cx0, cy0 = max(x0 - margin, 0), max(y0 - margin, 0)
     cx1, cy1 = min(x1 + margin, image.shape[1]), min(y1 + margin, image.shape[0])
     inner = (slice(y0 - cy0, y1 - cy0), slice(x0 - cx0, x1 - cx0))
     crop = np.ascontiguousarray(image[cy0:cy1, cx0:cx1], dtype=np.float32)
+    sigma = denoise_sigma(image, roi, config)
+    if sigma > 0:
+        crop = cv2.GaussianBlur(crop, (0, 0), sigma, borderType=cv2.BORDER_REFLECT_101)
     grey = crop if crop.ndim == 2 else None
     if grey is None and (config.texture or config.color_space == "grey"):
         grey = cv2.cvtColor(crop, cv2.COLOR_RGB2GRAY)
@@ -365,6 +384,54 @@ def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
         else:
             out[..., num_colour + 2] = np.sign(smooth) * np.sqrt(np.abs(smooth))
     return out
+
+
+#: The Laplacian-like 3x3 kernel of Immerkaer's noise estimator: zero on planes, L2 norm 6.
+_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+#: Smoothing below this many pixels is skipped (it would barely change the image).
+_MIN_DENOISE_SIGMA = 0.3
+
+
+def estimate_noise_level(image: np.ndarray, roi=None) -> float:
+    """Standard deviation of additive white noise in an image, grey values.
+
+    Immerkaer's estimator (Fast noise variance estimation, CVIU 1996) made robust: the image
+    is filtered with a kernel that vanishes on locally planar intensity and has L2 norm 6, so
+    white noise of standard deviation σ gives responses of standard deviation 6σ; the median
+    of their magnitudes (0.6745 · 6σ for Gaussian noise) is little affected by the edges and
+    texture that inflate the original mean-based estimate. Colour images give the median over
+    their channels. On clean renders the estimate is about the quantisation level (0.2-0.5).
+
+    Parameters
+    ----------
+    image : (H, W) or (H, W, C) numeric
+    roi : (4,) int, optional
+        ``(x0, y0, x1, y1)``; the whole image if omitted. Regions smaller than 3x3 give 0.
+    """
+    image = np.asarray(image)
+    if roi is None:
+        roi = (0, 0, image.shape[1], image.shape[0])
+    x0, y0, x1, y1 = (int(v) for v in roi)
+    crop = np.asarray(image[y0:y1, x0:x1], dtype=np.float32)
+    if crop.shape[0] < 3 or crop.shape[1] < 3:
+        return 0.0
+    # every second response in each direction: a quarter of the cost, the same estimate
+    response = cv2.filter2D(np.ascontiguousarray(crop), -1, _NOISE_KERNEL)[1:-1:2, 1:-1:2]
+    channels = 1 if response.ndim == 2 else response.shape[2]
+    magnitudes = np.abs(response.reshape(-1, channels).T)  # (channels, n), one row each
+    middle = magnitudes.shape[1] // 2
+    medians = np.partition(magnitudes, middle, axis=1)[:, middle]
+    return float(np.median(medians)) / (0.6745 * 6.0)
+
+
+def denoise_sigma(image: np.ndarray, roi, config: RegionConfig) -> float:
+    """Pixels of Gaussian pre-smoothing for the features of ``roi`` (0: none), from
+    ``config.denoise_per_grey_level`` and the noise level of the region."""
+    if config.denoise_per_grey_level <= 0:
+        return 0.0
+    sigma = config.denoise_per_grey_level * estimate_noise_level(image, roi)
+    sigma = min(sigma, config.max_denoise_sigma)
+    return sigma if sigma >= _MIN_DENOISE_SIGMA else 0.0
 
 
 # --------------------------------------------------------------------------- densities
@@ -1240,7 +1307,8 @@ class RegionCue:
         on; a later call whose region lies inside and whose image agrees on those pixels
         reads them from there. Every feature depends only on the image within
         ``_feature_margin`` pixels of its pixel, so the values are those of a fresh
-        computation.
+        computation (with ``denoise_per_grey_level``, one with the noise level of the cached
+        region).
         """
         image = np.asarray(image)
         x0, y0, x1, y1 = roi
@@ -1443,11 +1511,13 @@ _FEATURE_CACHE_GROWTH = 16
 def _feature_margin(config: RegionConfig) -> int:
     """Reach of :func:`image_features`: pixels of the image around a pixel its features read
     (the central differences, 1, plus the radius of OpenCV's Gaussian kernel for float images,
-    size round(8 sigma + 1) made odd)."""
-    if not config.texture:
-        return 0
-    size = int(np.rint(8.0 * config.texture_sigma + 1.0)) | 1
-    return size // 2 + 1
+    size round(8 sigma + 1) made odd; the same again for the largest pre-smoothing)."""
+    margin = 0
+    if config.texture:
+        margin += (int(np.rint(8.0 * config.texture_sigma + 1.0)) | 1) // 2 + 1
+    if config.denoise_per_grey_level > 0:
+        margin += (int(np.rint(8.0 * config.max_denoise_sigma + 1.0)) | 1) // 2
+    return margin
 
 
 @dataclass

@@ -136,6 +136,18 @@ class TrackerConfig:
         paper's "gray value and color": the channels are modelled as independent (Eq. 12), and RGB's
         three channels all carry the brightness, so RGB counts a brightness difference three times
         and a chroma difference weakly. See ``region_window_relative`` for what it changed.
+        Noise-adaptive pre-smoothing of the region features (``denoise_per_grey_level=0.015``:
+        a Gaussian of 0.8 px under an estimated noise of 55 grey values, none below 20, so none
+        on clean images, where the estimate is about the quantisation level). Under heavy noise
+        the per-pixel likelihoods of Eq. 12 scatter the contour by pixels, and the pose drifts
+        along the directions a silhouette constrains weakly. Mean rotation error, off -> 0.015
+        (0.025): puncher-noise (sigma 60, Fig. 7, all cues) lost from frame 5, 22.7 -> 2.84 deg
+        (2.48), tracked to the end; stereo-noise region only at sigma 40 / 60 / 80: 10.4 / 36.1
+        / 22.7 -> 1.59 / 1.91 / 9.57 deg; all cues 0.52 / 0.65 / 0.83 -> 0.54 / 0.71 / 0.94 deg
+        (0.025: 0.84 / 1.05 at sigma 60 / 80); sigma 20 (estimate below 20) unchanged. RBOT-style
+        set, noisy variant (sigma 25 after a 1 px blur: estimate 23, 0.34 px), success at S = 1 /
+        2 / 3 / 4: 99.7 / 98.0 / 93.2 / 84.4 -> 99.5 / 98.0 / 93.2 / 84.4 %; the clean variants
+        are unchanged.
     region_window_relative : float
         The Gaussian window rho of the local densities (Eq. 12) as a fraction of the silhouette's
         size sqrt(area) in pixels; 0 keeps ``region.window_sigma`` fixed. Default 0.05 (rho = 6.8 px
@@ -297,7 +309,11 @@ class TrackerConfig:
     num_threads: int = 0
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
-    region: RegionConfig = field(default_factory=lambda: RegionConfig(texture=False, color_space="lab"))
+    region: RegionConfig = field(
+        default_factory=lambda: RegionConfig(
+            texture=False, color_space="lab", denoise_per_grey_level=0.015
+        )
+    )
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
     flow: FlowConfig = field(default_factory=lambda: FlowConfig(smoothness_weight=200.0))
     sift: SiftConfig = field(default_factory=SiftConfig)
