@@ -28,13 +28,13 @@ import time
 import cv2
 import numpy as np
 
+from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.cues.region import (
     RegionConfig,
     RegionCue,
     RegionRenderArrays,
     denoise_sigma,
     estimate_densities,
-    estimate_noise_level,
     evolve_level_set,
     image_features,
     signed_distance,

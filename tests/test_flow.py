@@ -596,3 +596,43 @@ def test_translation_search_finds_large_object_motion(rng):
     # a featureless template has nothing to match
     flat = np.full((size, size), 128.0)
     assert translation_search(flat, flat, mask0[90:171, 50:131], roi, search_radius=60) is None
+
+
+def test_noise_adaptive_presmoothing(translation_pair):
+    from cuetrack.cues.noise_level import estimate_noise_level
+
+    # clean images: the fixed pre-smoothing alone, bit for bit
+    image0, image1, _ = translation_pair
+    mask = disc(40)
+    adaptive = FlowConfig(smoothness_weight=200.0, denoise_per_grey_level=0.07)
+    fixed = replace(adaptive, denoise_per_grey_level=0.0)
+    clean = compute_flow(image0, image1, mask=mask, config=adaptive)
+    plain = compute_flow(image0, image1, mask=mask, config=fixed)
+    np.testing.assert_array_equal(clean.flow, plain.flow)
+    # noise of 40 grey values on flat facets 25 grey values apart (a poorly textured object)
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE].astype(float)
+    sector = np.floor((np.arctan2(ys - SIZE / 2, xs - SIZE / 2) + np.pi) / (2 * np.pi / 5))
+    facets = cv2.GaussianBlur((100 + 25 * sector).astype(np.float32), (0, 0), 1.0).astype(float)
+    shift = np.array([2.4, -1.1])
+    moved_facets = moved(facets, lambda x, y: (x - shift[0], y - shift[1]))
+    flow_true = np.broadcast_to(shift, (SIZE, SIZE, 2))
+    errors = {"fixed": [], "adaptive": []}
+    for seed in range(3):
+        noise = np.random.default_rng(seed)
+        noisy0 = facets + noise.normal(0, 40, facets.shape)
+        noisy1 = moved_facets + noise.normal(0, 40, facets.shape)
+        results = {name: compute_flow(noisy0, noisy1, mask=mask, config=config)
+                   for name, config in (("fixed", fixed), ("adaptive", adaptive))}
+        # the smoothing is 0.07 times the noise level of frame t's region of interest
+        x0, y0, x1, y1 = results["adaptive"].roi
+        sigma = 0.07 * estimate_noise_level(noisy0, (x0, y0, x1, y1))
+        assert sigma == pytest.approx(2.8, rel=0.1)
+        smoothed = replace(fixed, presmoothing_sigma=sigma)
+        same = compute_flow(noisy0, noisy1, mask=mask, config=smoothed)
+        np.testing.assert_allclose(results["adaptive"].flow, same.flow, atol=1e-6)
+        for name, result in results.items():
+            errors[name].append(roi_error(result, flow_true)[result.mask].mean())
+    # measured 0.98 -> 0.73 px mean endpoint error (for a 5 deg rotation both 1.64 px)
+    assert np.mean(errors["adaptive"]) < 0.85 * np.mean(errors["fixed"])
+    with pytest.raises(ConfigError, match="denoise_per_grey_level"):
+        FlowConfig(denoise_per_grey_level=-1.0)

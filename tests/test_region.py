@@ -7,13 +7,13 @@ import cv2
 import numpy as np
 import pytest
 
+from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.cues.region import (
     RegionConfig,
     RegionCue,
     RegionDensities,
     RegionRenderArrays,
     estimate_densities,
-    estimate_noise_level,
     evolve_level_set,
     image_features,
     signed_distance,

@@ -282,9 +282,10 @@ def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
     # Half the pixels replaced by uniform noise (paper Figs. 10-11): with the median filter the
     # tea box stays tracked; without it the error keeps growing. At 640x480: at 320x240 the 5x5
     # median leaves too little of the box's colours (measured 7.6 deg mean with the filter).
-    # The region cue's noise-adaptive smoothing also removes much of this noise when the median
-    # filter is off (2.1 deg mean); it is off in both runs to test the median filter alone. After
-    # the filter the noise level is below its threshold, so the "auto" run is the default one.
+    # The region and flow cues' noise-adaptive smoothing also removes much of this noise when the
+    # median filter is off (region alone: 2.1 deg mean); it is off in both runs to test the
+    # median filter alone. After the filter the noise level (2.0) is below both thresholds, so
+    # the "auto" run is the default one.
     import cv2
 
     from cuetrack.synth.degradations import uniform_noise_pixels
@@ -297,7 +298,11 @@ def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
     sequence = open_sequence(noisy)
     errors = {}
     for mode in ("auto", "never"):
-        overrides = [f"impulse_noise.mode={mode}", "region.denoise_per_grey_level=0"]
+        overrides = [
+            f"impulse_noise.mode={mode}",
+            "region.denoise_per_grey_level=0",
+            "flow.denoise_per_grey_level=0",
+        ]
         track_sequence(sequence, tmp_path / mode, build_config(None, overrides),
                        overlays=False, progress=False)
         errors[mode] = _errors(tmp_path / mode)

@@ -64,6 +64,7 @@ import numpy as np
 
 from cuetrack.correspondences import Correspondences
 from cuetrack.cues import flow_kernels
+from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 
 __all__ = [
@@ -132,6 +133,13 @@ class FlowConfig:
     presmoothing_sigma : float
         Standard deviation (pixels) of the Gaussian pre-smoothing of both images; 0 for none.
         Default 0.8.
+    denoise_per_grey_level : float
+        The pre-smoothing is at least this times the noise level of frame t's grey values in
+        the region of interest (:func:`~cuetrack.cues.noise_level.estimate_noise_level`), up to
+        ``max_denoise_sigma`` pixels. 0 switches it off; default 0 (the tracker's default is
+        in :class:`~cuetrack.tracking.config.TrackerConfig`). Not in the paper.
+    max_denoise_sigma : float
+        Upper bound of that noise-adaptive pre-smoothing, pixels; default 3.
     interpolation : {"bicubic", "bilinear"}
         Interpolation of the backward warp of the second image and its derivatives. Default
         "bicubic" (Catmull-Rom); bilinear doubles the error of a sub-pixel translation.
@@ -211,6 +219,8 @@ class FlowConfig:
     num_sor: int = 6
     sor_omega: float = 1.95
     presmoothing_sigma: float = 0.8
+    denoise_per_grey_level: float = 0.0
+    max_denoise_sigma: float = 3.0
     interpolation: str = "bicubic"
     warp_second_derivatives: bool = False
     roi_margin: int = 4
@@ -250,6 +260,8 @@ class FlowConfig:
             raise ConfigError(f"expected a value in (0, 2) for `sor_omega`, got {self.sor_omega!r}")
         for name in (
             "presmoothing_sigma",
+            "denoise_per_grey_level",
+            "max_denoise_sigma",
             "texture_weight_scale",
             "energy_window_sigma",
             "boundary_confidence_px",
@@ -607,10 +619,11 @@ def compute_flow(
     pixels within ``extension_band`` of the mask get a harmonic extension (it enters the mask's
     equations only through the warped second derivatives next to the boundary). Where x + w(x)
     leaves the frame (or the search window) the data term is switched off during the solve.
-    Pre-smoothing (``presmoothing_sigma``), anti-aliased pyramid (σ = 0.6 sqrt(1/f² − 1) per
-    step of factor f, masks by area coverage ≥ 0.5, r(x) by area average), 5-point derivative
-    stencils, Catmull-Rom warping of I1 and its first derivatives (second derivatives by
-    central differences of the warped ones unless ``warp_second_derivatives``).
+    Pre-smoothing (``presmoothing_sigma``, raised under noise by ``denoise_per_grey_level``),
+    anti-aliased pyramid (σ = 0.6 sqrt(1/f² − 1) per step of factor f, masks by area coverage
+    ≥ 0.5, r(x) by area average), 5-point derivative stencils, Catmull-Rom warping of I1 and
+    its first derivatives (second derivatives by central differences of the warped ones unless
+    ``warp_second_derivatives``).
     """
     time_start = perf_counter()
     shape = _check_images(image0, image1)
@@ -669,8 +682,11 @@ def compute_flow(
     sx1, sy1 = min(x1 + margin, width), min(y1 + margin, height)
     grey0 = to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")
     grey1 = to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")
-    if config.presmoothing_sigma > 0:
-        sigma = config.presmoothing_sigma
+    sigma = config.presmoothing_sigma
+    if config.denoise_per_grey_level > 0:
+        level = estimate_noise_level(grey0, (x0 - sx0, y0 - sy0, x1 - sx0, y1 - sy0))
+        sigma = max(sigma, min(config.denoise_per_grey_level * level, config.max_denoise_sigma))
+    if sigma > 0:
         grey0 = cv2.GaussianBlur(grey0, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
         grey1 = cv2.GaussianBlur(grey1, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     mask_search = np.zeros(grey0.shape, dtype=bool)

@@ -15,8 +15,8 @@ distance of the projected model's silhouette and H a smoothed step.
 
 Feature space (:func:`image_features`): colour (RGB as given, CIELAB, or grey), optionally from
 an image smoothed in proportion to its estimated noise (``denoise_per_grey_level``,
-:func:`estimate_noise_level`; not in the paper), plus, by default, three texture channels from
-the structure tensor J = K_σ * (∇I ∇Iᵀ) of the grey image: sqrt(J11), sqrt(J22) and
+:mod:`cuetrack.cues.noise_level`; not in the paper), plus, by default, three texture channels
+from the structure tensor J = K_σ * (∇I ∇Iᵀ) of the grey image: sqrt(J11), sqrt(J22) and
 sign(J12) sqrt(|J12|), so they are in grey values per pixel like the image gradient. The
 variances weigh every channel by its discriminative power.
 """
@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from cuetrack.correspondences import Correspondences
+from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.cues.shape_match import contour_correspondences
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 from cuetrack.render.tracking import signed_distance as _render_signed_distance
@@ -43,7 +44,6 @@ __all__ = [
     "RegionRenderArrays",
     "denoise_sigma",
     "estimate_densities",
-    "estimate_noise_level",
     "evolve_level_set",
     "heaviside",
     "image_features",
@@ -121,8 +121,9 @@ class RegionConfig:
         sees the object later.
     denoise_per_grey_level : float
         Gaussian pre-smoothing of the image before the features, of standard deviation this
-        times the image's noise level (grey values, 0-255 scale; :func:`estimate_noise_level`
-        of the region the features are computed for), at most ``max_denoise_sigma`` pixels and
+        times the image's noise level (grey values, 0-255 scale;
+        :func:`~cuetrack.cues.noise_level.estimate_noise_level` of the region the features
+        are computed for), at most ``max_denoise_sigma`` pixels and
         skipped below 0.3 pixels (clean images are left exactly as they are). 0 switches it
         off (the paper). Not in the paper; default 0 (the tracker's default is in
         :class:`~cuetrack.tracking.config.TrackerConfig`).
@@ -386,42 +387,8 @@ def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
     return out
 
 
-#: The Laplacian-like 3x3 kernel of Immerkaer's noise estimator: zero on planes, L2 norm 6.
-_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 #: Smoothing below this many pixels is skipped (it would barely change the image).
 _MIN_DENOISE_SIGMA = 0.3
-
-
-def estimate_noise_level(image: np.ndarray, roi=None) -> float:
-    """Standard deviation of additive white noise in an image, grey values.
-
-    Immerkaer's estimator (Fast noise variance estimation, CVIU 1996) made robust: the image
-    is filtered with a kernel that vanishes on locally planar intensity and has L2 norm 6, so
-    white noise of standard deviation σ gives responses of standard deviation 6σ; the median
-    of their magnitudes (0.6745 · 6σ for Gaussian noise) is little affected by the edges and
-    texture that inflate the original mean-based estimate. Colour images give the median over
-    their channels. On clean renders the estimate is about the quantisation level (0.2-0.5).
-
-    Parameters
-    ----------
-    image : (H, W) or (H, W, C) numeric
-    roi : (4,) int, optional
-        ``(x0, y0, x1, y1)``; the whole image if omitted. Regions smaller than 3x3 give 0.
-    """
-    image = np.asarray(image)
-    if roi is None:
-        roi = (0, 0, image.shape[1], image.shape[0])
-    x0, y0, x1, y1 = (int(v) for v in roi)
-    crop = np.asarray(image[y0:y1, x0:x1], dtype=np.float32)
-    if crop.shape[0] < 3 or crop.shape[1] < 3:
-        return 0.0
-    # every second response in each direction: a quarter of the cost, the same estimate
-    response = cv2.filter2D(np.ascontiguousarray(crop), -1, _NOISE_KERNEL)[1:-1:2, 1:-1:2]
-    channels = 1 if response.ndim == 2 else response.shape[2]
-    magnitudes = np.abs(response.reshape(-1, channels).T)  # (channels, n), one row each
-    middle = magnitudes.shape[1] // 2
-    medians = np.partition(magnitudes, middle, axis=1)[:, middle]
-    return float(np.median(medians)) / (0.6745 * 6.0)
 
 
 def denoise_sigma(image: np.ndarray, roi, config: RegionConfig) -> float:

@@ -245,7 +245,14 @@ class TrackerConfig:
         1.18 deg. Worse: the teapot with 50 % uniform noise, lost with either, is lost from frame
         45 instead of 55 (alpha = 400: 46); on running-4cam the flow-carried limbs fail about as
         early as with 800 (all cues at 120 / 40 / 30 / 24 fps: frame 53 / 15 / 11 / 6 against
-        51 / 14 / 10 / 6).
+        51 / 14 / 10 / 6). Noise-adaptive pre-smoothing (``denoise_per_grey_level=0.07``: 2.5
+        px for grey noise of 36 grey values, the puncher's at sigma 60 per colour channel; the
+        fixed 0.8 px below a noise level of 11, so clean images are unchanged), on top of the
+        region's (``region``): puncher-noise 2.84 -> 1.55 deg / 2.4 -> 1.7 mm mean, no frame
+        over the failure limits (one before); stereo-noise sigma 20 / 40 / 60 / 80, all cues,
+        0.39 / 0.54 / 0.71 / 0.94 -> 0.39 / 0.52 / 0.69 / 0.93 deg; RBOT-style set, noisy
+        variant, success at S = 1 / 2 / 3 / 4: 99.5 / 98.0 / 93.2 / 84.4 -> 99.7 / 98.5 / 94.7
+        / 85.4 %, the clean variants unchanged.
     sift : SiftConfig
         SIFT matching and filtering, Section III-D (ratio 0.6).
     occlusion : OcclusionConfig
@@ -315,7 +322,9 @@ class TrackerConfig:
         )
     )
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
-    flow: FlowConfig = field(default_factory=lambda: FlowConfig(smoothness_weight=200.0))
+    flow: FlowConfig = field(
+        default_factory=lambda: FlowConfig(smoothness_weight=200.0, denoise_per_grey_level=0.07)
+    )
     sift: SiftConfig = field(default_factory=SiftConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
