@@ -272,14 +272,15 @@ class TrackerConfig:
         with ``benchmarks/bench_lost.py`` on 73 runs (the RBOT-style set with restarts;
         teabox-fast, all cues and region only; stereo-noise σ = 80, all cues and region only;
         occluders with and without occlusion detection; puncher-noise; the tea box leaving the
-        frame and at a fifth of its size): of 281 lost frames (rotation error over 10° or
-        translation over 10 % of the diameter) and 3 330 tracked ones (under 5° and 5 %), IoU
-        under 0.5 (the former rule) flagged none of either; IoU under 0.9 flags 14 % of the lost
-        frames and no tracked one; with this rule too, 39 % of the lost frames and 0.6 % of the
-        tracked ones (20; 17 of them under noise or occlusion: 6 in puncher-noise and
-        stereo-noise σ = 80, 11 in the RBOT-style noisy and occluded variants). Of the 5 runs
-        lost for good, 3 were flagged at their first lost frame, one 3 frames later
-        (puncher-noise) and one not at all (stereo-noise σ = 80, region only).
+        frame and at a fifth of its size): of 228 lost frames (rotation error over 10° or
+        translation over 10 % of the diameter) and 3 393 tracked ones (under 5° and 5 %), IoU
+        under 0.5 (the former rule) flagged none of either; IoU under 0.9 flags 18 % of the lost
+        frames and no tracked one; with this rule too, 48 % of the lost frames and 0.5 % of the
+        tracked ones (16; 13 of them in the RBOT-style noisy and occluded variants). The 3 runs
+        lost for good (the tea box region only, leaving the frame, at a fifth of its size) were
+        flagged at their first lost frame. (Before the noise-adaptive smoothing of the region and
+        flow cues, puncher-noise and stereo-noise σ = 80 region only were lost too: 281 lost
+        frames, 39 % flagged, 0.6 % false alarms.)
     """
 
     cues: tuple = CUES
