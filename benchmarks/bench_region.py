@@ -120,6 +120,19 @@ def pose_error(pose: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     )
 
 
+def track_2d(polygon, image, truth, config: RegionConfig, iterations: int) -> tuple[float, float]:
+    """A 2D region-only tracker (render, one refinement step, fit a rigid motion; repeated)
+    started 8 px and 4° off: its translation (px) and angle (°) errors."""
+    pose = pose_matrix(248, 174, np.radians(4.0))
+    cue = RegionCue(config)
+    for _ in range(iterations):
+        correspondences, _ = cue.step(0, image, render(polygon, pose))
+        if len(correspondences) < 10:
+            break
+        pose = fit_pose(correspondences.points_model, correspondences.pixels)
+    return pose_error(pose, truth)
+
+
 # --------------------------------------------------------------------------- 1. timing
 
 
@@ -241,15 +254,7 @@ def bench_matching(noises, seeds: int, tracker_iterations: int) -> None:
                 normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
                 rows[matching][0].append(np.linalg.norm(error, axis=1))
                 rows[matching][3].append(np.abs(np.sum(error * normal, axis=1)))
-                # 2D region-only tracker
-                pose = pose_matrix(248, 174, np.radians(4.0))
-                cue = RegionCue(config)
-                for _ in range(tracker_iterations):
-                    correspondences, _ = cue.step(0, image, render(polygon, pose))
-                    if len(correspondences) < 10:
-                        break
-                    pose = fit_pose(correspondences.points_model, correspondences.pixels)
-                translation, angle = pose_error(pose, truth)
+                translation, angle = track_2d(polygon, image, truth, config, tracker_iterations)
                 rows[matching][1].append(translation)
                 rows[matching][2].append(angle)
         for matching, (errors, translations, angles, normal_errors) in rows.items():
@@ -413,14 +418,7 @@ def bench_denoising(factors, noises, seeds: int, tracker_iterations: int) -> Non
                 for _ in range(3):
                     cue.step(0, image, arrays)
                 ious.append(_iou(cue.segmentation(0)[0] > 0, true_local))
-                pose = pose_matrix(248, 174, np.radians(4.0))
-                cue = RegionCue(config)
-                for _ in range(tracker_iterations):
-                    correspondences, _ = cue.step(0, image, render(polygon, pose))
-                    if len(correspondences) < 10:
-                        break
-                    pose = fit_pose(correspondences.points_model, correspondences.pixels)
-                translation, angle = pose_error(pose, truth)
+                translation, angle = track_2d(polygon, image, truth, config, tracker_iterations)
                 translations.append(translation)
                 angles.append(angle)
             print(
