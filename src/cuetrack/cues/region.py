@@ -123,10 +123,9 @@ class RegionConfig:
         Gaussian pre-smoothing of the image before the features, of standard deviation this
         times the image's noise level (grey values, 0-255 scale;
         :func:`~cuetrack.cues.noise_level.estimate_noise_level` of the region the features
-        are computed for), at most ``max_denoise_sigma`` pixels and
-        skipped below 0.3 pixels (clean images are left exactly as they are). 0 switches it
-        off (the paper). Not in the paper; default 0 (the tracker's default is in
-        :class:`~cuetrack.tracking.config.TrackerConfig`).
+        are computed for), at most ``max_denoise_sigma`` pixels and skipped below 0.3 pixels
+        (clean images are left exactly as they are). 0 switches it off, as in the paper;
+        default 0 (the tracker's default is in :class:`~cuetrack.tracking.config.TrackerConfig`).
     max_denoise_sigma : float
         Upper bound of that smoothing, pixels; default 2.5.
     matching : {"closest", "regularised"}
