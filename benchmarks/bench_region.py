@@ -120,6 +120,17 @@ def pose_error(pose: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     )
 
 
+def displaced_prior_scene():
+    """The blob at its true pose and a render 7.8 px and 3° off: polygon, true pose, true mask
+    (full image), the render (the shape prior) and the true mask in the render's roi."""
+    polygon = blob_polygon()
+    truth = pose_matrix(240, 180, 0.0)
+    true_mask = rasterise(polygon, truth)
+    arrays = render(polygon, pose_matrix(246, 175, np.radians(3.0)))
+    x0, y0, x1, y1 = arrays.roi
+    return polygon, truth, true_mask, arrays, true_mask[y0:y1, x0:x1]
+
+
 def track_2d(polygon, image, truth, config: RegionConfig, iterations: int) -> tuple[float, float]:
     """A 2D region-only tracker (render, one refinement step, fit a rigid motion; repeated)
     started 8 px and 4° off: its translation (px) and angle (°) errors."""
@@ -273,12 +284,7 @@ def bench_matching(noises, seeds: int, tracker_iterations: int) -> None:
 
 
 def bench_curvature_weight(weights, noises, seeds: int) -> None:
-    polygon = blob_polygon()
-    truth = pose_matrix(240, 180, 0.0)
-    true_mask = rasterise(polygon, truth)
-    arrays = render(polygon, pose_matrix(246, 175, np.radians(3.0)))
-    x0, y0, x1, y1 = arrays.roi
-    true_local = true_mask[y0:y1, x0:x1]
+    _, _, true_mask, arrays, true_local = displaced_prior_scene()
     print("### Contour-length weight ν\n")
     print(
         "IoU of the segmentation with the true silhouette after 3 refinement steps from the"
@@ -385,12 +391,7 @@ def bench_region_only_3d(noises, iterations: int) -> None:
 
 
 def bench_denoising(factors, noises, seeds: int, tracker_iterations: int) -> None:
-    polygon = blob_polygon()
-    truth = pose_matrix(240, 180, 0.0)
-    true_mask = rasterise(polygon, truth)
-    arrays = render(polygon, pose_matrix(246, 175, np.radians(3.0)))
-    x0, y0, x1, y1 = arrays.roi
-    true_local = true_mask[y0:y1, x0:x1]
+    polygon, truth, true_mask, arrays, true_local = displaced_prior_scene()
     base = TrackerConfig().region_for_silhouette(int(np.count_nonzero(true_mask)))
     print("### Noise-adaptive pre-smoothing of the features\n")
     print(
