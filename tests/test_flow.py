@@ -623,9 +623,8 @@ def test_noise_adaptive_presmoothing(translation_pair):
         noisy1 = moved_facets + noise.normal(0, 40, facets.shape)
         results = {name: compute_flow(noisy0, noisy1, mask=mask, config=config)
                    for name, config in (("fixed", fixed), ("adaptive", adaptive))}
-        # the smoothing is 0.07 times the noise level of frame t's region of interest
-        x0, y0, x1, y1 = results["adaptive"].roi
-        sigma = 0.07 * estimate_noise_level(noisy0, (x0, y0, x1, y1))
+        # the smoothing is 0.07 times the noise level of frame t's search window (here the frame)
+        sigma = 0.07 * estimate_noise_level(noisy0)
         assert sigma == pytest.approx(2.8, rel=0.1)
         smoothed = replace(fixed, presmoothing_sigma=sigma)
         same = compute_flow(noisy0, noisy1, mask=mask, config=smoothed)

@@ -135,8 +135,9 @@ class FlowConfig:
         Default 0.8.
     denoise_per_grey_level : float
         The pre-smoothing is at least this times the noise level of frame t's grey values in
-        the region of interest (:func:`~cuetrack.cues.noise_level.estimate_noise_level`), up to
-        ``max_denoise_sigma`` pixels. 0 switches it off; default 0 (the tracker's default is
+        the search window, the region of interest grown by ``search_margin``
+        (:func:`~cuetrack.cues.noise_level.estimate_noise_level`), up to ``max_denoise_sigma``
+        pixels. 0 switches it off; default 0 (the tracker's default is
         in :class:`~cuetrack.tracking.config.TrackerConfig`). Not in the paper.
     max_denoise_sigma : float
         Upper bound of that noise-adaptive pre-smoothing, pixels; default 3.
@@ -684,7 +685,8 @@ def compute_flow(
     grey1 = to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")
     sigma = config.presmoothing_sigma
     if config.denoise_per_grey_level > 0:
-        level = estimate_noise_level(grey0, (x0 - sx0, y0 - sy0, x1 - sx0, y1 - sy0))
+        # the whole search window: a thin part's region of interest is mostly edges
+        level = estimate_noise_level(grey0)
         sigma = max(sigma, min(config.denoise_per_grey_level * level, config.max_denoise_sigma))
     if sigma > 0:
         grey0 = cv2.GaussianBlur(grey0, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)

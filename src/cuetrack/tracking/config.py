@@ -248,11 +248,14 @@ class TrackerConfig:
         51 / 14 / 10 / 6). Noise-adaptive pre-smoothing (``denoise_per_grey_level=0.07``: 2.5
         px for grey noise of 36 grey values, the puncher's at sigma 60 per colour channel; the
         fixed 0.8 px below a noise level of 11, so clean images are unchanged), on top of the
-        region's (``region``): puncher-noise 2.84 -> 1.55 deg / 2.4 -> 1.7 mm mean, no frame
-        over the failure limits (one before); stereo-noise sigma 20 / 40 / 60 / 80, all cues,
-        0.39 / 0.54 / 0.71 / 0.94 -> 0.39 / 0.52 / 0.69 / 0.93 deg; RBOT-style set, noisy
-        variant, success at S = 1 / 2 / 3 / 4: 99.5 / 98.0 / 93.2 / 84.4 -> 99.7 / 98.5 / 94.7
-        / 85.4 %, the clean variants unchanged.
+        region's (``region``), ``cuetrack bench --suite paper``: puncher-noise (Fig. 7) 2.82 ->
+        1.47 deg / 3.34 -> 2.10 mm mean vertex error, tracked to the end (failure criterion met
+        at frame 107 before); stereo-noise sigma 20 / 40 / 60 / 80, all cues, 0.38 / 0.52 / 0.70
+        / 0.93 -> 0.39 / 0.52 / 0.70 / 0.92 deg; the body sequences (noise level 2-5) unchanged.
+        RBOT-style set, noisy variant, success at S = 1 / 2 / 3 / 4: 99.5 / 98.0 / 93.2 / 84.4
+        -> 99.5 / 98.5 / 94.7 / 87.5 %, the clean variants unchanged. The noise level is that
+        of the flow's search window: a thin part's region of interest, mostly edges, read up to
+        12 where the window read 5.
     sift : SiftConfig
         SIFT matching and filtering, Section III-D (ratio 0.6).
     occlusion : OcclusionConfig
