@@ -64,7 +64,7 @@ import numpy as np
 
 from cuetrack.correspondences import Correspondences
 from cuetrack.cues import flow_kernels
-from cuetrack.cues.noise_level import estimate_noise_level
+from cuetrack.cues.noise_level import noise_adaptive_sigma
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 
 __all__ = [
@@ -683,11 +683,9 @@ def compute_flow(
     sx1, sy1 = min(x1 + margin, width), min(y1 + margin, height)
     grey0 = to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")
     grey1 = to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")
-    sigma = config.presmoothing_sigma
-    if config.denoise_per_grey_level > 0:
-        # the whole search window: a thin part's region of interest is mostly edges
-        level = estimate_noise_level(grey0)
-        sigma = max(sigma, min(config.denoise_per_grey_level * level, config.max_denoise_sigma))
+    # noise level of the whole search window: a thin part's region of interest is mostly edges
+    adaptive = noise_adaptive_sigma(grey0, config.denoise_per_grey_level, config.max_denoise_sigma)
+    sigma = max(config.presmoothing_sigma, adaptive)
     if sigma > 0:
         grey0 = cv2.GaussianBlur(grey0, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
         grey1 = cv2.GaussianBlur(grey1, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)

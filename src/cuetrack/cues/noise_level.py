@@ -13,7 +13,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["estimate_noise_level"]
+__all__ = ["estimate_noise_level", "noise_adaptive_sigma"]
 
 #: The Laplacian-like 3x3 kernel of Immerkaer's noise estimator: zero on planes, L2 norm 6.
 _NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
@@ -49,3 +49,14 @@ def estimate_noise_level(image: np.ndarray, roi=None) -> float:
     middle = magnitudes.shape[1] // 2
     medians = np.partition(magnitudes, middle, axis=1)[:, middle]
     return float(np.median(medians)) / (0.6745 * 6.0)
+
+
+def noise_adaptive_sigma(
+    image: np.ndarray, per_grey_level: float, max_sigma: float, roi=None
+) -> float:
+    """Pixels of Gaussian smoothing for an image: ``per_grey_level`` times its noise level
+    (:func:`estimate_noise_level` of ``roi``), at most ``max_sigma``; 0 when ``per_grey_level``
+    is 0 (no estimate is computed then)."""
+    if per_grey_level <= 0:
+        return 0.0
+    return min(per_grey_level * estimate_noise_level(image, roi), max_sigma)

@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 
 from cuetrack.correspondences import Correspondences
-from cuetrack.cues.noise_level import estimate_noise_level
+from cuetrack.cues.noise_level import noise_adaptive_sigma
 from cuetrack.cues.shape_match import contour_correspondences
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 from cuetrack.render.tracking import signed_distance as _render_signed_distance
@@ -393,10 +393,9 @@ _MIN_DENOISE_SIGMA = 0.3
 def denoise_sigma(image: np.ndarray, roi, config: RegionConfig) -> float:
     """Pixels of Gaussian pre-smoothing for the features of ``roi`` (0: none), from
     ``config.denoise_per_grey_level`` and the noise level of the region."""
-    if config.denoise_per_grey_level <= 0:
-        return 0.0
-    sigma = config.denoise_per_grey_level * estimate_noise_level(image, roi)
-    sigma = min(sigma, config.max_denoise_sigma)
+    sigma = noise_adaptive_sigma(
+        image, config.denoise_per_grey_level, config.max_denoise_sigma, roi
+    )
     return sigma if sigma >= _MIN_DENOISE_SIGMA else 0.0
 
 
