@@ -3,27 +3,30 @@
 For a textured object (``teabox-fast``, stereo) and a homogeneous one (``puncher-noise`` without
 noise, one camera), frame 0 is refined from the true pose moved by the paper's twist
 0.016·(10, 10, 10, 0.5, 0.5, 0.5)·θ (translation unit 1/20 of the object's diameter, see
-:func:`cuetrack.eval.experiments.perturbed_pose`). A round renders the model at the current
-pose in every camera, runs one :meth:`RegionCue.step` per camera (the tracker's region config:
-CIELAB colour channels, the density window ρ = clip(0.05 sqrt(silhouette area), 4, 24) px per
-render, :meth:`TrackerConfig.region_for_silhouette`),
-fuses the contour correspondences and solves for the pose (Gauss-Newton); rounds repeat until
-the mean vertex motion of a round is below 5e-4 of the diameter or 15 rounds.
+:func:`cuetrack.eval.experiments.perturbed_pose`) with
+:func:`cuetrack.tracking.refine.refine_pose`: a round renders the model at the current pose in
+every camera, runs one :meth:`RegionCue.step` per camera (the tracker's region config: CIELAB
+colour channels, the density window ρ = clip(0.05 sqrt(silhouette area), 4, 24) px per render,
+:meth:`TrackerConfig.region_for_silhouette`), fuses the contour correspondences and solves for
+the pose (Gauss-Newton). Two settings side by side:
 
-Prints a Markdown table (θ × object: mean vertex error before / after in mm and % of the
-diameter, rounds used, median time per region step) and writes a plot of error against θ.
+* **paper**: full size only, rounds until the mean vertex motion of a round is below
+  ``TrackerConfig.refinement_tol`` (2e-3 of the diameter) or 15 rounds; ``--scales``,
+  ``--rounds``, ``--tol`` and ``--set`` (RegionConfig fields, e.g. ``--set num_iter=10``)
+  change it;
+* **initial refinement**: what ``TrackerConfig.initial_refinement`` runs on a tracker's first
+  frame (:func:`cuetrack.tracking.refine.refine_initial_pose`): coarse to fine on images halved
+  while the silhouette stays at least ``initial_refinement_min_size_px`` (here 1/4, 1/2, full
+  size), up to ``initial_refinement_rounds`` rounds per scale, ``initial_refinement_tol``, and
+  ``initial_refinement_density_margin`` (the first densities of each scale leave out the pixels
+  near the contour of the perturbed silhouette); ``--set`` applies too.
+
+Prints a Markdown table (θ × object: mean vertex error before and after in mm and % of the
+diameter, rounds, median time per region step, for both settings) and writes a plot of error
+against θ.
 
 Run: ``python benchmarks/bench_fig6.py [--quick] [--plot fig6.png] [--json out.json]
-[--set field=value ...]`` (``--set`` overrides RegionConfig fields, e.g. ``--set
-num_iter=10``; ``--compare before.json`` adds the columns of an earlier run).
-
-``--scales 0.25,0.5,1`` refines coarse to fine instead (not what the tracker does): the same
-rounds on images and cameras scaled to 1/4, then 1/2, then full size, each level from the
-pose of the coarser one; ``--rounds`` and ``--tol`` set each level's limits. Measured (30
-rounds, tol 2e-4, % of the diameter after refinement, θ = 1 / 2 / 5 / 10 / 15 / 20): puncher
-0.44 / 0.42 / 1.08 / 1.08 / 0.98 / 0.99 against 0.43 / 0.44 / 0.35 / 3.31 / 39.2 / 30.7 at full
-size only (15 rounds); the tea box does not gain (its bottom band has the table's colour at
-every scale).
+[--set field=value ...]`` (``--compare before.json`` adds the columns of an earlier run).
 """
 
 from __future__ import annotations
@@ -31,20 +34,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from cuetrack.cues.region import RegionConfig, RegionCue
+from cuetrack.cues.region import RegionConfig
 from cuetrack.eval.experiments import perturbed_pose
-from cuetrack.fusion import fuse
 from cuetrack.io.sequence import open_sequence
-from cuetrack.render.tracking import render_tracking
-from cuetrack.solver import GaussNewtonSolver
 from cuetrack.synth import write_preset
 from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.refine import refine_initial_pose, refine_pose
 
 THETAS = (1, 2, 5, 10, 15, 20, 30, 40)
 OBJECTS = {
@@ -67,85 +66,48 @@ def sequence_dir(preset: str, options: dict, cache: Path) -> Path:
 WINDOW = {}  # TrackerConfig overrides of the window rule (--window)
 
 
-def region_config(base: RegionConfig, render) -> RegionConfig:
-    """ρ scaled with the silhouette's size, as the tracker does."""
-    tracker = dataclasses.replace(TrackerConfig(), region=base, **WINDOW)
-    return tracker.region_for_silhouette(int(np.count_nonzero(render.mask)))
-
-
 def vertex_error_mm(model, a, b) -> float:
     return 1e3 * float(
         np.linalg.norm(model.posed_vertices(a) - model.posed_vertices(b), axis=1).mean()
     )
 
 
-def scaled_views(cameras, images, scale: float):
-    """The cameras and images of a coarser level: sizes times ``scale`` (area averaging)."""
-    if scale == 1:
-        return list(cameras), list(images)
-    views = [
-        c.with_size(max(round(c.width * scale), 1), max(round(c.height * scale), 1))
-        for c in cameras
-    ]
-    resized = [
-        cv2.resize(np.asarray(image), (view.width, view.height), interpolation=cv2.INTER_AREA)
-        for image, view in zip(images, views)
-    ]
-    return views, resized
+def _summary(result, model, start, truth) -> dict:
+    """Errors in mm, rounds and step times of a :class:`RefinementResult`."""
+    curve = [vertex_error_mm(model, p, truth) for p in [start, *result.poses]]
+    return {
+        "initial_mm": curve[0],
+        "final_mm": curve[-1],
+        "rounds": result.rounds,
+        "curve_mm": curve,
+        "step_ms": result.step_ms,
+        "scales": list(result.scales),
+        "diameter_mm": 1e3 * float(model.diameter),
+    }
 
 
 def refine(
     sequence, theta: float, base: RegionConfig, tracker: TrackerConfig, *,
     scales=(1.0,), max_rounds: int = MAX_ROUNDS, tol: float | None = None,
 ) -> dict:
-    """One Fig. 6 refinement of frame 0; errors in mm, rounds, step times. With several
-    ``scales`` (e.g. 0.25, 0.5, 1), the rounds run on images and cameras scaled down first,
-    each level starting from the pose of the coarser one (``max_rounds`` per level)."""
-    model = sequence.model
+    """One Fig. 6 refinement of frame 0 (:func:`refine_pose`)."""
     truth = sequence.gt_poses[0]
-    full_images = sequence.images(0)
-    solver = GaussNewtonSolver(tracker.solver)
-    pose = perturbed_pose(truth, theta, model)
-    initial = vertex_error_mm(model, pose, truth)
-    tol = (tracker.refinement_tol if tol is None else tol) * model.diameter
-    curve = [initial]
-    step_ms = []
-    rounds = 0
-    for scale in scales:
-        cameras, images = scaled_views(sequence.cameras, full_images, scale)
-        cues = [RegionCue(base) for _ in cameras]
-        margin = max(4, round(tracker.roi_margin_px * scale))
-        for _ in range(max_rounds):
-            contour = []
-            for c, camera in enumerate(cameras):
-                render = render_tracking(model, pose, camera, margin=margin)
-                if not render.mask.any():
-                    continue
-                cues[c].config = region_config(base, render)
-                start = time.perf_counter()
-                correspondences, _ = cues[c].step(c, images[c], render)
-                step_ms.append(1e3 * (time.perf_counter() - start))
-                contour.append(correspondences)
-            fused = fuse(contour, [], [], tracker.fusion)
-            if not fused:
-                break
-            result = solver.solve(model, cameras, fused, pose)
-            if not result.pose_estimated:
-                break
-            rounds += 1
-            moved = 1e-3 * vertex_error_mm(model, pose, result.pose)
-            pose = result.pose
-            curve.append(vertex_error_mm(model, pose, truth))
-            if moved < tol:
-                break
-    return {
-        "initial_mm": initial,
-        "final_mm": curve[-1],
-        "rounds": rounds,
-        "curve_mm": curve,
-        "step_ms": step_ms,
-        "diameter_mm": 1e3 * float(model.diameter),
-    }
+    start = perturbed_pose(truth, theta, sequence.model)
+    config = dataclasses.replace(tracker, region=base, **WINDOW)
+    result = refine_pose(
+        sequence.model, sequence.cameras, sequence.images(0), start, config,
+        scales=scales, max_rounds=max_rounds, tol=tol,
+    )
+    return _summary(result, sequence.model, start, truth)
+
+
+def initial_refinement(sequence, theta: float, base: RegionConfig, tracker: TrackerConfig) -> dict:
+    """The same with the tracker's initial refinement (:func:`refine_initial_pose`)."""
+    truth = sequence.gt_poses[0]
+    start = perturbed_pose(truth, theta, sequence.model)
+    config = dataclasses.replace(tracker, region=base, **WINDOW)
+    result = refine_initial_pose(sequence.model, sequence.cameras, sequence.images(0), start, config)
+    return _summary(result, sequence.model, start, truth)
 
 
 def parse_value(text: str):
@@ -204,7 +166,7 @@ def main(argv=None) -> dict:
         parser.error(f"expected scales in (0, 1], got {args.scales!r}")
     cache = Path(args.cache)
     cache.mkdir(parents=True, exist_ok=True)
-    results = {"config": {k: str(v) for k, v in overrides.items()}, "runs": {}}
+    results = {"config": {k: str(v) for k, v in overrides.items()}, "runs": {}, "initial_refinement": {}}
     for label, (preset, options) in objects.items():
         sequence = open_sequence(sequence_dir(preset, options, cache))
         # warm up the compiled kernels outside the timings
@@ -213,43 +175,62 @@ def main(argv=None) -> dict:
         results["runs"][label] = {
             str(t): refine(sequence, t, base, tracker, **options) for t in thetas
         }
+        results["initial_refinement"][label] = {
+            str(t): initial_refinement(sequence, t, base, tracker) for t in thetas
+        }
 
     previous = json.loads(Path(args.compare).read_text())["runs"] if args.compare else {}
-    print(f"RegionConfig overrides: {overrides or 'none'}; scales {args.scales}, at most "
-          f"{args.rounds} rounds per scale, tol {args.tol or tracker.refinement_tol:g}\n")
-    header = "| object | θ | before mm (%d) | after mm (%d) | rounds | step ms |"
-    rule = "|---|---|---|---|---|---|"
+    scales_used = {
+        label: ",".join(f"{v:g}" for v in next(iter(runs.values()))["scales"])
+        for label, runs in results["initial_refinement"].items()
+    }
+    print(f"RegionConfig overrides: {overrides or 'none'}. Paper: scales {args.scales}, at most "
+          f"{args.rounds} rounds per scale, tol {args.tol or tracker.refinement_tol:g}. Initial "
+          f"refinement: scales halved while the silhouette is >= "
+          f"{tracker.initial_refinement_min_size_px:g} px ({scales_used}), at most "
+          f"{tracker.initial_refinement_rounds} rounds per scale, tol "
+          f"{tracker.initial_refinement_tol:g}, density margin "
+          f"{tracker.initial_refinement_density_margin:g} ρ\n")
+
+    def after(run, d):
+        return f"{run['final_mm']:.2f} ({100 * run['final_mm'] / d:.2f}%)"
+
+    header = (
+        "| object | θ | before mm (%d) | paper: after mm (%d) | rounds | step ms "
+        "| initial refinement: after mm (%d) | rounds |"
+    )
+    rule = "|---|---|---|---|---|---|---|---|"
     if previous:
-        header += " earlier after mm (%d) | earlier rounds |"
+        header += " earlier paper after mm (%d) | earlier rounds |"
         rule += "---|---|"
     print(header)
     print(rule)
     for label, runs in results["runs"].items():
         for t, run in runs.items():
             d = run["diameter_mm"]
+            coarse = results["initial_refinement"][label][t]
             row = (
                 f"| {label} | {float(t):g} | {run['initial_mm']:.1f} "
-                f"({100 * run['initial_mm'] / d:.1f}%) | {run['final_mm']:.2f} "
-                f"({100 * run['final_mm'] / d:.2f}%) | {run['rounds']} | "
-                f"{np.median(run['step_ms']) if run['step_ms'] else float('nan'):.1f} |"
+                f"({100 * run['initial_mm'] / d:.1f}%) | {after(run, d)} | {run['rounds']} | "
+                f"{np.median(run['step_ms']) if run['step_ms'] else float('nan'):.1f} | "
+                f"{after(coarse, d)} | {coarse['rounds']} |"
             )
             old = previous.get(label, {}).get(t)
             if previous:
-                row += (
-                    f" {old['final_mm']:.2f} ({100 * old['final_mm'] / d:.2f}%) | {old['rounds']} |"
-                    if old
-                    else " - | - |"
-                )
+                row += f" {after(old, d)} | {old['rounds']} |" if old else " - | - |"
             print(row)
     print()
-    for label, runs in results["runs"].items():
-        ok = [
-            float(t)
-            for t, r in runs.items()
-            if float(t) <= 20 and r["final_mm"] <= 0.01 * r["diameter_mm"]
-        ]
-        total = [float(t) for t in runs if float(t) <= 20]
-        print(f"{label}: target (≤ 1% of diameter for θ ≤ 20) met for {len(ok)}/{len(total)} θ")
+    for setting in ("runs", "initial_refinement"):
+        name = "paper" if setting == "runs" else "initial refinement"
+        for label, runs in results[setting].items():
+            ok = [
+                float(t)
+                for t, r in runs.items()
+                if float(t) <= 20 and r["final_mm"] <= 0.01 * r["diameter_mm"]
+            ]
+            total = [float(t) for t in runs if float(t) <= 20]
+            print(f"{name}, {label}: target (≤ 1% of diameter for θ ≤ 20) met for "
+                  f"{len(ok)}/{len(total)} θ")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     if args.plot:
@@ -275,7 +256,15 @@ def main(argv=None) -> dict:
                 [100 * r["final_mm"] / d for r in runs.values()],
                 "o-",
                 color=colour,
-                label=f"{label}, after",
+                label=f"{label}, after (paper)",
+            )
+            coarse = results["initial_refinement"][label]
+            ax.plot(
+                [float(t) for t in coarse],
+                [100 * r["final_mm"] / d for r in coarse.values()],
+                "s-.",
+                color=colour,
+                label=f"{label}, after (initial refinement)",
             )
             old = previous.get(label)
             if old:

@@ -74,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--print-config", action="store_true", help="print the full default config as YAML and exit")
     track.add_argument("--cues", default=None, help="comma list of region, flow, sift (default: all)")
     track.add_argument("--no-occlusion", action="store_true", help="disable occlusion detection")
+    track.add_argument("--refine-initial", action="store_true",
+                       help="refine a rough initial pose on the first frame (region cue, coarse to fine) before tracking")
     track.add_argument("--frames", type=_frame_range, default=None, metavar="A:B", help="frame range to track")
     track.add_argument("--cameras", default=None, help="comma list of camera names to use")
     track.add_argument("--reset-on-failure", action="store_true",

@@ -138,8 +138,8 @@ class RunSpec:
     step : int
         Track every ``step``-th frame (RBOT's frame step S); 1 = every frame.
     params : dict
-        Kind-specific parameters (``refine``: ``theta``, ``frame``, ``max_num_iter``;
-        ``scaling``: ``cameras`` (the first N cameras), ``faces`` (target face count of the
+        Kind-specific parameters (``refine``: ``theta``, ``frame``, ``max_num_iter``,
+        ``initial_refinement``; ``scaling``: ``cameras`` (the first N cameras), ``faces`` (target face count of the
         subdivided tracking model, None: the sequence's own), ``joints`` (``"all"``, ``"upper"``,
         ``"none"``: the free joints), ``frames`` (tracked range 0..frames-1), ``warmup`` (tracked
         frames not timed)).
@@ -455,19 +455,24 @@ def paper_experiments(scale="full", *, seed: int = 0) -> list[Experiment]:
         ("textured", "teabox-fast", {}),
         ("homogeneous", "puncher-noise", {"noise": 0.0}),
     ):
-        for theta in scale.thetas:
-            runs.append(
-                RunSpec(
-                    "fig6",
-                    f"{kind} theta={theta}",
-                    kind="refine",
-                    preset=preset,
-                    synth=_synth(scale, preset, seed, frames=2, size=scale.refine_size, **options),
-                    cues=("region",),
-                    params={"theta": int(theta), "frame": 0, "max_num_iter": scale.refine_num_iter},
-                    group={"object": kind, "theta": int(theta)},
+        for coarse_to_fine in (False, True):
+            label = f"{kind}, coarse to fine" if coarse_to_fine else kind
+            params = {"frame": 0, "max_num_iter": scale.refine_num_iter}
+            if coarse_to_fine:
+                params["initial_refinement"] = True
+            for theta in scale.thetas:
+                runs.append(
+                    RunSpec(
+                        "fig6",
+                        f"{label} theta={theta}",
+                        kind="refine",
+                        preset=preset,
+                        synth=_synth(scale, preset, seed, frames=2, size=scale.refine_size, **options),
+                        cues=("region",),
+                        params={"theta": int(theta)} | params,
+                        group={"object": label, "theta": int(theta)},
+                    )
                 )
-            )
     experiments.append(
         Experiment(
             "fig6",
@@ -481,7 +486,10 @@ def paper_experiments(scale="full", *, seed: int = 0) -> list[Experiment]:
             "rotation part 0.008·θ rad per axis; the twist acts in the object frame about the model's "
             "centre. Textured object: teabox-fast frame 0 (stereo); homogeneous: puncher-noise frame 0 "
             "without noise (one camera). Region cue only, solve with contour correspondences until the "
-            "pose changes by less than the tracker's refinement tolerance or max_num_iter rounds.",
+            "pose changes by less than the tracker's refinement tolerance or max_num_iter rounds. "
+            "\"Coarse to fine\": the tracker's initial refinement (`--refine-initial`, not in the "
+            "paper): the same rounds on images halved while the silhouette stays at least "
+            "initial_refinement_min_size_px, then at full size, with the initial_refinement_* settings.",
         )
     )
 
@@ -1326,12 +1334,11 @@ def _vertex_error_mm(model, a, b) -> float:
 
 
 def _refine_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
-    """Fig. 6: region-only refinement of one frame, starting from the perturbed true pose."""
-    from cuetrack.cues.region import RegionCue
+    """Fig. 6: region-only refinement of one frame, starting from the perturbed true pose
+    (:func:`cuetrack.tracking.refine.refine_pose` at full size, the tracker's tolerance; with
+    ``params["initial_refinement"]`` the tracker's coarse-to-fine initial refinement)."""
     from cuetrack.eval.metrics import rotation_error_deg
-    from cuetrack.fusion import fuse
-    from cuetrack.render.tracking import render_tracking
-    from cuetrack.solver import GaussNewtonSolver
+    from cuetrack.tracking.refine import refine_initial_pose, refine_pose
 
     sequence = open_run_sequence(spec, sequence_dir)
     frame = int(spec.params.get("frame", 0))
@@ -1341,10 +1348,6 @@ def _refine_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
     images = sequence.images(frame)
     truth = sequence.gt_poses[frame]
     config = spec.tracker_config()
-    region = RegionCue(config.region)
-    solver = GaussNewtonSolver(config.solver)
-    pose = perturbed_pose(truth, theta, model)
-    tol = config.refinement_tol * model.diameter
 
     def errors(p):
         return (
@@ -1353,38 +1356,19 @@ def _refine_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
             1e3 * float(np.linalg.norm(p.object2world[:3, 3] - truth.object2world[:3, 3])),
         )
 
-    initial = errors(pose)
-    curve = [initial[0]]
-    iteration_ms = []
-    stop_reason = "max_num_iter"
-    for _ in range(max_num_iter):
-        t0 = time.perf_counter()
-        contour = []
-        for c, camera in enumerate(cameras):
-            render = render_tracking(model, pose, camera, margin=config.roi_margin_px)
-            if render.mask.any():
-                # the density window scaled to the silhouette, as the tracker does
-                region.config = config.region_for_silhouette(int(np.count_nonzero(render.mask)))
-                correspondences, _ = region.step(c, images[c], render)
-                contour.append(correspondences)
-        fused = fuse(contour, [], [], config.fusion)
-        if not fused:
-            stop_reason = "no contour correspondences"
-            break
-        result = solver.solve(model, cameras, fused, pose)
-        iteration_ms.append(1e3 * (time.perf_counter() - t0))
-        if not result.pose_estimated:
-            stop_reason = "degenerate solve"
-            break
-        moved = 1e-3 * _vertex_error_mm(model, pose, result.pose)
-        pose = result.pose
-        curve.append(errors(pose)[0])
-        if moved < tol:
-            stop_reason = "converged"
-            break
+    start = perturbed_pose(truth, theta, model)
+    initial = errors(start)
+    if spec.params.get("initial_refinement"):
+        refined = refine_initial_pose(model, cameras, images, start, config)
+    else:
+        refined = refine_pose(model, cameras, images, start, config, max_rounds=max_num_iter)
+    pose = refined.pose
+    curve = [initial[0]] + [errors(p)[0] for p in refined.poses]
+    iteration_ms = refined.round_ms
+    stop_reason = "max_num_iter" if refined.stop_reason == "max_rounds" else refined.stop_reason
     final = errors(pose)
     with (run_dir / "poses.jsonl").open("w") as handle:
-        for name, p in (("initial", perturbed_pose(truth, theta, model)), ("final", pose)):
+        for name, p in (("initial", start), ("final", pose)):
             handle.write(
                 json.dumps(
                     {

@@ -104,6 +104,51 @@ def write_rbot_poses(path, object2camera) -> None:
     Path(path).write_text("\n".join(lines) + "\n")
 
 
+def object3d_pose(translation, angles_deg, vertices, scale: float = 1.0) -> np.ndarray:
+    """object2camera (4, 4) of RBOT's ``Object3D(tx, ty, tz, alpha, beta, gamma, scale)``.
+
+    RBOT applies ``T(t) Rx(alpha) Ry(beta) Rz(gamma)`` (degrees, OpenCV camera axes) after
+    its normalisation ``S(scale) T(-c)``, with ``c`` the centre of the mesh's axis-aligned
+    bounding box; the result maps the mesh as loaded (``vertices``) into the camera.
+
+    Parameters
+    ----------
+    translation : (3,) float
+        ``(tx, ty, tz)`` in the units of ``vertices``.
+    angles_deg : (3,) float
+        ``(alpha, beta, gamma)``.
+    vertices : (V, 3) float
+        The mesh's vertices, for its bounding box.
+    scale : float
+        RBOT's scale; default 1.
+    """
+    translation = np.asarray(translation, dtype=np.float64).reshape(-1)
+    angles = np.radians(np.asarray(angles_deg, dtype=np.float64).reshape(-1))
+    vertices = np.asarray(vertices, dtype=np.float64)
+    if translation.shape != (3,) or angles.shape != (3,) or not (
+        np.all(np.isfinite(translation)) and np.all(np.isfinite(angles))
+    ):
+        raise InputError(f"expected three finite numbers each for `translation` and `angles_deg`, "
+                         f"got {translation.tolist()} and {np.degrees(angles).tolist()}")
+    if vertices.ndim != 2 or vertices.shape[1] != 3 or not len(vertices):
+        raise InputError(f"expected (V, 3) vertices for `vertices`, got shape {vertices.shape}")
+
+    def rotation(axis: int, angle: float) -> np.ndarray:
+        c, s = np.cos(angle), np.sin(angle)
+        i, j = [k for k in range(3) if k != axis]
+        out = np.eye(3)
+        out[i, i], out[i, j], out[j, i], out[j, j] = c, -s, s, c
+        return out if axis != 1 else out.T  # Ry(beta) = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+
+    object2camera = np.eye(4)
+    object2camera[:3, :3] = rotation(0, angles[0]) @ rotation(1, angles[1]) @ rotation(2, angles[2])
+    object2camera[:3, 3] = translation
+    normalise = np.eye(4)
+    normalise[:3, :3] *= scale
+    normalise[:3, 3] = -scale * 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    return object2camera @ normalise
+
+
 def _find(folder: Path, name: str) -> Path | None:
     for candidate in (folder / name, folder.parent / name):
         if candidate.is_file():

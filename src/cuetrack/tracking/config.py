@@ -54,6 +54,37 @@ class TrackerConfig:
         default: the RBOT-style set (4 objects x 4 variants, 100 frames) went from
         97.2 / 96.0 / 92.8 / 88.8 % to 97.6 / 95.6 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4
         (without the cap of twice the tolerance: 96.9 / 95.4 / 92.0 / 84.9 %).
+    initial_refinement : bool
+        Refine the pose given to :meth:`Tracker.start` on the first frame with the region cue
+        alone, coarse to fine (:func:`cuetrack.tracking.refine.refine_initial_pose`; not in the
+        paper) before tracking starts, for a
+        hand-set or detector pose that is only roughly right; the first frame's densities are
+        then learnt at the refined pose. Needs the region cue; the diagnostics of the first
+        frame say what the refinement did (``initial_refinement``). Default False: the given
+        pose is taken as exact, as in the paper (and the RBOT protocol, which starts from the
+        truth). ``cuetrack track --refine-initial`` switches it on. Measured: on RBOT's real demo
+        frame (``benchmarks/bench_real_rbot.py``) from RBOT's hand-set squirrel pose, 15 deg and
+        45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 65 rounds, 0.4 s; from starts a
+        further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose (one
+        scale, as in the paper: 5 of 20), 10 deg and 20 mm: 17 of 20 (one scale: 0 of 20). Fig.
+        6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 15 on
+        the tea box (one scale: θ = 2) and up to θ = 20 on the homogeneous puncher (one scale:
+        θ = 5), at 0.8-0.9 % where one scale reaches 0.4 % from θ ≤ 5.
+    initial_refinement_min_size_px : float
+        The initial refinement runs coarse to fine on images scaled by 1/2^k, ..., 1/2, 1,
+        halving while the object's silhouette at the given pose (square root of its area, the
+        smallest over the cameras) stays at least this many pixels
+        (:func:`cuetrack.tracking.refine.pyramid_scales`); default 24.
+    initial_refinement_rounds : int
+        Most rounds per scale of the initial refinement; default 30.
+    initial_refinement_tol : float
+        A scale of the initial refinement ends when a round moves the vertices by less than
+        this fraction of the diameter on average; default 5e-4 (``refinement_tol`` / 4: this
+        runs once, so it can afford to settle).
+    initial_refinement_density_margin : float
+        ``region.initial_density_margin`` during the initial refinement (each scale's first
+        densities come from a silhouette that is off by the pose error; pixels within this
+        many density windows of its contour are left out); default 2.
     roi_margin_px : int
         Margin around the projected model for every region of interest.
     region_grey : bool
@@ -291,6 +322,11 @@ class TrackerConfig:
     max_refinement_iter: int = 16
     refinement_tol: float = 2e-3
     refinement_extrapolate: bool = False
+    initial_refinement: bool = False
+    initial_refinement_min_size_px: float = 24.0
+    initial_refinement_rounds: int = 30
+    initial_refinement_tol: float = 5e-4
+    initial_refinement_density_margin: float = 2.0
     roi_margin_px: int = 24
     region_grey: bool = False
     flow_sampling: str = "auto"
@@ -357,6 +393,17 @@ class TrackerConfig:
             raise ConfigError(f"expected max_refinement_iter >= 1, got {self.max_refinement_iter}")
         if not self.refinement_tol > 0:
             raise ConfigError(f"expected refinement_tol > 0, got {self.refinement_tol}")
+        if self.initial_refinement and "region" not in cues:
+            raise ConfigError(f"expected the region cue for `initial_refinement`, got cues {list(cues)}")
+        rounds = self.initial_refinement_rounds
+        if not (isinstance(rounds, int) and not isinstance(rounds, bool) and rounds >= 1):
+            raise ConfigError(f"expected an integer >= 1 for `initial_refinement_rounds`, got {self.initial_refinement_rounds!r}")
+        for name in ("initial_refinement_tol", "initial_refinement_min_size_px", "initial_refinement_density_margin"):
+            value = getattr(self, name)
+            positive = not name.endswith("margin")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if positive else value >= 0)):
+                bound = "> 0" if positive else ">= 0"
+                raise ConfigError(f"expected a finite number {bound} for `{name}`, got {value!r}")
         if not (isinstance(self.articulated_flow_smoothness, (int, float)) and self.articulated_flow_smoothness >= 0):
             raise ConfigError(
                 f"expected a number >= 0 for `articulated_flow_smoothness`, got {self.articulated_flow_smoothness!r}"

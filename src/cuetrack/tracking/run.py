@@ -49,7 +49,9 @@ class RunSummary:
     stage_ms: dict
 
 
-def build_config(config_path=None, overrides=(), cues=None, no_occlusion=False) -> TrackerConfig:
+def build_config(
+    config_path=None, overrides=(), cues=None, no_occlusion=False, refine_initial=False
+) -> TrackerConfig:
     """TrackerConfig from an optional YAML file, ``KEY=VALUE`` overrides and CLI switches."""
     data = load_config_file(config_path) if config_path else {}
     data = apply_overrides(data, list(overrides))
@@ -57,6 +59,8 @@ def build_config(config_path=None, overrides=(), cues=None, no_occlusion=False) 
         data["cues"] = [c.strip() for c in cues.split(",") if c.strip()]
     if no_occlusion:
         data["occlusion_detection"] = False
+    if refine_initial:
+        data["initial_refinement"] = True
     return config_from_dict(TrackerConfig, data, "config")
 
 
@@ -143,14 +147,14 @@ def track_sequence(
     first = start + len(done)
     if done:
         initial = pose_from_record(done[-1], joint_names)
-        tracker.start(sequence.images(first - 1), initial, frame=first - 1)
+        tracker.start(sequence.images(first - 1), initial, frame=first - 1, refine=False)
     else:
         # A range that starts later begins at the ground-truth pose of its first frame, if known.
         initial = gt[first] if first > 0 and gt and first in gt else sequence.initial_pose
         first_images = sequence.images(first)
         result = tracker.start(first_images, initial, frame=first)
         _json_line(poses_file, pose_record(first, result.pose, joint_names))
-        _json_line(diag_file, {"frame": first, "status": "initial"})
+        _json_line(diag_file, {"frame": first, "status": "initial"} | result.diagnostics)
         _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt,
                         first_images)
         first += 1
@@ -284,7 +288,7 @@ def track_command(args) -> int:
         return 0
     from cuetrack.io.inputs import open_any
 
-    config = build_config(args.config, args.set, args.cues, args.no_occlusion)
+    config = build_config(args.config, args.set, args.cues, args.no_occlusion, args.refine_initial)
     sequence = open_any(
         args.sequence, camera_file=args.camera_file, model_file=args.model, model_scale=args.model_scale,
         initial_pose_file=args.initial_pose,

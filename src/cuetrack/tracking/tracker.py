@@ -1,5 +1,7 @@
 """The per-frame tracking loop, paper Fig. 2 and Sections III-V (DESIGN §1).
 
+The first frame's pose is given (:meth:`Tracker.start`); with ``initial_refinement`` it is first
+refined there with the region cue alone, coarse to fine (:mod:`cuetrack.tracking.refine`).
 For each new frame t+1, given the pose at t (and tracking renders of it in every camera):
 
 0. Frames whose noise is impulse-like are cleaned of the impulses (:mod:`cuetrack.cues.impulse_noise`).
@@ -33,7 +35,7 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 
 Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, a motion-sized SIFT search region, outlier rejection
 for flow too, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
-size-scaled density window) are measured and documented
+size-scaled density window, the optional initial refinement) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow confidence's energy
 window, texture factor and boundary factor on :class:`~cuetrack.cues.flow.FlowConfig`.
 
@@ -166,7 +168,7 @@ import numpy as np
 
 from cuetrack.camera import Camera
 from cuetrack.correspondences import Correspondences
-from cuetrack.errors import InputError
+from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import exp_twist, log_transform, rotation_angle_between
@@ -174,6 +176,7 @@ from cuetrack.model.mesh import Model
 from cuetrack.render.tracking import TrackingRender, render_tracking
 from cuetrack.solver import GaussNewtonSolver
 from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.refine import mean_vertex_motion, refine_initial_pose
 
 
 @dataclass
@@ -389,10 +392,21 @@ class Tracker:
         return renders
 
     # -- public API -----------------------------------------------------------------------
-    def start(self, images, pose: Pose, frame: int = 0) -> FrameResult:
-        """Initialise on the first frame with a known pose."""
+    def start(self, images, pose: Pose, frame: int = 0, refine: bool | None = None) -> FrameResult:
+        """Initialise on the first frame with a known pose.
+
+        With ``refine`` (default ``config.initial_refinement``) the pose is first refined on
+        these images with the region cue alone, coarse to fine
+        (:func:`cuetrack.tracking.refine.refine_initial_pose`);
+        the result's pose is the refined one and its diagnostics' ``initial_refinement`` say
+        what the refinement did. A refinement that loses the object from every view keeps the
+        given pose.
+        """
         images = self._condition(self._check_images(images), None)
         self._renders = self._check_pose(pose)
+        diagnostics: dict = {"frame": frame}
+        if self.config.initial_refinement if refine is None else refine:
+            pose, diagnostics["initial_refinement"] = self._refine_initial_pose(images, pose)
         self.frame = frame
         self.pose = pose
         self._previous_images = images
@@ -409,7 +423,25 @@ class Tracker:
             for c, render in enumerate(self._renders):
                 appearance.initialise(c, self._previous_grey[c], render.vertices_pixels,
                                       self._modelled_visible(render), mask=render.mask, roi=render.roi)
-        return FrameResult(frame, pose, "initial", {"frame": frame}, self._renders)
+        return FrameResult(frame, pose, "initial", diagnostics, self._renders)
+
+    def _refine_initial_pose(self, images, pose: Pose) -> tuple[Pose, dict]:
+        """:func:`refine_initial_pose` of ``pose``: the pose to start from (the given one if the
+        refined one leaves every view) and the diagnostics."""
+        if "region" not in self.config.cues:
+            raise ConfigError(f"expected the region cue for the initial refinement, got cues {list(self.config.cues)}")
+        result = refine_initial_pose(self.model, self.cameras, images, pose, self.config)
+        rotation, _ = pose_error(result.pose, pose)
+        summary = result.summary() | {
+            "change_deg": round(rotation, 3),
+            "vertex_change_mm": round(1e3 * mean_vertex_motion(self.model, pose, result.pose), 2),
+        }
+        renders = self._render_all(result.pose)
+        if not any(r.mask.any() for r in renders):
+            summary["kept_given_pose"] = True
+            return pose, summary
+        self._renders = renders
+        return result.pose, summary
 
     def reset(self, images, pose: Pose, frame: int) -> FrameResult:
         """Restart from a known pose (e.g. after a failure in the RBOT protocol).
@@ -604,7 +636,7 @@ class Tracker:
                 num_refinements += 1
                 if not result.pose_estimated:
                     break
-                change = _pose_change(self.model, pose, result.pose)
+                change = mean_vertex_motion(self.model, pose, result.pose)
                 pose = result.pose
                 if change < tol:
                     break
@@ -1090,14 +1122,6 @@ def _motion_between(a: Pose, b: Pose) -> tuple[np.ndarray, np.ndarray]:
     u, _, vt = np.linalg.svd(relative[:3, :3])  # re-orthonormalise against round-off
     relative[:3, :3] = u @ vt
     return relative, b.joint_angles - a.joint_angles
-
-
-def _pose_change(model: Model, a: Pose, b: Pose) -> float:
-    """Mean vertex displacement between two poses (metres), on a vertex subset."""
-    index = slice(None, None, max(1, model.vertices.shape[0] // 500))
-    va = model.tree.posed_points(a, model.vertices[index], model.vertex_segments[index])
-    vb = model.tree.posed_points(b, model.vertices[index], model.vertex_segments[index])
-    return float(np.linalg.norm(va - vb, axis=1).mean())
 
 
 def _counts(corrs: list[Correspondences]) -> dict:

@@ -1,0 +1,153 @@
+"""Region-only refinement of a rough pose on one frame, and the tracker's initial refinement."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cuetrack.camera import Camera
+from cuetrack.errors import ConfigError, InputError
+from cuetrack.eval.experiments import perturbed_pose
+from cuetrack.geometry.chain import Pose
+from cuetrack.geometry.twist import exp_twist
+from cuetrack.io.inputs import read_image
+from cuetrack.io.rbot import object3d_pose
+from cuetrack.io.sequence import open_sequence
+from cuetrack.model import load_mesh
+from cuetrack.model.mesh import Model
+from cuetrack.synth import write_preset
+from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.refine import (
+    mean_vertex_motion,
+    pyramid_scales,
+    refine_initial_pose,
+    refine_pose,
+)
+from cuetrack.tracking.run import build_config, track_sequence
+from cuetrack.tracking.tracker import Tracker, pose_error
+
+SQUIRREL = Path(__file__).resolve().parents[2] / "shared" / "data" / "rbot-squirrel-demo"
+
+
+@pytest.fixture(scope="module")
+def teabox(tmp_path_factory):
+    """Frames 0-1 of teabox-fast at 320x240 (stereo; the box is about 70 px across)."""
+    path = tmp_path_factory.mktemp("seq") / "teabox"
+    write_preset("teabox-fast", path, seed=0, frames=2, size=(320, 240), progress=False)
+    return open_sequence(path)
+
+
+def _error_percent(sequence, pose) -> float:
+    model = sequence.model
+    return 100 * mean_vertex_motion(model, pose, sequence.gt_poses[0]) / model.diameter
+
+
+def test_coarse_to_fine_refinement_recovers_a_pose_one_scale_does_not(teabox):
+    start = perturbed_pose(teabox.gt_poses[0], 8, teabox.model)  # the paper's θ = 8: 12 % of the diameter
+    assert _error_percent(teabox, start) > 10
+    config = TrackerConfig()
+    assert pyramid_scales(teabox.model, teabox.cameras, start, config.initial_refinement_min_size_px) == (0.5, 1.0)
+    refined = refine_initial_pose(teabox.model, teabox.cameras, teabox.images(0), start, config)
+    # measured 1.5 % (1/2 then full size); one scale ends at 10.6 %
+    assert refined.converged and _error_percent(teabox, refined.pose) < 2.5
+    assert refined.scales == (0.5, 1.0) and set(refined.scale_of_round) == {0.5, 1.0}
+    assert len(refined.poses) == refined.rounds == len(refined.motion_mm) == len(refined.agreement)
+    assert refined.agreement[-1] > 0.9
+    one_scale = refine_pose(teabox.model, teabox.cameras, teabox.images(0), start, config, max_rounds=30)
+    assert _error_percent(teabox, one_scale.pose) > 5
+
+
+def test_tracker_start_refines_a_rough_pose_and_reports_it(teabox):
+    start = perturbed_pose(teabox.gt_poses[0], 5, teabox.model)
+    tracker = Tracker(teabox.model, teabox.cameras, TrackerConfig(initial_refinement=True))
+    result = tracker.start(teabox.images(0), start)
+    assert _error_percent(teabox, result.pose) < 2.5 < _error_percent(teabox, start)
+    info = result.diagnostics["initial_refinement"]
+    assert info["converged"] and info["rounds"] > 1 and info["scales"] == [0.5, 1.0]
+    assert info["vertex_change_mm"] > 5 and info["agreement"] > 0.9
+    # the tracker goes on from the refined pose
+    assert tracker.pose is result.pose
+    step = tracker.step(teabox.images(1))
+    assert pose_error(step.pose, teabox.gt_poses[1])[1] < 0.01
+    # refine=False (a resumed run) keeps the given pose
+    kept = Tracker(teabox.model, teabox.cameras, TrackerConfig(initial_refinement=True)).start(
+        teabox.images(0), start, refine=False
+    )
+    assert kept.pose is start and "initial_refinement" not in kept.diagnostics
+
+
+def test_run_with_refine_initial_writes_the_refined_first_pose(teabox, tmp_path):
+    start = perturbed_pose(teabox.gt_poses[0], 5, teabox.model)
+    teabox.meta["initial_pose"] = {"T_world_object": start.object2world.tolist()}
+    try:
+        config = build_config(None, [], "region", refine_initial=True)
+        assert config.initial_refinement
+        track_sequence(teabox, tmp_path, config, overlays=False, progress=False)
+    finally:
+        del teabox.meta["initial_pose"]
+    first_pose = json.loads((tmp_path / "poses.jsonl").read_text().splitlines()[0])
+    assert _error_percent(teabox, Pose(np.array(first_pose["T_world_object"]))) < 2.5
+    first_diag = json.loads((tmp_path / "diagnostics.jsonl").read_text().splitlines()[0])
+    assert first_diag["status"] == "initial" and first_diag["initial_refinement"]["converged"]
+
+
+def test_refinement_rejects_bad_input(teabox):
+    images, pose = teabox.images(0), teabox.gt_poses[0]
+    with pytest.raises(InputError, match="expected 2 images"):
+        refine_pose(teabox.model, teabox.cameras, images[:1], pose)
+    with pytest.raises(InputError, match="expected a 320x240 image"):
+        refine_pose(teabox.model, teabox.cameras, [images[0][:100], images[1]], pose)
+    with pytest.raises(ConfigError, match="scales in"):
+        refine_pose(teabox.model, teabox.cameras, images, pose, scales=(0.0, 1.0))
+    with pytest.raises(InputError, match="expected a Pose"):
+        refine_pose(teabox.model, teabox.cameras, images, np.eye(4))
+    with pytest.raises(InputError, match="finite"):
+        Pose(np.full((4, 4), np.nan))
+    with pytest.raises(ConfigError, match="region cue"):
+        TrackerConfig(initial_refinement=True, cues=("flow", "sift"))
+    with pytest.raises(ConfigError, match="initial_refinement_min_size_px"):
+        TrackerConfig(initial_refinement_min_size_px=0)
+    with pytest.raises(ConfigError, match="initial_refinement_rounds"):
+        TrackerConfig(initial_refinement_rounds=0)
+
+
+def test_object3d_pose_follows_rbot_conventions():
+    vertices = np.array([[0.0, 0.0, 0.0], [2.0, 4.0, 6.0]])  # bounding-box centre (1, 2, 3)
+    pose = object3d_pose((0.1, 0.2, 0.3), (0, 0, 0), vertices)
+    assert np.allclose(pose[:3, :3], np.eye(3)) and np.allclose(pose[:3, 3], [0.1 - 1, 0.2 - 2, 0.3 - 3])
+    # Rx(90) maps y to z; the rotations compose as Rx Ry Rz
+    rx = object3d_pose((0, 0, 0), (90, 0, 0), np.zeros((1, 3)))[:3, :3]
+    assert np.allclose(rx @ [0, 1, 0], [0, 0, 1])
+    ry = object3d_pose((0, 0, 0), (0, 90, 0), np.zeros((1, 3)))[:3, :3]
+    assert np.allclose(ry @ [0, 0, 1], [1, 0, 0])
+    both = object3d_pose((0, 0, 0), (90, 90, 0), np.zeros((1, 3)))[:3, :3]
+    assert np.allclose(both, rx @ ry)
+    with pytest.raises(InputError, match="finite"):
+        object3d_pose((0, 0, np.nan), (0, 0, 0), vertices)
+
+
+@pytest.mark.skipif(not SQUIRREL.exists(), reason="shared data not present")
+def test_real_rbot_frame_refinement_converges_from_rbot_start_and_from_perturbed_ones():
+    image = read_image(SQUIRREL / "frame.png")
+    mesh = load_mesh(SQUIRREL / "squirrel_demo_low.obj", scale=0.001)
+    model = Model(mesh.vertices - 0.5 * (mesh.vertices.min(0) + mesh.vertices.max(0)), mesh.faces)
+    camera = Camera("rbot", 640, 512, np.array([[650.048, 0, 324.328], [0, 647.183, 257.323], [0, 0, 1.0]]))
+    start = Pose(object3d_pose((0.015, -0.035, 0.515), (55, -20, 205), model.vertices))
+    config = TrackerConfig()
+    reference = refine_initial_pose(model, [camera], [image], start, config)
+    # RBOT's hand-set start is 15 deg and 45 mm (mean vertex) off; the segmentation then agrees
+    # with the silhouette (measured IoU 0.98)
+    assert reference.converged and reference.agreement[-1] > 0.95
+    assert pose_error(reference.pose, start)[0] > 10
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        axis, shift = rng.normal(size=3), rng.normal(size=3)
+        # 5 deg about a random axis and 10 mm in a random direction
+        moved = start.object2world @ exp_twist(np.r_[0, 0, 0, np.radians(5) * axis / np.linalg.norm(axis)])
+        moved[:3, 3] += 0.01 * shift / np.linalg.norm(shift)
+        again = refine_initial_pose(model, [camera], [image], Pose(moved), config)
+        rotation, translation = pose_error(again.pose, reference.pose)
+        # measured with these perturbations: 110 of 110 starts within 2 deg / 5 mm of the reference
+        assert rotation < 1.0 and translation < 0.003
+
