@@ -169,7 +169,6 @@ def refine_pose(
     scales=(1.0,),
     max_rounds: int = 30,
     tol: float | None = None,
-    region_cue: RegionCue | None = None,
 ) -> RefinementResult:
     """Refine ``pose`` on one frame with the region cue alone (Section IV).
 
@@ -193,9 +192,6 @@ def refine_pose(
     tol : float, optional
         A scale stops when a round moves the vertices by less than this fraction of the
         model's diameter on average; default ``config.refinement_tol``.
-    region_cue : RegionCue, optional
-        The cue of the finest scale (its densities and segmentations are left as the last
-        round made them); default a new one. Coarser scales always use new cues.
 
     Returns
     -------
@@ -212,10 +208,9 @@ def refine_pose(
     tolerance = (config.refinement_tol if tol is None else float(tol)) * model.diameter
     solver = GaussNewtonSolver(config.solver)
     result = RefinementResult(pose=pose, scales=scales)
-    for level, scale in enumerate(scales):
+    for scale in scales:
         views, level_images = scaled_views(cameras, images, scale)
-        last = level == len(scales) - 1
-        cue = region_cue if (last and region_cue is not None) else RegionCue(config.region)
+        cue = RegionCue(config.region)  # fresh densities at every scale
         margin = max(4, round(config.roi_margin_px * scale))
         result.converged, result.stop_reason = False, "max_rounds"
         for _ in range(int(max_rounds)):
