@@ -64,12 +64,12 @@ class TrackerConfig:
         pose is taken as exact, as in the paper (and the RBOT protocol, which starts from the
         truth). ``cuetrack track --refine-initial`` switches it on. Measured: on RBOT's real demo
         frame (``benchmarks/bench_real_rbot.py``) from RBOT's hand-set squirrel pose, 15 deg and
-        45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 65 rounds, 0.4 s; from starts a
+        45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 32 rounds, 0.3 s; from starts a
         further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose (one
-        scale, as in the paper: 5 of 20), 10 deg and 20 mm: 17 of 20 (one scale: 0 of 20). Fig.
+        scale, as in the paper: 5 of 20), 10 deg and 20 mm: 16 of 20 (one scale: 0 of 20). Fig.
         6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 15 on
-        the tea box (one scale: θ = 2) and up to θ = 20 on the homogeneous puncher (one scale:
-        θ = 5), at 0.8-0.9 % where one scale reaches 0.4 % from θ ≤ 5.
+        the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 20 on the homogeneous puncher
+        (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %).
     initial_refinement_min_size_px : float
         The initial refinement runs coarse to fine on images scaled by 1/2^k, ..., 1/2, 1,
         halving while the object's silhouette at the given pose (square root of its area, the
@@ -78,9 +78,13 @@ class TrackerConfig:
     initial_refinement_rounds : int
         Most rounds per scale of the initial refinement; default 30.
     initial_refinement_tol : float
-        A scale of the initial refinement ends when a round moves the vertices by less than
-        this fraction of the diameter on average; default 5e-4 (``refinement_tol`` / 4: this
-        runs once, so it can afford to settle).
+        A scale s of the initial refinement ends when a round moves the vertices by less than
+        this fraction of the diameter divided by s on average; default 5e-4 (``refinement_tol``
+        / 4: this runs once, so it can afford to settle). Against the same tolerance at every
+        scale: on the squirrel from RBOT's start 65 -> 32 rounds to the same pose; from 20 starts
+        10 deg / 20 mm off 16 instead of 17 successes in 38 instead of 66 rounds; Fig. 6 at
+        θ ≤ 20 0.45-0.47 % of the diameter instead of 0.46-0.53 % (tea box, θ ≤ 15) and
+        0.59-0.86 % instead of 0.84-0.94 % (puncher), in about half the rounds.
     initial_refinement_density_margin : float
         ``region.initial_density_margin`` during the initial refinement (each scale's first
         densities come from a silhouette that is off by the pose error; pixels within this

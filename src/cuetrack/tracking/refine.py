@@ -191,7 +191,8 @@ def refine_pose(
         Rounds per scale; default 30.
     tol : float, optional
         A scale stops when a round moves the vertices by less than this fraction of the
-        model's diameter on average; default ``config.refinement_tol``.
+        model's diameter on average, divided by the scale (the same motion in that scale's
+        pixels); default ``config.refinement_tol``.
 
     Returns
     -------
@@ -243,7 +244,7 @@ def refine_pose(
             result.motion_mm.append(1e3 * motion)
             result.agreement.append(min(agreement) if agreement else float("nan"))
             result.scale_of_round.append(scale)
-            if motion < tolerance:
+            if motion < tolerance / scale:
                 result.converged, result.stop_reason = True, "converged"
                 break
     return result
