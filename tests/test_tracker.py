@@ -184,7 +184,9 @@ def test_config_file_and_overrides(tmp_path):
     assert build_config(None, ["refinement_tol=1e-4"]).refinement_tol == 1e-4
     with pytest.raises(ConfigError, match="expected a number for `config.refinement_tol`"):
         build_config(None, ["refinement_tol=small"])
-    assert main(["track", "x", "--out", "y", "--print-config"]) == 0
+    assert main(["track", "--print-config"]) == 0  # no sequence needed
+    with pytest.raises(SystemExit):
+        main(["track", "--cues", "region"])  # neither a sequence nor --out
 
 
 def test_demo_runs_in_clean_directory(tmp_path, monkeypatch, capsys):

@@ -66,8 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--rbot", type=Path, default=None, metavar="DIR", help="also write the sequence in RBOT's layout")
 
     track = sub.add_parser("track", help="track a sequence folder, an RBOT folder, an image folder or a video")
-    track.add_argument("sequence", type=Path, help="sequence folder, RBOT object folder, image folder or video file")
-    track.add_argument("--out", type=Path, required=True, help="run folder to write")
+    track.add_argument("sequence", type=Path, nargs="?",
+                       help="sequence folder, RBOT object folder, image folder or video file")
+    track.add_argument("--out", type=Path, default=None, help="run folder to write (required)")
     track.add_argument("--config", type=Path, default=None, help="YAML config file (see `cuetrack track --print-config`)")
     track.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a config key, e.g. --set flow.smoothness_weight=400")
@@ -132,6 +133,9 @@ def main(argv: list[str] | None = None) -> int:
             return _synth(args, parser)
         if args.command == "track":
             from cuetrack.tracking.run import track_command
+
+            if not args.print_config and (args.sequence is None or args.out is None):
+                parser.error("track: expected a SEQUENCE and --out RUN (or --print-config)")
 
             return track_command(args)
         if args.command == "eval":
