@@ -69,7 +69,10 @@ class TrackerConfig:
         scale, as in the paper: 5 of 20), 10 deg and 20 mm: 16 of 20 (one scale: 0 of 20). Fig.
         6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 15 on
         the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 20 on the homogeneous puncher
-        (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %).
+        (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %). A body is harder: waving-2cam
+        (640x480, two cameras, 26 joints), six starts with every joint off by a random 5 or 10
+        deg (std) and the root by 2-3 deg and 20-30 mm: four end 4-17 mm (mean vertex) and 2-3
+        deg (mean joint) off, two stay 43-44 mm and 10-11 deg off.
     initial_refinement_min_size_px : float
         The initial refinement runs coarse to fine on images scaled by 1/2^k, ..., 1/2, 1,
         halving while the object's silhouette at the given pose (square root of its area, the
@@ -429,12 +432,16 @@ class TrackerConfig:
             cues = [c.strip() for c in cues.split(",") if c.strip()]
         return replace(self, cues=tuple(cues))
 
-    def region_for_silhouette(self, silhouette_pixels: int) -> RegionConfig:
+    def region_for_silhouette(self, silhouette_pixels: int, articulated: bool = False) -> RegionConfig:
         """``region`` with the density window rho scaled to a silhouette of this many pixels
         (``region_window_relative``, clipped to ``region_window_range_px``), so the region cue
-        behaves the same at any resolution."""
+        behaves the same at any resolution; for an articulated model also
+        ``articulated_prior_relative_curvature``."""
+        region = self.region
+        if articulated and self.articulated_prior_relative_curvature:
+            region = replace(region, prior_relative_curvature=True)
         if self.region_window_relative <= 0:
-            return self.region
+            return region
         low, high = self.region_window_range_px
         rho = min(max(self.region_window_relative * math.sqrt(max(silhouette_pixels, 0)), low), high)
-        return replace(self.region, window_sigma=round(float(rho), 1))
+        return replace(region, window_sigma=round(float(rho), 1))

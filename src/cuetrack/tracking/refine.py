@@ -181,8 +181,8 @@ def refine_pose(
     pose : Pose
         The start, e.g. a hand-set or detector pose, or a perturbed true pose (Fig. 6).
     config : TrackerConfig, optional
-        Uses ``region`` (with the density window scaled to each render's silhouette,
-        :meth:`TrackerConfig.region_for_silhouette`), ``region_grey``, ``roi_margin_px``
+        Uses ``region`` (as the tracker does: the density window scaled to each render's
+        silhouette, :meth:`TrackerConfig.region_for_silhouette`), ``region_grey``, ``roi_margin_px``
         (scaled with the images), ``fusion`` and ``solver``. Default ``TrackerConfig()``.
     scales : sequence of float in (0, 1]
         Image scales, coarse to fine, each run for up to ``max_rounds`` rounds; default
@@ -221,7 +221,9 @@ def refine_pose(
                 render = render_tracking(model, result.pose, view, margin=margin)
                 if not render.mask.any():
                     continue
-                cue.config = config.region_for_silhouette(int(np.count_nonzero(render.mask)))
+                cue.config = config.region_for_silhouette(
+                    int(np.count_nonzero(render.mask)), model.is_articulated
+                )
                 step_start = time.perf_counter()
                 correspondences, diagnostics = cue.step(c, level_images[c], render)
                 result.step_ms.append(1e3 * (time.perf_counter() - step_start))

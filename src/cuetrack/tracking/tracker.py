@@ -884,10 +884,7 @@ class Tracker:
 
     def _region_config(self, render: TrackingRender):
         """The region config for one render (window rho scaled to its silhouette)."""
-        config = self.config.region_for_silhouette(int(np.count_nonzero(render.mask)))
-        if self.model.is_articulated and self.config.articulated_prior_relative_curvature:
-            config = replace(config, prior_relative_curvature=True)
-        return config
+        return self.config.region_for_silhouette(int(np.count_nonzero(render.mask)), self.model.is_articulated)
 
     def _occluded_pixels(self, renders: list[TrackingRender], grey) -> list[np.ndarray | None]:
         """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
