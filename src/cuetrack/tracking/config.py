@@ -53,7 +53,8 @@ class TrackerConfig:
         teabox-fast 2.4 -> 2.3 rounds (no measurable time). Off by
         default: the RBOT-style set (4 objects x 4 variants, 100 frames) went from
         97.2 / 96.0 / 92.8 / 88.8 % to 97.6 / 95.6 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4
-        (without the cap of twice the tolerance: 96.9 / 95.4 / 92.0 / 84.9 %).
+        (without the cap of twice the tolerance: 96.9 / 95.4 / 92.0 / 84.9 %); measured again
+        with the noise-adaptive smoothing: 97.3 / 96.2 / 93.6 / 89.1 -> 97.3 / 95.8 / 92.4 / 88.0 %.
     initial_refinement : bool
         Refine the pose given to :meth:`Tracker.start` on the first frame with the region cue
         alone, coarse to fine (:func:`cuetrack.tracking.refine.refine_initial_pose`; not in the
