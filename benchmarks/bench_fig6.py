@@ -19,7 +19,8 @@ the pose (Gauss-Newton). Two settings side by side:
   while the silhouette stays at least ``initial_refinement_min_size_px`` (here 1/4, 1/2, full
   size), up to ``initial_refinement_rounds`` rounds per scale, ``initial_refinement_tol``, and
   ``initial_refinement_density_margin`` (the first densities of each scale leave out the pixels
-  near the contour of the perturbed silhouette); ``--set`` applies too.
+  near the contour of the perturbed silhouette), and the search from turned starts when the
+  result's IoU is low (``initial_refinement_search_*``); ``--set`` applies too.
 
 Prints a Markdown table (θ × object: mean vertex error before and after in mm and % of the
 diameter, rounds, median time per region step, for both settings) and writes a plot of error
@@ -82,6 +83,7 @@ def _summary(result, model, start, truth) -> dict:
         "curve_mm": curve,
         "step_ms": result.step_ms,
         "scales": list(result.scales),
+        "starts": result.starts,
         "diameter_mm": 1e3 * float(model.diameter),
     }
 
@@ -197,7 +199,7 @@ def main(argv=None) -> dict:
 
     header = (
         "| object | θ | before mm (%d) | paper: after mm (%d) | rounds | step ms "
-        "| initial refinement: after mm (%d) | rounds |"
+        "| initial refinement: after mm (%d) | rounds (starts) |"
     )
     rule = "|---|---|---|---|---|---|---|---|"
     if previous:
@@ -213,7 +215,7 @@ def main(argv=None) -> dict:
                 f"| {label} | {float(t):g} | {run['initial_mm']:.1f} "
                 f"({100 * run['initial_mm'] / d:.1f}%) | {after(run, d)} | {run['rounds']} | "
                 f"{np.median(run['step_ms']) if run['step_ms'] else float('nan'):.1f} | "
-                f"{after(coarse, d)} | {coarse['rounds']} |"
+                f"{after(coarse, d)} | {coarse['rounds']} ({coarse['starts']}) |"
             )
             old = previous.get(label, {}).get(t)
             if previous:

@@ -21,6 +21,7 @@ overlays (the start and each setting's result) to ``--out``.
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import cv2
@@ -100,21 +101,25 @@ def main(argv=None) -> None:
     rng = np.random.default_rng(0)
     print(f"\nStarts perturbed around RBOT's ({args.samples} per size, random axis and direction): "
           "converged within 2 deg and 5 mm of the reference, median difference, median rounds\n")
-    print("| perturbation | setting | within 2 deg / 5 mm | median deg / mm | worst deg / mm | rounds |")
-    print("|---|---|---|---|---|---|")
+    print("| perturbation | setting | within 2 deg / 5 mm | median deg / mm | worst deg / mm | rounds "
+          "(of the result) | refinements (search), mean | ms, median / max |")
+    print("|---|---|---|---|---|---|---|---|")
     for degrees, mm in PERTURBATIONS:
         starts = [perturbed(start, degrees, mm, rng) for _ in range(args.samples)]
         for name, run in SETTINGS.items():
             rows = []
             for pose in starts:
+                clock = time.perf_counter()
                 result = run(model, camera, image, pose, config)
+                wall_ms = 1e3 * (time.perf_counter() - clock)
                 rotation, translation = pose_error(result.pose, reference)
-                rows.append((rotation, 1e3 * translation, result.rounds))
+                rows.append((rotation, 1e3 * translation, result.rounds, result.starts, wall_ms))
             rows = np.array(rows)
             ok = (rows[:, 0] < 2) & (rows[:, 1] < 5)
             print(f"| {degrees:g} deg, {mm:g} mm | {name} | {ok.sum()}/{len(rows)} | "
                   f"{np.median(rows[:, 0]):.2f} / {np.median(rows[:, 1]):.1f} | "
-                  f"{rows[:, 0].max():.1f} / {rows[:, 1].max():.0f} | {np.median(rows[:, 2]):.0f} |")
+                  f"{rows[:, 0].max():.1f} / {rows[:, 1].max():.0f} | {np.median(rows[:, 2]):.0f} | "
+                  f"{rows[:, 3].mean():.1f} | {np.median(rows[:, 4]):.0f} / {rows[:, 4].max():.0f} |")
 
     tiles = []
     for label, pose in [("RBOT's start", start)] + [(name, r.pose) for name, r in results.items()]:

@@ -23,6 +23,7 @@ from cuetrack.tracking.refine import (
     pyramid_scales,
     refine_initial_pose,
     refine_pose,
+    rotated_starts,
 )
 from cuetrack.tracking.run import build_config, track_sequence
 from cuetrack.tracking.tracker import Tracker, pose_error
@@ -58,13 +59,37 @@ def test_coarse_to_fine_refinement_recovers_a_pose_one_scale_does_not(teabox):
     assert _error_percent(teabox, one_scale.pose) > 5
 
 
+def test_search_turns_the_start_about_the_camera_axes_and_keeps_the_best_agreement(teabox):
+    pose, camera = teabox.gt_poses[0], teabox.cameras[0]
+    starts = rotated_starts(teabox.model, pose, camera, 10.0)
+    centre = pose.object2world[:3, :3] @ teabox.model.center + pose.object2world[:3, 3]
+    axes = set()
+    for start in starts:
+        assert pose_error(start, pose)[0] == pytest.approx(10.0)
+        assert np.allclose(start.object2world[:3, :3] @ teabox.model.center + start.object2world[:3, 3], centre)
+        # the turn's axis in the camera frame is one of the camera's axes
+        world2camera = camera.world2camera[:3, :3]
+        relative = world2camera @ start.object2world[:3, :3] @ pose.object2world[:3, :3].T @ world2camera.T
+        axis = np.array([relative[2, 1] - relative[1, 2], relative[0, 2] - relative[2, 0], relative[1, 0] - relative[0, 1]])
+        axes.add(tuple(np.round(axis / np.linalg.norm(axis)).astype(int)))
+    assert len(axes) == 6
+    start = perturbed_pose(pose, 3, teabox.model)
+    config = TrackerConfig(initial_refinement_search_below=1.0)  # always search
+    searched = refine_initial_pose(teabox.model, teabox.cameras, teabox.images(0), start, config)
+    plain = refine_initial_pose(
+        teabox.model, teabox.cameras, teabox.images(0), start, TrackerConfig(initial_refinement_search_deg=0)
+    )
+    assert searched.starts == 7 and plain.starts == 1
+    assert searched.agreement[-1] >= plain.agreement[-1]
+
+
 def test_tracker_start_refines_a_rough_pose_and_reports_it(teabox):
     start = perturbed_pose(teabox.gt_poses[0], 5, teabox.model)
     tracker = Tracker(teabox.model, teabox.cameras, TrackerConfig(initial_refinement=True))
     result = tracker.start(teabox.images(0), start)
     assert _error_percent(teabox, result.pose) < 2.5 < _error_percent(teabox, start)
     info = result.diagnostics["initial_refinement"]
-    assert info["converged"] and info["rounds"] > 1 and info["scales"] == [0.5, 1.0]
+    assert info["converged"] and info["rounds"] > 1 and info["scales"] == [0.5, 1.0] and info["starts"] >= 1
     assert info["vertex_change_mm"] > 5 and info["agreement"] > 0.9
     # the tracker goes on from the refined pose
     assert tracker.pose is result.pose

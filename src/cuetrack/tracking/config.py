@@ -65,9 +65,9 @@ class TrackerConfig:
         pose is taken as exact, as in the paper (and the RBOT protocol, which starts from the
         truth). ``cuetrack track --refine-initial`` switches it on. Measured: on RBOT's real demo
         frame (``benchmarks/bench_real_rbot.py``) from RBOT's hand-set squirrel pose, 15 deg and
-        45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 32 rounds, 0.3 s; from starts a
-        further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose (one
-        scale, as in the paper: 5 of 20), 10 deg and 20 mm: 16 of 20 (one scale: 0 of 20). Fig.
+        45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 32 rounds, 0.2-0.3 s; from
+        starts a further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose
+        (one scale, as in the paper: 5 of 20), 10 deg and 20 mm: 18 of 20 (one scale: 0). Fig.
         6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 15 on
         the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 20 on the homogeneous puncher
         (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %). A body is harder: waving-2cam
@@ -93,6 +93,18 @@ class TrackerConfig:
         ``region.initial_density_margin`` during the initial refinement (each scale's first
         densities come from a silhouette that is off by the pose error; pixels within this
         many density windows of its contour are left out); default 2.
+    initial_refinement_search_deg : float
+        When the initial refinement ends with its segmentation agreeing with its silhouette by
+        less than ``initial_refinement_search_below`` (IoU), it is run again from the given
+        pose turned by ± this many degrees about each axis of the first camera, and the result
+        that agrees best is kept; 0 switches the search off. Default 10. On the squirrel (below)
+        the wrong results of starts 10 deg / 20 mm off ended at IoU 0.92-0.95, the right ones
+        at 0.98 or more; with the search 18 instead of 16 of those 20 starts, and 27 instead of
+        22 of 30 others, end at the reference pose, at 1.9 refinements per start on average
+        (at most 7, 4.6 s). The paper suite's Fig. 6 (θ = 1-40): the tea box within 1 % of the
+        diameter up to θ = 16 instead of 15, the puncher up to θ = 32 instead of 28.
+    initial_refinement_search_below : float
+        IoU below which the initial refinement searches; default 0.95.
     roi_margin_px : int
         Margin around the projected model for every region of interest.
     region_grey : bool
@@ -335,6 +347,8 @@ class TrackerConfig:
     initial_refinement_rounds: int = 30
     initial_refinement_tol: float = 5e-4
     initial_refinement_density_margin: float = 2.0
+    initial_refinement_search_deg: float = 10.0
+    initial_refinement_search_below: float = 0.95
     roi_margin_px: int = 24
     region_grey: bool = False
     flow_sampling: str = "auto"
@@ -406,9 +420,12 @@ class TrackerConfig:
         rounds = self.initial_refinement_rounds
         if not (isinstance(rounds, int) and not isinstance(rounds, bool) and rounds >= 1):
             raise ConfigError(f"expected an integer >= 1 for `initial_refinement_rounds`, got {self.initial_refinement_rounds!r}")
-        for name in ("initial_refinement_tol", "initial_refinement_min_size_px", "initial_refinement_density_margin"):
+        for name in (
+            "initial_refinement_tol", "initial_refinement_min_size_px", "initial_refinement_density_margin",
+            "initial_refinement_search_deg", "initial_refinement_search_below",
+        ):
             value = getattr(self, name)
-            positive = not name.endswith("margin")
+            positive = name in ("initial_refinement_tol", "initial_refinement_min_size_px")
             if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 bound = "> 0" if positive else ">= 0"
                 raise ConfigError(f"expected a finite number {bound} for `{name}`, got {value!r}")

@@ -31,6 +31,7 @@ from cuetrack.cues.region import RegionCue
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
+from cuetrack.geometry.twist import exp_twist
 from cuetrack.model.mesh import Model
 from cuetrack.render.tracking import render_tracking
 from cuetrack.solver import GaussNewtonSolver
@@ -67,6 +68,9 @@ class RefinementResult:
         Wall-clock time of each :meth:`RegionCue.step` (one per camera and round).
     poses : list of Pose
         The pose after each round.
+    starts : int
+        Refinements run from different starts (:func:`refine_initial_pose`'s search); the
+        other fields are those of the one returned.
     """
 
     pose: Pose
@@ -80,6 +84,7 @@ class RefinementResult:
     round_ms: list = field(default_factory=list)
     step_ms: list = field(default_factory=list)
     poses: list = field(default_factory=list)
+    starts: int = 1
 
     def summary(self) -> dict:
         """JSON-friendly scalars (the tracker's diagnostics)."""
@@ -88,6 +93,7 @@ class RefinementResult:
             "converged": self.converged,
             "stop_reason": self.stop_reason,
             "scales": list(self.scales),
+            "starts": self.starts,
             "last_motion_mm": round(self.motion_mm[-1], 4) if self.motion_mm else None,
             "agreement": round(self.agreement[-1], 4) if self.agreement else None,
             "ms": round(float(sum(self.round_ms)), 1),
@@ -252,20 +258,62 @@ def refine_pose(
     return result
 
 
+def rotated_starts(model: Model, pose: Pose, camera: Camera, degrees: float) -> list[Pose]:
+    """``pose`` turned by ±``degrees`` about each axis of ``camera`` through the model's centre
+    (six poses; the joint angles kept)."""
+    object2world = np.asarray(pose.object2world)
+    centre = object2world[:3, :3] @ np.asarray(model.center) + object2world[:3, 3]
+    camera2world = np.asarray(camera.world2camera)[:3, :3].T
+    starts = []
+    for axis in np.eye(3):
+        for sign in (1.0, -1.0):
+            turn = exp_twist(np.concatenate([np.zeros(3), sign * np.radians(degrees) * axis]))[:3, :3]
+            rotation = camera2world @ turn @ camera2world.T
+            motion = np.eye(4)
+            motion[:3, :3] = rotation
+            motion[:3, 3] = centre - rotation @ centre
+            starts.append(Pose(motion @ object2world, np.array(pose.joint_angles, copy=True)))
+    return starts
+
+
 def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: TrackerConfig) -> RefinementResult:
     """:func:`refine_pose` with the tracker's ``initial_refinement_*`` settings (what
     :meth:`Tracker.start <cuetrack.tracking.tracker.Tracker.start>` runs with
     ``TrackerConfig.initial_refinement``): scales from :func:`pyramid_scales`
     (``initial_refinement_min_size_px``), ``initial_refinement_rounds`` per scale,
     ``initial_refinement_tol``, and ``region.initial_density_margin`` set to
-    ``initial_refinement_density_margin``."""
+    ``initial_refinement_density_margin``.
+
+    When the result's segmentation agrees with its silhouette by less than
+    ``initial_refinement_search_below`` (IoU, lowest over the cameras), the refinement also
+    runs from the pose turned by ±``initial_refinement_search_deg`` about the first camera's
+    axes (:func:`rotated_starts`) and returns the result that agrees best; ``starts`` of the
+    returned result counts the refinements run."""
     if not isinstance(config, TrackerConfig):
         raise ConfigError(f"expected a TrackerConfig for `config`, got {type(config).__name__}")
     cameras, images, _ = _check_inputs(model, cameras, images, pose, (1.0,), config.initial_refinement_rounds)
     region = replace(config.region, initial_density_margin=config.initial_refinement_density_margin)
-    return refine_pose(
-        model, cameras, images, pose, replace(config, region=region),
-        scales=pyramid_scales(model, cameras, pose, config.initial_refinement_min_size_px),
-        max_rounds=config.initial_refinement_rounds,
-        tol=config.initial_refinement_tol,
-    )
+    settings = replace(config, region=region)
+
+    def refine(start: Pose) -> RefinementResult:
+        return refine_pose(
+            model, cameras, images, start, settings,
+            scales=pyramid_scales(model, cameras, start, config.initial_refinement_min_size_px),
+            max_rounds=config.initial_refinement_rounds,
+            tol=config.initial_refinement_tol,
+        )
+
+    def agreement(result: RefinementResult) -> float:
+        value = result.agreement[-1] if result.agreement else float("nan")
+        return value if np.isfinite(value) else -1.0
+
+    best = refine(pose)
+    if config.initial_refinement_search_deg > 0 and agreement(best) < config.initial_refinement_search_below:
+        for start in rotated_starts(model, pose, cameras[0], config.initial_refinement_search_deg):
+            candidate = refine(start)
+            candidate.starts = best.starts + 1
+            if agreement(candidate) > agreement(best):
+                best = candidate
+            else:
+                best.starts = candidate.starts
+    return best
