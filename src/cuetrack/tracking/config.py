@@ -69,7 +69,7 @@ class TrackerConfig:
         starts a further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose
         (one scale, as in the paper: 5 of 20), 10 deg and 20 mm: 18 of 20 (one scale: 0). Fig.
         6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 15 on
-        the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 20 on the homogeneous puncher
+        the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 30 on the homogeneous puncher
         (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %). A body is harder: waving-2cam
         (640x480, two cameras, 26 joints), six starts with every joint off by a random 5 or 10
         deg (std) and the root by 2-3 deg and 20-30 mm: four end 4-17 mm (mean vertex) and 2-3
@@ -85,7 +85,8 @@ class TrackerConfig:
         A scale s of the initial refinement ends when a round moves the vertices by less than
         this fraction of the diameter divided by s on average; default 5e-4 (``refinement_tol``
         / 4: this runs once, so it can afford to settle). Against the same tolerance at every
-        scale: on the squirrel from RBOT's start 65 -> 32 rounds to the same pose; from 20 starts
+        scale (both without the search below): on the squirrel from RBOT's start 65 -> 32 rounds
+        to the same pose; from 20 starts
         10 deg / 20 mm off 16 instead of 17 successes in 38 instead of 66 rounds; Fig. 6 at
         θ ≤ 20 0.45-0.47 % of the diameter instead of 0.46-0.53 % (tea box, θ ≤ 15) and
         0.59-0.86 % instead of 0.84-0.94 % (puncher), in about half the rounds.
