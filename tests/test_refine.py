@@ -23,7 +23,7 @@ from cuetrack.tracking.refine import (
     pyramid_scales,
     refine_initial_pose,
     refine_pose,
-    rotated_starts,
+    search_starts,
 )
 from cuetrack.tracking.run import build_config, track_sequence
 from cuetrack.tracking.tracker import Tracker, pose_error
@@ -59,12 +59,13 @@ def test_coarse_to_fine_refinement_recovers_a_pose_one_scale_does_not(teabox):
     assert _error_percent(teabox, one_scale.pose) > 5
 
 
-def test_search_turns_the_start_about_the_camera_axes_and_keeps_the_best_agreement(teabox):
+def test_search_turns_and_shifts_the_start_along_the_camera_axes_and_keeps_the_best_agreement(teabox):
     pose, camera = teabox.gt_poses[0], teabox.cameras[0]
-    starts = rotated_starts(teabox.model, pose, camera, 10.0)
+    starts = search_starts(teabox.model, pose, camera, 10.0, 0.15)
+    assert len(starts) == 12
     centre = pose.object2world[:3, :3] @ teabox.model.center + pose.object2world[:3, 3]
     axes = set()
-    for start in starts:
+    for start in starts[:6]:
         assert pose_error(start, pose)[0] == pytest.approx(10.0)
         assert np.allclose(start.object2world[:3, :3] @ teabox.model.center + start.object2world[:3, 3], centre)
         # the turn's axis in the camera frame is one of the camera's axes
@@ -73,13 +74,21 @@ def test_search_turns_the_start_about_the_camera_axes_and_keeps_the_best_agreeme
         axis = np.array([relative[2, 1] - relative[1, 2], relative[0, 2] - relative[2, 0], relative[1, 0] - relative[0, 1]])
         axes.add(tuple(np.round(axis / np.linalg.norm(axis)).astype(int)))
     assert len(axes) == 6
+    shifts = set()
+    for start in starts[6:]:
+        assert np.allclose(start.object2world[:3, :3], pose.object2world[:3, :3])
+        moved = camera.world2camera[:3, :3] @ (start.object2world[:3, 3] - pose.object2world[:3, 3])
+        assert np.linalg.norm(moved) == pytest.approx(0.15 * teabox.model.diameter)
+        shifts.add(tuple(np.round(moved / np.linalg.norm(moved)).astype(int)))
+    assert len(shifts) == 6
+    assert len(search_starts(teabox.model, pose, camera, 0.0, 0.15)) == 6
     start = perturbed_pose(pose, 3, teabox.model)
     config = TrackerConfig(initial_refinement_search_below=1.0)  # always search
     searched = refine_initial_pose(teabox.model, teabox.cameras, teabox.images(0), start, config)
     plain = refine_initial_pose(
-        teabox.model, teabox.cameras, teabox.images(0), start, TrackerConfig(initial_refinement_search_deg=0)
+        teabox.model, teabox.cameras, teabox.images(0), start, TrackerConfig(initial_refinement_search_below=0)
     )
-    assert searched.starts == 7 and plain.starts == 1
+    assert searched.starts == 13 and plain.starts == 1
     assert searched.agreement[-1] >= plain.agreement[-1]
 
 

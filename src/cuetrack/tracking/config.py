@@ -67,8 +67,8 @@ class TrackerConfig:
         frame (``benchmarks/bench_real_rbot.py``) from RBOT's hand-set squirrel pose, 15 deg and
         45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 32 rounds, 0.2-0.3 s; from
         starts a further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose
-        (one scale, as in the paper: 5 of 20), 10 deg and 20 mm: 18 of 20 (one scale: 0). Fig.
-        6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 15 on
+        (one scale, as in the paper: 5 of 20), 10 deg and 20 mm: 19 of 20 (one scale: 0). Fig.
+        6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 20 on
         the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 30 on the homogeneous puncher
         (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %). A body is harder: waving-2cam
         (640x480, two cameras, 26 joints), six starts with every joint off by a random 5 or 10
@@ -97,13 +97,20 @@ class TrackerConfig:
     initial_refinement_search_deg : float
         When the initial refinement ends with its segmentation agreeing with its silhouette by
         less than ``initial_refinement_search_below`` (IoU), it is run again from the given
-        pose turned by ± this many degrees about each axis of the first camera, and the result
-        that agrees best is kept; 0 switches the search off. Default 10. On the squirrel (below)
-        the wrong results of starts 10 deg / 20 mm off ended at IoU 0.92-0.95, the right ones
-        at 0.98 or more; with the search 18 instead of 16 of those 20 starts, and 27 instead of
-        22 of 30 others, end at the reference pose, at 1.9 refinements per start on average
-        (at most 7, 4.6 s). The paper suite's Fig. 6 (θ = 1-40): the tea box within 1 % of the
-        diameter up to θ = 16 instead of 15, the puncher up to θ = 32 instead of 28.
+        pose turned by ± this many degrees about each axis of the first camera (and moved,
+        ``initial_refinement_search_shift``), and the result that agrees best is kept; 0
+        leaves the turned starts out. Default 10. Measured with the shifts below: on the
+        squirrel the wrong results of starts 10 deg / 20 mm off ended at IoU 0.92-0.95, the
+        right ones at 0.98 or more; 19 of those 20 starts end at the reference pose (turns only:
+        18; no search: 16), at 2.8 refinements per start on average (at most 13, 7.5 s). The
+        paper suite's Fig. 6 (θ = 1-40): within 1 % of the diameter up to θ = 29 on the tea
+        box (no search: 15) and θ = 39 on the puncher (28; θ = 14: 1.006 %).
+    initial_refinement_search_shift : float
+        The search also starts from the given pose moved by ± this fraction of the model's
+        diameter along each camera axis; 0 leaves these starts out (with
+        ``initial_refinement_search_deg`` 0 too, no search). Default 0.15: the tea box of Fig. 6 at
+        θ = 20 (28 % of the diameter off) converged from the start moved by 0.15 diameters
+        down the image (0.5 %, IoU 0.993) and from no other start.
     initial_refinement_search_below : float
         IoU below which the initial refinement searches; default 0.95.
     roi_margin_px : int
@@ -349,6 +356,7 @@ class TrackerConfig:
     initial_refinement_tol: float = 5e-4
     initial_refinement_density_margin: float = 2.0
     initial_refinement_search_deg: float = 10.0
+    initial_refinement_search_shift: float = 0.15
     initial_refinement_search_below: float = 0.95
     roi_margin_px: int = 24
     region_grey: bool = False
@@ -423,7 +431,8 @@ class TrackerConfig:
             raise ConfigError(f"expected an integer >= 1 for `initial_refinement_rounds`, got {self.initial_refinement_rounds!r}")
         for name in (
             "initial_refinement_tol", "initial_refinement_min_size_px", "initial_refinement_density_margin",
-            "initial_refinement_search_deg", "initial_refinement_search_below",
+            "initial_refinement_search_deg", "initial_refinement_search_shift",
+            "initial_refinement_search_below",
         ):
             value = getattr(self, name)
             positive = name in ("initial_refinement_tol", "initial_refinement_min_size_px")

@@ -258,22 +258,30 @@ def refine_pose(
     return result
 
 
-def rotated_starts(model: Model, pose: Pose, camera: Camera, degrees: float) -> list[Pose]:
-    """``pose`` turned by ±``degrees`` about each axis of ``camera`` through the model's centre
-    (six poses; the joint angles kept)."""
+def search_starts(model: Model, pose: Pose, camera: Camera, degrees: float, shift: float) -> list[Pose]:
+    """``pose`` turned by ±``degrees`` about each axis of ``camera`` through the model's centre,
+    then moved by ±``shift`` times the model's diameter along each camera axis (twelve poses, or
+    six when one of the two is 0; the joint angles kept)."""
     object2world = np.asarray(pose.object2world)
     centre = object2world[:3, :3] @ np.asarray(model.center) + object2world[:3, 3]
     camera2world = np.asarray(camera.world2camera)[:3, :3].T
-    starts = []
+    motions = []
     for axis in np.eye(3):
         for sign in (1.0, -1.0):
-            turn = exp_twist(np.concatenate([np.zeros(3), sign * np.radians(degrees) * axis]))[:3, :3]
-            rotation = camera2world @ turn @ camera2world.T
-            motion = np.eye(4)
-            motion[:3, :3] = rotation
-            motion[:3, 3] = centre - rotation @ centre
-            starts.append(Pose(motion @ object2world, np.array(pose.joint_angles, copy=True)))
-    return starts
+            if degrees > 0:
+                turn = exp_twist(np.concatenate([np.zeros(3), sign * np.radians(degrees) * axis]))[:3, :3]
+                rotation = camera2world @ turn @ camera2world.T
+                motion = np.eye(4)
+                motion[:3, :3] = rotation
+                motion[:3, 3] = centre - rotation @ centre
+                motions.append(motion)
+    for axis in np.eye(3):
+        for sign in (1.0, -1.0):
+            if shift > 0:
+                motion = np.eye(4)
+                motion[:3, 3] = camera2world @ (sign * shift * model.diameter * axis)
+                motions.append(motion)
+    return [Pose(motion @ object2world, np.array(pose.joint_angles, copy=True)) for motion in motions]
 
 
 def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: TrackerConfig) -> RefinementResult:
@@ -287,7 +295,8 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
     When the result's segmentation agrees with its silhouette by less than
     ``initial_refinement_search_below`` (IoU, lowest over the cameras), the refinement also
     runs from the pose turned by ±``initial_refinement_search_deg`` about the first camera's
-    axes (:func:`rotated_starts`) and returns the result that agrees best; ``starts`` of the
+    axes and moved by ±``initial_refinement_search_shift`` diameters along them
+    (:func:`search_starts`), and returns the result that agrees best; ``starts`` of the
     returned result counts the refinements run."""
     if not isinstance(config, TrackerConfig):
         raise ConfigError(f"expected a TrackerConfig for `config`, got {type(config).__name__}")
@@ -308,8 +317,12 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
         return value if np.isfinite(value) else -1.0
 
     best = refine(pose)
-    if config.initial_refinement_search_deg > 0 and agreement(best) < config.initial_refinement_search_below:
-        for start in rotated_starts(model, pose, cameras[0], config.initial_refinement_search_deg):
+    if agreement(best) < config.initial_refinement_search_below:
+        starts = search_starts(
+            model, pose, cameras[0], config.initial_refinement_search_deg,
+            config.initial_refinement_search_shift,
+        )
+        for start in starts:
             candidate = refine(start)
             candidate.starts = best.starts + 1
             if agreement(candidate) > agreement(best):
