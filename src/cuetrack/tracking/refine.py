@@ -16,6 +16,10 @@ learnt at a pose that fits it.
 scaled down (area averaging), each level from the pose of the coarser one. At a coarser scale a
 pose error covers fewer pixels, so the level set, which moves the contour by about a pixel per
 iteration, and the density windows reach it in fewer rounds.
+
+:func:`refine_initial_pose` adds a small search (not in the paper): when the result's
+segmentation agrees poorly with its silhouette, the refinement is run again from starts turned
+and moved along the camera's axes, and the result that agrees best is kept.
 """
 
 from __future__ import annotations
