@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from cuetrack.camera import Camera
+from cuetrack.cli import main
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.eval.experiments import perturbed_pose
 from cuetrack.geometry.chain import Pose
@@ -124,6 +125,12 @@ def test_run_with_refine_initial_writes_the_refined_first_pose(teabox, tmp_path)
     assert _error_percent(teabox, Pose(np.array(first_pose["T_world_object"]))) < 2.5
     first_diag = json.loads((tmp_path / "diagnostics.jsonl").read_text().splitlines()[0])
     assert first_diag["status"] == "initial" and first_diag["initial_refinement"]["converged"]
+    # the CLI flag: the sequence's own initial pose (the truth) is refined too, and stays put
+    out = tmp_path / "cli"
+    assert main(["track", str(teabox.path), "--out", str(out), "--cues", "region", "--refine-initial",
+                 "--no-overlays", "--quiet"]) == 0
+    first_diag = json.loads((out / "diagnostics.jsonl").read_text().splitlines()[0])
+    assert first_diag["initial_refinement"]["vertex_change_mm"] < 3.0
 
 
 def test_refinement_rejects_bad_input(teabox):
