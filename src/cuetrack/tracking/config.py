@@ -72,8 +72,10 @@ class TrackerConfig:
         the tea box (0.45-0.47 %; one scale: θ = 2) and up to θ = 30 on the homogeneous puncher
         (0.59-0.86 %; one scale: θ = 5, where it reaches 0.4 %). A body is harder: waving-2cam
         (640x480, two cameras, 26 joints), six starts with every joint off by a random 5 or 10
-        deg (std) and the root by 2-3 deg and 20-30 mm: four end 4-17 mm (mean vertex) and 2-3
-        deg (mean joint) off, two stay 43-44 mm and 10-11 deg off.
+        deg (std) and the root by 2-3 deg and 20-30 mm: five end 3-17 mm (mean vertex) and
+        2-3 deg (mean joint) off (one of them after the search below, 13 refinements, 25 s),
+        one stays 44 mm and 10 deg off with an IoU of 0.954, just above the search's
+        threshold (the right poses: 0.96-0.975).
     initial_refinement_min_size_px : float
         The initial refinement runs coarse to fine on images scaled by 1/2^k, ..., 1/2, 1,
         halving while the object's silhouette at the given pose (square root of its area, the
