@@ -89,7 +89,7 @@ def test_search_turns_and_shifts_the_start_along_the_camera_axes_and_keeps_the_b
     plain = refine_initial_pose(
         teabox.model, teabox.cameras, teabox.images(0), start, TrackerConfig(initial_refinement_search_below=0)
     )
-    assert searched.starts == 13 and plain.starts == 1
+    assert searched.starts == 14 and plain.starts == 2  # coarse to fine, one scale, 12 search starts
     assert searched.agreement[-1] >= plain.agreement[-1]
 
 

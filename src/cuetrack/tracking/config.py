@@ -63,9 +63,13 @@ class TrackerConfig:
         then learnt at the refined pose. Needs the region cue; the diagnostics of the first
         frame say what the refinement did (``initial_refinement``). Default False: the given
         pose is taken as exact, as in the paper (and the RBOT protocol, which starts from the
-        truth). ``cuetrack track --refine-initial`` switches it on. Measured: on RBOT's real demo
+        truth). ``cuetrack track --refine-initial`` switches it on. The paper's one-scale
+        refinement from the same pose runs too and wins when it agrees with the image at least
+        as well: from the true pose of frame 0 of the RBOT-style objects the coarse scales alone
+        moved the teapot (100 px, thin spout and handle) 18 % and the tea box 6.8 % of the
+        diameter away; with it the four end 0.05-0.85 % off. Measured: on RBOT's real demo
         frame (``benchmarks/bench_real_rbot.py``) from RBOT's hand-set squirrel pose, 15 deg and
-        45 mm (mean vertex) off, to a silhouette IoU of 0.98 in 32 rounds, 0.2-0.3 s; from
+        45 mm (mean vertex) off, to a silhouette IoU of 0.98 (0.2-0.5 s); from
         starts a further 5 deg and 10 mm off in random directions 20 of 20 end at the same pose
         (one scale, as in the paper: 5 of 20), 10 deg and 20 mm: 19 of 20 (one scale: 0). Fig.
         6 (``benchmarks/bench_fig6.py``, 640x480): within 1 % of the diameter up to θ = 20 on
@@ -104,9 +108,9 @@ class TrackerConfig:
         leaves the turned starts out. Default 10. Measured with the shifts below: on the
         squirrel the wrong results of starts 10 deg / 20 mm off ended at IoU 0.92-0.95, the
         right ones at 0.98 or more; 19 of those 20 starts end at the reference pose (turns only:
-        18; no search: 16), at 2.8 refinements per start on average (at most 13, 7.5 s). The
+        18; no search: 16), at 3.8 refinements per start on average (at most 14, 7.6 s). The
         paper suite's Fig. 6 (θ = 1-40): within 1 % of the diameter up to θ = 29 on the tea
-        box (no search: 15) and θ = 39 on the puncher (28; θ = 14: 1.006 %).
+        box (no search: 15) and θ = 31 on the puncher (28; θ = 14: 1.006 %).
     initial_refinement_search_shift : float
         The search also starts from the given pose moved by ± this fraction of the model's
         diameter along each camera axis; 0 leaves these starts out (with
@@ -115,6 +119,13 @@ class TrackerConfig:
         down the image (0.5 %, IoU 0.993) and from no other start.
     initial_refinement_search_below : float
         IoU below which the initial refinement searches; default 0.95.
+    initial_refinement_search_gain : float
+        A search result replaces the given start's only when its IoU is higher by at least
+        this; default 0.03. On the RBOT-style tea box in front of a coffee cup (frame 0 from
+        the true pose) a search start ended 15 % of the diameter off at IoU 0.971, 0.032 above
+        the given start's result; there the paper's one-scale result (0.85 %, IoU 0.981) is
+        kept before any search. On the squirrel the right results beat the wrong ones by
+        0.034-0.06.
     roi_margin_px : int
         Margin around the projected model for every region of interest.
     region_grey : bool
@@ -360,6 +371,7 @@ class TrackerConfig:
     initial_refinement_search_deg: float = 10.0
     initial_refinement_search_shift: float = 0.15
     initial_refinement_search_below: float = 0.95
+    initial_refinement_search_gain: float = 0.03
     roi_margin_px: int = 24
     region_grey: bool = False
     flow_sampling: str = "auto"
@@ -434,7 +446,7 @@ class TrackerConfig:
         for name in (
             "initial_refinement_tol", "initial_refinement_min_size_px", "initial_refinement_density_margin",
             "initial_refinement_search_deg", "initial_refinement_search_shift",
-            "initial_refinement_search_below",
+            "initial_refinement_search_below", "initial_refinement_search_gain",
         ):
             value = getattr(self, name)
             positive = name in ("initial_refinement_tol", "initial_refinement_min_size_px")

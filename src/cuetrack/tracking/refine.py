@@ -296,12 +296,16 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
     ``initial_refinement_tol``, and ``region.initial_density_margin`` set to
     ``initial_refinement_density_margin``.
 
-    When the result's segmentation agrees with its silhouette by less than
+    The paper's refinement from the same start (:func:`refine_pose` at full size with
+    ``refinement_tol``) runs too, and its result is kept when its segmentation agrees with its
+    silhouette (IoU, lowest over the cameras) at least as well. When the result's
+    segmentation agrees with its silhouette by less than
     ``initial_refinement_search_below`` (IoU, lowest over the cameras), the refinement also
     runs from the pose turned by ±``initial_refinement_search_deg`` about the first camera's
     axes and moved by ±``initial_refinement_search_shift`` diameters along them
-    (:func:`search_starts`), and returns the result that agrees best; ``starts`` of the
-    returned result counts the refinements run."""
+    (:func:`search_starts`), and returns the result that agrees best if that beats the given
+    start's by at least ``initial_refinement_search_gain``; ``starts`` of the returned result
+    counts the refinements run."""
     if not isinstance(config, TrackerConfig):
         raise ConfigError(f"expected a TrackerConfig for `config`, got {type(config).__name__}")
     cameras, images, _ = _check_inputs(model, cameras, images, pose, (1.0,), config.initial_refinement_rounds)
@@ -321,7 +325,19 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
         return value if np.isfinite(value) else -1.0
 
     best = refine(pose)
+    # the paper's refinement (one scale, the tracker's tolerance) as a candidate too: where the
+    # coarse scales or the density margin mislead (a small object with thin parts), it holds
+    plain = refine_pose(
+        model, cameras, images, pose, config, max_rounds=config.initial_refinement_rounds
+    )
+    plain.starts = best.starts + 1
+    if agreement(plain) >= agreement(best):
+        best = plain
+    else:
+        best.starts = plain.starts
     if agreement(best) < config.initial_refinement_search_below:
+        # another start wins only when it agrees clearly better than the given one's result
+        bar = agreement(best) + config.initial_refinement_search_gain
         starts = search_starts(
             model, pose, cameras[0], config.initial_refinement_search_deg,
             config.initial_refinement_search_shift,
@@ -329,7 +345,7 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
         for start in starts:
             candidate = refine(start)
             candidate.starts = best.starts + 1
-            if agreement(candidate) > agreement(best):
+            if agreement(candidate) >= bar and agreement(candidate) > agreement(best):
                 best = candidate
             else:
                 best.starts = candidate.starts
