@@ -38,7 +38,9 @@ Two options try changes beyond the paper:
   contour in the refinement; paper: 1).
 
 ``--set KEY=VALUE`` (repeatable) overrides any tracker config key as in ``cuetrack track``, e.g.
-``--set articulated_motion_model=0`` to measure the tracker without one of its body options.
+``--set articulated_chain_search=false`` to measure the tracker without one of its body options.
+``--seed`` picks another stretch of the mocap, heading and surroundings; ``--preset
+running-4cam-dark`` the same run in dark, low-contrast clothing.
 
 Measured (320x240, 4 cameras, all cues, knees / elbows in deg), the effect depends on the
 version of the cue modules (flow, region, SIFT). On one version: at 24 fps (12 frames)
@@ -47,6 +49,24 @@ from 6.5 to 2.4. On a later version (60 frames): prediction passes 1 -> 3 gave 3
 3.1 / 15.9 at 120 fps and 11.0 / 26.4 -> 11.8 / 33.5 at 24 fps (joint error 72.5 -> 43.9 mm);
 with flow weight 3 as well, 2.9 / 11.0 and 9.9 / 40.1. On two cameras at 200x150 flow weight 3
 made the knees worse (1.9 -> 4.9). Neither is the default.
+
+Measured with the defaults (``--size 640x480 --frames 180``, with the photometric limb search
+of ``articulated_chain_search``), mean knee+elbow error (deg) or the first failure (120 fps
+numbering, limbs over the limits):
+
+| cues | 120 fps | 40 fps | 30 fps | 24 fps |
+|---|---|---|---|---|
+| flow only | fails at 125 (left leg) | 2.94 ± 2.70 | 3.03 ± 3.43 | 3.72 ± 3.33 |
+| region only | fails at 24 (left arm) | fails at 6 | fails at 8 | fails at 5 |
+| region+SIFT | fails at 10 (left arm) | fails at 6 | fails at 8 | fails at 5 |
+| region+flow | 0.78 ± 0.89 | 1.00 ± 1.23 | 0.98 ± 1.17 | 1.11 ± 1.18 |
+| all | 0.85 ± 0.87 | 1.08 ± 1.06 | 1.15 ± 1.21 | 1.19 ± 1.26 |
+
+Paper: flow only fails at every rate (30 / 30 / 33 / 21); region only tracks at 120 fps (4.29)
+and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only; all cues 4.46 / 4.29 / 4.73 /
+5.83. Flow only tracks here at the lower rates because the limb search (not in the paper) runs
+with the flow cue; region only and region+SIFT, without a motion cue that reaches the limbs,
+lose an arm within 10-24 frames even at 120 fps, earlier than the paper's.
 
 Usage::
 
@@ -275,6 +295,10 @@ def main(argv=None) -> int:
         "--cameras", type=int, default=None, help="number of cameras used (default 4)"
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--preset", default="running-4cam", choices=("running-4cam", "running-4cam-dark"),
+        help="the sequence (running-4cam-dark: dark, low-contrast clothing)",
+    )
     parser.add_argument("--rates", default="120,40,30,24")
     parser.add_argument("--combinations", default=",".join(COMBINATIONS))
     parser.add_argument(
@@ -318,7 +342,7 @@ def main(argv=None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
 
     print(
-        f"# Table II analogue: running-4cam, {size}, {num_cameras} cameras, {frames} source frames "
+        f"# Table II analogue: {args.preset}, {size}, {num_cameras} cameras, {frames} source frames "
         f"at 120 fps, seed {args.seed}, flow sampling {args.flow_sampling or 'default'}, "
         f"prediction passes {args.prediction_passes}, flow weight "
         f"{'default' if args.flow_weight is None else f'{args.flow_weight:g}'}"
@@ -328,7 +352,7 @@ def main(argv=None) -> int:
     scenes, results = {}, {}
     for rate in rates:
         every = RATES[rate]
-        scene = build_preset("running-4cam", seed=args.seed, frames=frames, every=every, size=size)
+        scene = build_preset(args.preset, seed=args.seed, frames=frames, every=every, size=size)
         scenes[rate] = scene
         t0 = time.perf_counter()
         images = render_sequence(scene, num_cameras)

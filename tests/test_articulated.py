@@ -255,13 +255,10 @@ def test_tracks_running_joint_positions(running_track):
     assert tracked < 25.0
 
 
-@pytest.mark.xfail(
-    reason="known tracker weakness: the region cue drifts an elbow along the shoulder-flexion/elbow "
-    "silhouette ambiguity (see benchmarks/bench_table2.py)",
-    strict=False,
-)
 def test_tracks_running_elbows(running_track):
-    """Elbows: tracked error below half of the error of keeping the first pose."""
+    """Elbows: tracked error below half of the error of keeping the first pose (measured: 2.0
+    vs 6.8 deg; 5.2 without the limb search, whose region cue drifted an elbow along the
+    shoulder-flexion/elbow silhouette ambiguity)."""
     scene, estimates = running_track
     tracked, still = _errors(scene, estimates, ELBOW_JOINTS)
     assert tracked.mean() < 0.5 * still.mean()
@@ -431,3 +428,118 @@ def test_articulated_defaults_apply_to_bodies_only(running_track):
     rigid.close()
     with pytest.raises(ConfigError, match="articulated_motion_model"):
         TrackerConfig(articulated_motion_model=1.5)
+
+
+def test_chain_joints_of_a_body():
+    """Each limb's search moves its own joints only, parents first; the spine stays with the core."""
+    from cuetrack.cues.chain_search import chain_joints
+
+    tree = build_body_model().tree
+    groups = flow_groups(tree, "chains")
+    names = [s.name for s in tree.segments]
+    joint_names = {
+        names[int(np.flatnonzero(groups == g)[0])]: [tree.joints[j].name for j in chain_joints(tree, groups, g)]
+        for g in range(1, groups.max() + 1)
+    }
+    assert joint_names["l_upper_arm"] == ["l_shoulder_flex", "l_shoulder_abd", "l_shoulder_twist", "l_elbow"]
+    assert joint_names["r_thigh"][:3] == ["r_hip_flex", "r_hip_abd", "r_hip_twist"]
+    assert set(joint_names["r_thigh"][3:]) == {"r_knee", "r_ankle_flex", "r_ankle_inv"}
+    assert joint_names["head"] == ["neck_flex", "neck_bend", "neck_twist"]
+    assert not any(n.startswith("spine") for joints in joint_names.values() for n in joints)
+
+
+def test_chain_search_finds_a_fast_arm(running_fast_step):
+    """One 24 fps step (five 120 fps frames): from the arm's angles of frame 0, with the rest of
+    the body at frame 5, the photometric search ends at frame 5's arm, which is cheaper than the
+    start."""
+    import sys
+    from pathlib import Path
+
+    from cuetrack.cues.chain_search import (
+        ChainCost,
+        ChainSearchConfig,
+        chain_joints,
+        chain_samples,
+        search_chain,
+        smooth_for_search,
+    )
+    from cuetrack.tracking.tracker import to_grey
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_table2 import limb_vertex_errors
+
+    scene = running_fast_step
+    model, truth = scene.target.model, scene.target.poses
+    tree, cameras = model.tree, list(scene.cameras)[:2]
+    config = ChainSearchConfig()
+    groups = flow_groups(tree, "chains")
+    group = groups[[s.name for s in tree.segments].index("l_upper_arm")]
+    joints = chain_joints(tree, groups, group)
+    frame0 = [smooth_for_search(to_grey(im), config) for im in render_frame(scene, 0).images[:2]]
+    frame5 = [smooth_for_search(to_grey(im), config) for im in render_frame(scene, 5).images[:2]]
+    renders = [render_tracking(model, truth[0], camera) for camera in cameras]
+    samples = chain_samples(renders, frame0, np.flatnonzero(groups == group), config)
+    assert 0 < max(len(v) for v in samples.values.values()) <= config.max_samples
+    angles = truth[5].joint_angles.copy()
+    angles[joints] = truth[0].joint_angles[joints]
+    cost = ChainCost(tree, Pose(truth[5].object2world, angles), joints, cameras, samples, frame5, config)
+    result = search_chain(cost, {"prediction": truth[0].joint_angles[joints]}, config)
+    start_error = limb_vertex_errors(model, cost.pose(truth[0].joint_angles[joints]), truth[5])["l_arm"]
+    end_error = limb_vertex_errors(model, cost.pose(result.angles), truth[5])["l_arm"]
+    # measured: 7.4 cm -> 2.6 cm (the rest is the shoulder twist of a nearly straight arm,
+    # which the tracker's refinement removes), cost 17.9 -> 4.1 (the true angles: 3.9)
+    assert start_error > 0.05
+    assert end_error < 0.5 * start_error
+    assert result.cost < 0.3 * result.candidate_costs["prediction"]
+    assert result.cost <= cost(truth[5].joint_angles[joints]) * 1.15
+    # the coarse-to-fine variant (coarse_sigma) ends no worse on the fine cost
+    coarse_config = ChainSearchConfig(coarse_sigma=3.0)
+    coarse_t = [smooth_for_search(f, coarse_config, 3.0) for f in frame0]
+    coarse_next = [smooth_for_search(f, coarse_config, 3.0) for f in frame5]
+    coarse_samples = chain_samples(renders, coarse_t, np.flatnonzero(groups == group), coarse_config)
+    coarse = ChainCost(tree, cost.pose(truth[5].joint_angles[joints]), joints, cameras, coarse_samples,
+                       coarse_next, coarse_config)
+    both = search_chain(cost, {"prediction": truth[0].joint_angles[joints]}, coarse_config, coarse)
+    assert both.cost <= result.cost + 1e-9
+    assert limb_vertex_errors(model, cost.pose(both.angles), truth[5])["l_arm"] < 0.5 * start_error
+    with pytest.raises(ConfigError, match="final_step_deg"):
+        ChainSearchConfig(initial_step_deg=1.0, final_step_deg=2.0)
+    with pytest.raises(ConfigError, match="coarse_sigma"):
+        ChainSearchConfig(coarse_sigma=-1.0)
+    with pytest.raises(ConfigError, match="truncation"):
+        ChainSearchConfig(truncation=0.0)
+
+
+def test_tracker_chain_search_recovers_fast_limbs(running_fast_step):
+    """One 24 fps step from the true pose, all cues: without the search the left arm and the
+    right leg stay behind by most of their motion; with it, every limb ends within 5 cm, and
+    the searched limbs are those that moved."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_table2 import limb_vertex_errors
+
+    scene = running_fast_step
+    model, truth, cameras = scene.target.model, scene.target.poses, list(scene.cameras)[:2]
+    frame0, frame5 = render_frame(scene, 0).images[:2], render_frame(scene, 5).images[:2]
+    errors, reports = {}, {}
+    for search in (True, False):
+        config = dataclasses.replace(TrackerConfig(), articulated_chain_search=search)
+        tracker = Tracker(model, cameras, config)
+        tracker.start(frame0, truth[0])
+        result = tracker.step(frame5)
+        tracker.close()
+        errors[search] = limb_vertex_errors(model, result.pose, truth[5])
+        reports[search] = result.diagnostics.get("chain_search")
+        assert "chain_search" in result.diagnostics["timings_ms"]
+    # measured (cm) with the search: l_arm 0.8, r_arm 2.9, l_leg 0.5, r_leg 2.4;
+    # without: 8.1, 3.1, 0.5, 9.9; shifts (px) of the searched limbs 11.3 and 6.7
+    assert errors[False]["l_arm"] > 0.06 and errors[False]["r_leg"] > 0.06
+    assert max(errors[True].values()) < 0.05
+    assert errors[True]["l_arm"] < 0.2 * errors[False]["l_arm"]
+    assert errors[True]["r_leg"] < 0.6 * errors[False]["r_leg"]
+    assert reports[False] is None
+    assert reports[True]["l_upper_arm"]["taken"] and reports[True]["r_thigh"]["taken"]
+    assert reports[True]["r_thigh"]["shift_px"] > 3
+    assert reports[True]["l_thigh"]["shift_px"] < 2  # the left leg barely moves (0.4 px)

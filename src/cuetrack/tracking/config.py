@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+from cuetrack.cues.chain_search import ChainSearchConfig
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.impulse_noise import ImpulseNoiseConfig
 from cuetrack.cues.occlusion import OcclusionConfig
@@ -281,6 +282,18 @@ class TrackerConfig:
         (knee+elbow error 0.202 deg seeded, 0.206 unseeded). It costs one more flow per camera and frame: full
         body, 4 views at 640x480, 0.43 -> 0.56-0.62 s per frame. Tracking measurements in the
         tracker's Notes.
+    articulated_chain_search : bool
+        Articulated models with the flow cue: after the motion cues' prediction, each limb's
+        joint angles are searched photometrically (:mod:`cuetrack.cues.chain_search`, not in
+        the paper) from the prediction, the constant-velocity extrapolation and the last
+        frame's angles. A limb whose search result agrees better with frame t+1 than the
+        prediction and moves it by more than ``chain_search.min_shift_px`` replaces it there,
+        and the limb's flow and SIFT correspondences (the motion the search replaced) are left
+        out of the refinement. Default True. Measured on the Table II analogue (640x480, 4
+        cameras, all cues, restarted after every failed frame): 3 / 12 / 14 / 17 failures at
+        120 / 40 / 30 / 24 fps -> 0 / 0 / 0 / 0, mean knee+elbow error 1.46 / 3.17 / 4.99 /
+        6.20 -> 0.85 / 1.08 / 1.15 / 1.19 deg; 0.64 -> 1.10 s per frame at 24 fps. The
+        tracker's Notes have the variants.
     articulated_prior_relative_curvature : bool
         Articulated models use ``RegionConfig.prior_relative_curvature`` (the level set's
         curvature term measured relative to the shape prior's curvature). Default True: with the
@@ -336,6 +349,8 @@ class TrackerConfig:
         Cue weights, Section V.
     solver : SolverConfig
         Weighted Gauss-Newton, Eqs. (4)-(5).
+    chain_search : ChainSearchConfig
+        The photometric limb search of ``articulated_chain_search``.
     lost_agreement_threshold : float
         The lost-track detector fires when the agreement between the segmented region and the
         projected silhouette (IoU, the lowest over the cameras) falls below this. Default 0.9
@@ -396,6 +411,7 @@ class TrackerConfig:
     articulated_motion_model: float = 1.0
     articulated_flow_groups: str = "chains"
     articulated_flow_group_seed: bool = True
+    articulated_chain_search: bool = True
     articulated_prior_relative_curvature: bool = True
     arbitrate_predictions: bool = True
     num_threads: int = 0
@@ -413,6 +429,7 @@ class TrackerConfig:
     sift: SiftConfig = field(default_factory=SiftConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
+    chain_search: ChainSearchConfig = field(default_factory=ChainSearchConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
 
     def __post_init__(self):

@@ -144,6 +144,48 @@ where it is right (40 fps, one step, per camera: 1 % and 25 % of the motion foun
 restarts (3 consecutive frames over the limits): first failure 44 / 6 / 8 / 5 -> 45 / 30 / 28 /
 20, mean 8.1 / 22.9 / 27.9 / 39.7 -> 6.3 / 13.4 / 28.9 / 30.1 deg.
 
+Limbs beyond the flow's reach (``articulated_chain_search``, on for bodies; not in the paper).
+At 24 fps an arm swings 20-60 px between frames. The per-chain flow found 0-50 % of that (median
+endpoint error about 24 px, with the chain's mask, a dilated mask, the whole ROI or robust
+smoothness alike), and the region cue does not bring back a limb that is 5-22 cm off after the
+prediction. In every failing frame examined, the photometric cost of the limb's frame-t pixels
+in frame t+1 was lowest near the true angles; with the true angles of the arms put in after the
+prediction (an oracle) the arms ended 0.85 cm off on average instead of 6.6. Hence a search of
+each limb's angles on that cost after the prediction (:mod:`cuetrack.cues.chain_search`). Two
+ways to use its result, one step from the true pose at 12 frames of 24 fps (mean error of the
+worse arm, 10.0 cm without the search; initial step 8 deg, shift 2 px): computing the flow
+again from the searched pose and solving the prediction again, 2.07 cm (even a flow started
+from the exact pose drifts 5-12 px on a limb that frame t+1 hides, and its smoothness lags
+across the elbow); taking the searched angles and leaving the limb's flow and SIFT
+correspondences out of the refinement (the default), 0.54 cm. Table II analogue (640x480, 4
+cameras, all cues, 180 frames), at 120 / 40 / 30 / 24 fps:
+
+| search | restarted after failures: failures, mean knee+elbow (deg) | without restarts |
+|---|---|---|
+| off | 3 / 12 / 14 / 17; 1.46 / 3.17 / 4.99 / 6.20 | lost at 45 / 30 / 28 / 20 |
+| second flow, step 8, shift 2 px | 3 / 1 / 1 / 2; 1.38 / 2.16 / 2.47 / 1.39 | lost at (not run) / 141 / 48 / (not run) |
+| step 8 deg, shift 2 px | 1 / 0 / 0 / 1; 1.19 / 1.31 / 1.38 / 1.07 | lost at 93 / - / - / 140 |
+| step 8 deg, shift 0.5 px | 0 / 0 / 0 / 2; 0.85 / 1.11 / 1.08 / 1.49 | lost at - / - / - / 90 |
+| step 16 deg, shift 0.5 px (defaults) | 0 / 0 / 0 / 0; 0.85 / 1.08 / 1.15 / 1.19 | tracked at every rate |
+
+(lost at: first frame, 120 fps numbering, of 3 over the limits; "-": tracked to the end.) With
+the defaults, knees / elbows 0.6 / 1.1, 0.9 / 1.2, 0.9 / 1.4 and 0.8 / 1.6 deg, joint positions
+3.4 / 3.7 / 3.5 / 3.8 mm (paper: 4.46 / 4.29 / 4.73 / 5.83 deg). With seed 1 (another stretch of
+the mocap, heading and surroundings), restarted after failures, at 24 / 30 fps: 19 / 19
+failures without the search, 3 / 1 with an initial step of 8 deg, 2 / 2 with 16 (mean 1.58 /
+1.07 deg). There, with step 8, the first 24 fps step put the right arm 11 cm off at a cost
+equal to the truth's (shoulder twist and elbow trade places on a dark forearm): the
+photometric cost alone cannot tell them apart. Time, one 24 fps step in 4 views: 0.64 -> 1.10 s
+per frame (the search 0.47 s, about 1600 cost evaluations for the five limbs). At 320x240,
+where an arm is 4-5 px wide (``bench_table2.py --size 320x240 --frames 180``, all cues): lost
+at 27 / 27 / 8 / 5, mean 14.3 / 21.1 / 25.1 / 32.7 deg without the search; with it tracked at
+40 / 30 / 24 fps (1.98 / 2.15 / 2.30 deg) and lost at 158 at 120 fps (2.39 deg). In
+``cuetrack bench --suite paper`` (320x240) the right elbow drifts from frame 85 at 120 fps
+(9.1 deg mean) without meeting the suite's failure criterion: the shoulder twist turns while
+the search's samples, taken at the drifting frame-t pose, keep the cost below the truth's (the
+photometric cost follows the estimate's own error). waving-2cam (2 views, 320x240, paper
+suite): mean joint error 5.1 -> 2.3 deg.
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
 cameras), when the refinement used every allowed round without settling
@@ -194,9 +236,10 @@ class FrameResult:
         Per-cue correspondence counts and total weights, solver iterations and residuals,
         the lost-track measure, and ``timings_ms``: wall-clock ms per stage, in order
         ``input`` (checks, noise filter, grey), ``sift``, ``sift_pose`` (SIFT's pose, the
-        flow's start), ``flow``, ``prediction``, ``contour_occlusion`` (render at the
-        prediction, occluders masking the contour), ``refinement``, ``occlusion`` (final render,
-        appearance update).
+        flow's start), ``flow``, ``prediction``, ``chain_search`` (articulated models: the
+        photometric limb search), ``contour_occlusion`` (render at the prediction,
+        occluders masking the contour), ``refinement``, ``occlusion`` (final render, appearance
+        update).
     renders : list of TrackingRender
         Tracking renders at the final pose (for overlays).
     """
@@ -577,6 +620,14 @@ class Tracker:
         timings["prediction"] = 1e3 * (time.perf_counter() - t0)
         diagnostics["prediction"] = _solver_summary(prediction)
 
+        # Not in the paper: limbs beyond the flow's reach, searched photometrically.
+        t0 = time.perf_counter()
+        if self.model.is_articulated and cfg.articulated_chain_search and "flow" in cfg.cues:
+            pose, flow_corrs, sift_corrs = self._search_chains(
+                pose, previous_pose, extrapolated, grey, flow_corrs, sift_corrs, diagnostics
+            )
+        timings["chain_search"] = 1e3 * (time.perf_counter() - t0)
+
         # Occlusion at the predicted pose in the new frame: contour correspondences under an
         # occluder describe the occluder's outline, not the object's, and are left out.
         t0 = time.perf_counter()
@@ -706,6 +757,82 @@ class Tracker:
         self._renders = renders
         self._track_boxes(renders)
         return FrameResult(self.frame, pose, status, diagnostics, renders)
+
+    def _search_chains(
+        self, pose, previous_pose, extrapolated, grey, flow_corrs, sift_corrs, diagnostics
+    ):
+        """``articulated_chain_search``: each limb's joint angles searched photometrically
+        between frame t and t+1 (:mod:`cuetrack.cues.chain_search`). A limb whose result is
+        cheaper than the prediction and moves it by more than ``chain_search.min_shift_px``
+        takes it, and its flow and SIFT correspondences are dropped. Returns the pose and the
+        flow and SIFT correspondences to refine with."""
+        from cuetrack.cues.chain_search import (
+            ChainCost,
+            chain_joints,
+            chain_samples,
+            search_chain,
+            smooth_for_search,
+        )
+
+        config = self.config.chain_search
+        tree = self.model.tree
+        groups = flow_groups(tree, "chains")
+        frame_t = [smooth_for_search(g, config) for g in self._previous_grey]
+        frame_next = [smooth_for_search(g, config) for g in grey]
+        if config.coarse_sigma > 0:
+            sigma = config.coarse_sigma
+            coarse_t = [smooth_for_search(g, config, sigma) for g in self._previous_grey]
+            coarse_next = [smooth_for_search(g, config, sigma) for g in grey]
+        angles = pose.joint_angles.copy()
+        report, taken_segments = {}, []
+        for group in range(1, int(groups.max()) + 1):
+            joints = chain_joints(tree, groups, group)
+            segments = np.flatnonzero(groups == group)
+            samples = chain_samples(self._renders, frame_t, segments, config)
+            if not joints or samples.count < _MIN_FLOW_GROUP_PIXELS:
+                continue
+            cost = ChainCost(tree, pose, joints, self.cameras, samples, frame_next, config)
+            coarse = None
+            if config.coarse_sigma > 0:
+                coarse_samples = chain_samples(self._renders, coarse_t, segments, config)
+                coarse = ChainCost(
+                    tree, pose, joints, self.cameras, coarse_samples, coarse_next, config
+                )
+            candidates = {
+                "prediction": pose.joint_angles[joints],
+                "previous": previous_pose.joint_angles[joints],
+            }
+            if extrapolated is not previous_pose:
+                candidates["extrapolated"] = extrapolated.joint_angles[joints]
+            result = search_chain(cost, candidates, config, coarse)
+            before, after = cost.project(pose.joint_angles[joints]), cost.project(result.angles)
+            shift = max(
+                float(np.percentile(np.linalg.norm(after[c] - before[c], axis=1), 90)) for c in before
+            )
+            name = tree.segments[int(segments[0])].name
+            taken = result.cost < result.candidate_costs["prediction"] and shift > config.min_shift_px
+            report[name] = {
+                "start": result.start, "cost": round(result.cost, 3),
+                "prediction_cost": round(result.candidate_costs["prediction"], 3),
+                "shift_px": round(shift, 2), "evaluations": result.evaluations, "taken": bool(taken),
+            }
+            if taken:
+                angles[joints] = result.angles
+                taken_segments += list(segments)
+        diagnostics["chain_search"] = report
+        if not taken_segments:
+            return pose, flow_corrs, sift_corrs
+        # The flow and SIFT correspondences of a limb that the search moved describe the motion
+        # that the search replaced (a fraction of it, or the motion of whatever the flow
+        # followed instead): they are left out of the refinement, where the contour and the
+        # other limbs' correspondences carry on from the searched pose.
+        flow_corrs = [c.subset(~np.isin(c.segment_ids, taken_segments)) for c in flow_corrs]
+        sift_corrs = [c.subset(~np.isin(c.segment_ids, taken_segments)) for c in sift_corrs]
+        return (
+            Pose(pose.object2world, angles),
+            [c for c in flow_corrs if len(c)],
+            [c for c in sift_corrs if len(c)],
+        )
 
     def _motion_factor(self) -> float:
         """``motion_model``, or ``articulated_motion_model`` for an articulated model."""
