@@ -66,7 +66,11 @@ Paper: flow only fails at every rate (30 / 30 / 33 / 21); region only tracks at 
 and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only; all cues 4.46 / 4.29 / 4.73 /
 5.83. Flow only tracks here at the lower rates because the limb search (not in the paper) runs
 with the flow cue; region only and region+SIFT, without a motion cue that reaches the limbs,
-lose an arm within 10-24 frames even at 120 fps, earlier than the paper's.
+lose an arm within 10-24 frames even at 120 fps, earlier than the paper's: region only follows
+the legs, but of the left arm's 2.5 cm motion in the first frame it leaves 1.8 cm, and the arm
+falls behind by 9 cm within 8 frames (its silhouette's IoU with the truth's 0.5-0.9 per view
+after one frame, 0.2-0.8 after eight). Not yet explained; a guess is the arm's outline lying
+inside the torso's silhouette in some views, where the region cue cannot see it.
 
 Usage::
 
