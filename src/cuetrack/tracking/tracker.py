@@ -168,23 +168,25 @@ cameras, all cues, 180 frames), at 120 / 40 / 30 / 24 fps:
 | step 8 deg, shift 0.5 px | 0 / 0 / 0 / 2; 0.85 / 1.11 / 1.08 / 1.49 | lost at - / - / - / 90 |
 | step 16 deg, shift 0.5 px (defaults) | 0 / 0 / 0 / 0; 0.85 / 1.08 / 1.15 / 1.19 | tracked at every rate |
 
-(lost at: first frame, 120 fps numbering, of 3 over the limits; "-": tracked to the end.) With
-the defaults, knees / elbows 0.6 / 1.1, 0.9 / 1.2, 0.9 / 1.4 and 0.8 / 1.6 deg, joint positions
-3.4 / 3.7 / 3.5 / 3.8 mm (paper: 4.46 / 4.29 / 4.73 / 5.83 deg). With seed 1 (another stretch of
-the mocap, heading and surroundings), restarted after failures, at 24 / 30 fps: 19 / 19
-failures without the search, 3 / 1 with an initial step of 8 deg, 2 / 2 with 16 (mean 1.58 /
-1.07 deg). There, with step 8, the first 24 fps step put the right arm 11 cm off at a cost
-equal to the truth's (shoulder twist and elbow trade places on a dark forearm): the
-photometric cost alone cannot tell them apart. Time, one 24 fps step in 4 views: 0.64 -> 1.10 s
-per frame (the search 0.47 s, about 1600 cost evaluations for the five limbs). At 320x240,
-where an arm is 4-5 px wide (``bench_table2.py --size 320x240 --frames 180``, all cues): lost
-at 27 / 27 / 8 / 5, mean 14.3 / 21.1 / 25.1 / 32.7 deg without the search; with it tracked at
-40 / 30 / 24 fps (1.98 / 2.15 / 2.30 deg) and lost at 158 at 120 fps (2.39 deg). In
-``cuetrack bench --suite paper`` (320x240) the right elbow drifts from frame 85 at 120 fps
-(9.1 deg mean) without meeting the suite's failure criterion: the shoulder twist turns while
+(lost at: first frame, 120 fps numbering, of 3 over the limits; "-": tracked to the end.) With the
+defaults, knees / elbows 0.6 / 1.1, 0.9 / 1.2, 0.9 / 1.4 and 0.8 / 1.6 deg, joint positions 3.4 /
+3.7 / 3.5 / 3.8 mm (paper: 4.46 / 4.29 / 4.73 / 5.83 deg). With seed 1 (another stretch of the
+mocap, heading and surroundings), restarted after failures, at 24 / 30 fps: 19 / 19 failures without
+the search, 3 / 1 with an initial step of 8 deg, 2 / 2 with 16 (mean 1.58 / 1.07 deg). There, with
+step 8, the first 24 fps step put the right arm 11 cm off at a cost equal to the truth's (shoulder
+twist and elbow trade places on a dark forearm): the photometric cost alone cannot tell them apart.
+In dark, low-contrast clothing (``--preset running-4cam-dark``, restarted after failures) limbs are
+still lost: 1 / 2 / 6 / 11 failures at 120 / 40 / 30 / 24 fps (mean 1.89 / 1.93 / 3.02 / 4.20 deg);
+without the search 19 / 19 / 22 at 40 / 30 / 24 fps (3.35 / 4.96 / 6.51 deg; 120 fps not run). Time,
+one 24 fps step in 4 views: 0.64 -> 1.10 s per frame (the search 0.47 s, about 1600 cost evaluations
+for the five limbs). At 320x240, where an arm is 4-5 px wide (``bench_table2.py --size 320x240
+--frames 180``, all cues): lost at 27 / 27 / 8 / 5, mean 14.3 / 21.1 / 25.1 / 32.7 deg without the
+search; with it tracked at 40 / 30 / 24 fps (1.98 / 2.15 / 2.30 deg) and lost at 158 at 120 fps
+(2.39 deg). In ``cuetrack bench --suite paper`` (320x240) the right elbow drifts from frame 85 at
+120 fps (9.1 deg mean) without meeting the suite's failure criterion: the shoulder twist turns while
 the search's samples, taken at the drifting frame-t pose, keep the cost below the truth's (the
-photometric cost follows the estimate's own error). waving-2cam (2 views, 320x240, paper
-suite): mean joint error 5.1 -> 2.3 deg.
+photometric cost follows the estimate's own error). waving-2cam (2 views, 320x240, paper suite):
+mean joint error 5.1 -> 2.3 deg.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
