@@ -44,6 +44,7 @@ import numpy as np
 from cuetrack.camera import Camera
 from cuetrack.errors import ConfigError
 from cuetrack.geometry.chain import KinematicTree, Pose
+from cuetrack.geometry.twist import skew
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -236,7 +237,7 @@ class ChainCost:
         out = {}
         for i, j in enumerate(self.joints):
             axis, point = self._axes[i], self._points[i]
-            k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+            k = skew(axis)
             theta = angles[:, i][:, None, None]
             rotation = np.eye(3) + np.sin(theta) * k + (1 - np.cos(theta)) * (k @ k)
             local = np.zeros((count, 4, 4))
