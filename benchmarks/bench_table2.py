@@ -51,26 +51,41 @@ with flow weight 3 as well, 2.9 / 11.0 and 9.9 / 40.1. On two cameras at 200x150
 made the knees worse (1.9 -> 4.9). Neither is the default.
 
 Measured with the defaults (``--size 640x480 --frames 180``, with the photometric limb search
-of ``articulated_chain_search``), mean knee+elbow error (deg) or the first failure (120 fps
+of ``articulated_chain_search``, the per-segment ``refinement_tol`` and
+``articulated_min_part_width_px``), mean knee+elbow error (deg) or the first failure (120 fps
 numbering, limbs over the limits):
 
 | cues | 120 fps | 40 fps | 30 fps | 24 fps |
 |---|---|---|---|---|
 | flow only | fails at 125 (left leg) | 2.94 ± 2.70 | 3.03 ± 3.43 | 3.72 ± 3.33 |
 | region only | fails at 24 (left arm) | fails at 6 | fails at 8 | fails at 5 |
-| region+SIFT | fails at 10 (left arm) | fails at 6 | fails at 8 | fails at 5 |
-| region+flow | 0.78 ± 0.89 | 1.00 ± 1.23 | 0.98 ± 1.17 | 1.11 ± 1.18 |
-| all | 0.85 ± 0.87 | 1.08 ± 1.06 | 1.15 ± 1.21 | 1.19 ± 1.26 |
+| region+SIFT | fails at 4 (left arm) | fails at 9 | fails at 8 | fails at 5 |
+| region+flow | 0.77 ± 0.86 | 0.77 ± 0.73 | 0.80 ± 0.89 | 1.12 ± 1.60 |
+| all | 0.78 ± 0.82 | 0.83 ± 0.67 | 1.03 ± 1.01 | 1.12 ± 1.49 |
 
-Paper: flow only fails at every rate (30 / 30 / 33 / 21); region only tracks at 120 fps (4.29)
-and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only; all cues 4.46 / 4.29 / 4.73 /
-5.83. Flow only tracks here at the lower rates because the limb search (not in the paper) runs
-with the flow cue; region only and region+SIFT, without a motion cue that reaches the limbs,
-lose an arm within 10-24 frames even at 120 fps, earlier than the paper's: region only follows
-the legs, but of the left arm's 2.5 cm motion in the first frame it leaves 1.8 cm, and the arm
-falls behind by 9 cm within 8 frames (its silhouette's IoU with the truth's 0.5-0.9 per view
-after one frame, 0.2-0.8 after eight). Not yet explained; a guess is the arm's outline lying
-inside the torso's silhouette in some views, where the region cue cannot see it.
+(flow only: measured before the last two changes, which do not act without the region cue; the
+120 fps cell again with them.) Paper: flow only fails at every rate (30 / 30 / 33 / 21); region
+only tracks at 120 fps (4.29) and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only;
+all cues 4.46 / 4.29 / 4.73 / 5.83. Flow only tracks here at the lower rates because the limb
+search (not in the paper) runs with the flow cue. Region only and region+SIFT, without a motion
+cue that reaches the limbs, lose an arm within 4-24 frames even at 120 fps, earlier than the
+paper's; region only follows the legs (knees 0.6 deg at 120 fps). ``--contrast`` shows why: in
+this scene the arms hardly differ from what lies behind them, the shins do (d' of each part
+against the background within 12 px, frame 1, cameras 0-3):
+
+| part | cam 0 | cam 1 | cam 2 | cam 3 |
+|---|---|---|---|---|
+| l_upper_arm | 1.0 | 0.1 | hidden | 0.1 |
+| l_forearm | 0.4 | 0.5 | 1.7 | 0.4 |
+| r_upper_arm | hidden | 0.7 | 1.4 | 1.4 |
+| r_forearm | hidden | 1.0 | 0.4 | 0.3 |
+| l_shin | 3.2 | 2.8 | 3.1 | 3.9 |
+| r_shin | 2.9 | 3.1 | 3.5 | 3.3 |
+
+Where a part's d' is well below 1 the level set cannot separate it from the background and
+stays at the projected model: the region cue has nothing to pull the arm with. The left arm,
+below 0.5 in three of four views, is the one lost. In view 0, for instance, the arm passes in
+front of the dark sky.
 
 Usage::
 
@@ -87,11 +102,13 @@ import sys
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.sift import SiftConfig
 from cuetrack.model.body import ELBOW_JOINTS, KNEE_JOINTS
+from cuetrack.render.tracking import render_tracking
 from cuetrack.synth import build_preset
 from cuetrack.synth.scenes import render_frame
 from cuetrack.tracking.config import TrackerConfig
@@ -190,6 +207,33 @@ def limb_vertex_errors(model, estimate, truth) -> dict:
     for limb, segments in LIMBS.items():
         ids = [names.index(s) for s in segments]
         out[limb] = float(error[np.isin(model.vertex_segments, ids)].mean())
+    return out
+
+
+CONTRAST_PARTS = ("l_upper_arm", "l_forearm", "r_upper_arm", "r_forearm", "l_shin", "r_shin", "torso")
+
+
+def limb_contrast(scene, images, cameras, frame: int) -> dict:
+    """Part -> per camera d' = |mean(part) - mean(background near it)| / pooled std of the grey
+    values at the true pose of ``frame`` (background: pixels off the body within 12 px of the
+    part); None where fewer than 20 of the part's pixels are visible. A part with d' well below 1
+    hardly differs from its surroundings: the region cue has little to follow there."""
+    model, pose = scene.target.model, scene.target.poses[frame]
+    names = [segment.name for segment in model.tree.segments]
+    out = {part: [] for part in CONTRAST_PARTS}
+    for c, camera in enumerate(cameras):
+        grey = np.asarray(images[frame][c], np.float64)
+        grey = grey.mean(axis=2) if grey.ndim == 3 else grey
+        render = render_tracking(model, pose, camera, compute_sdf=False)
+        body = render.paste(render.mask, fill=False)
+        for part in CONTRAST_PARTS:
+            on_part = render.paste(render.mask & (render.segment_ids == names.index(part)), fill=False)
+            near = cv2.dilate(on_part.astype(np.uint8), np.ones((25, 25), np.uint8)).astype(bool) & ~body
+            if on_part.sum() < 20 or near.sum() < 20:
+                out[part].append(None)
+                continue
+            a, b = grey[on_part], grey[near]
+            out[part].append(float(abs(a.mean() - b.mean()) / np.sqrt(0.5 * (a.var() + b.var()) + 1e-9)))
     return out
 
 
@@ -328,6 +372,10 @@ def main(argv=None) -> int:
         help="restart from the true pose after every failed frame and count the failures",
     )
     parser.add_argument(
+        "--contrast", action="store_true",
+        help="also print each limb's contrast with its surroundings (d') per camera in frame 1",
+    )
+    parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="tracker config override, as for `cuetrack track --set` (repeatable)",
     )
@@ -366,6 +414,14 @@ def main(argv=None) -> int:
             f"mean motion {scene.meta['motion_px_per_frame']['mean']:.1f} px/frame (cam0)",
             file=sys.stderr,
         )
+        if args.contrast:
+            print(f"## Contrast d' of each part with its surroundings, frame 1 at {rate} fps\n")
+            print("| part | " + " | ".join(f"cam {c}" for c in range(len(cameras))) + " |")
+            print("|---|" + "---|" * len(cameras))
+            for part, values in limb_contrast(scene, images, cameras, 1).items():
+                cells = ["hidden" if v is None else f"{v:.1f}" for v in values]
+                print(f"| {part} | " + " | ".join(cells) + " |")
+            print()
         for combination in combinations:
             config = articulated_config(
                 COMBINATIONS[combination], grey=True, flow_sampling=args.flow_sampling,

@@ -16,10 +16,12 @@ from cuetrack.io.inputs import read_image
 from cuetrack.io.rbot import object3d_pose
 from cuetrack.io.sequence import open_sequence
 from cuetrack.model import load_mesh
+from cuetrack.model.body import build_body_model
 from cuetrack.model.mesh import Model
 from cuetrack.synth import write_preset
 from cuetrack.tracking.config import TrackerConfig
 from cuetrack.tracking.refine import (
+    largest_segment_motion,
     mean_vertex_motion,
     pyramid_scales,
     refine_initial_pose,
@@ -43,6 +45,25 @@ def teabox(tmp_path_factory):
 def _error_percent(sequence, pose) -> float:
     model = sequence.model
     return 100 * mean_vertex_motion(model, pose, sequence.gt_poses[0]) / model.diameter
+
+
+def test_largest_segment_motion_sees_one_limb_that_the_mean_hides(teabox):
+    body = build_body_model()
+    rest = Pose(np.eye(4), np.zeros(body.tree.num_joints))
+    bent = rest.copy()
+    bent.joint_angles[body.tree.joint_index("l_elbow")] = np.radians(20)
+    forearm = [segment.name for segment in body.tree.segments].index("l_forearm")
+    on_forearm = body.vertex_segments == forearm
+    moved = np.linalg.norm(body.posed_vertices(bent) - body.posed_vertices(rest), axis=1)
+    # the forearm (and nothing else) moves: its mean displacement is the largest
+    assert moved[~on_forearm].max() < 1e-9
+    assert largest_segment_motion(body, rest, bent) == pytest.approx(moved[on_forearm].mean(), rel=1e-9)
+    assert largest_segment_motion(body, rest, bent) > 5 * mean_vertex_motion(body, rest, bent)
+    # a rigid model: the mean vertex motion
+    turned = Pose(teabox.gt_poses[0].object2world @ exp_twist(np.r_[0, 0, 0, 0.01, 0, 0]))
+    assert largest_segment_motion(teabox.model, teabox.gt_poses[0], turned) == pytest.approx(
+        mean_vertex_motion(teabox.model, teabox.gt_poses[0], turned)
+    )
 
 
 def test_coarse_to_fine_refinement_recovers_a_pose_one_scale_does_not(teabox):

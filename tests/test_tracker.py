@@ -460,7 +460,7 @@ def test_refinement_stops_when_the_next_round_is_predicted_below_the_tolerance(t
     def rounds(changes, extrapolate):
         # round k moves the pose by changes[k] tolerances (the solver runs as usual)
         script = iter(changes)
-        monkeypatch.setattr(tracker_module, "mean_vertex_motion", lambda *_: next(script) * tol)
+        monkeypatch.setattr(tracker_module, "largest_segment_motion", lambda *_: next(script) * tol)
         config = dataclasses.replace(TrackerConfig().with_cues("region"), refinement_extrapolate=extrapolate)
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), gt[0])

@@ -76,6 +76,12 @@ class ChainSearchConfig:
         moving on a still upper arm counts); smaller corrections are left to the flow and the
         refinement. Default 0.5 (2 lost an elbow at 120 fps and an arm at 24 fps on the Table
         II analogue; the tracker's Notes).
+    retarget_flow : bool
+        What the tracker does with the flow correspondences of a limb that takes the search's
+        result: True (default) keeps them, each pixel moved to where the searched angles
+        project its model point, so that the refinement starts from the searched limb with the
+        flow's weight behind it; False leaves them out, so that the contour alone refines the
+        limb. The SIFT matches of such a limb are left out either way.
     """
 
     initial_step_deg: float = 16.0
@@ -85,6 +91,7 @@ class ChainSearchConfig:
     smoothing_sigma: float = 1.0
     coarse_sigma: float = 0.0
     min_shift_px: float = 0.5
+    retarget_flow: bool = True
 
     def __post_init__(self):
         if not (0 < self.final_step_deg <= self.initial_step_deg <= 90):

@@ -40,11 +40,21 @@ class TrackerConfig:
         x 4 variants, 640x512, 40 frames) went from 95.8 / 92.4 / 88.5 / 78.5 % to
         95.4 / 92.4 / 88.9 / 81.9 % at S = 1 / 2 / 3 / 4 (noisy variant at S = 4: 69 -> 81 %).
     refinement_tol : float
-        Stop refining when the mean vertex motion of one round is below this fraction of the
-        model's diameter. Default 0.002 (0.4 mm on a 20 cm object): against 0.0005, the mean
+        Stop refining when the vertex motion of one round is below this fraction of the
+        model's diameter: the mean over the vertices of a rigid model; for an articulated model
+        the largest over its segments of the mean over the segment's vertices
+        (:func:`cuetrack.tracking.refine.largest_segment_motion`; a forearm still moving by a
+        centimetre moves a body's vertices by a millimetre on average). Default 0.002 (0.4 mm
+        on a 20 cm object, 3.4 mm on a body): against 0.0005, the mean
         rotation errors of five sequences (teapot and car turntables, teabox-fast, stereo-noise
         sigma 60, rbot-style) moved by -0.2..+0.06 deg, 15-20 % less time per frame; one camera
-        rarely settles below 0.0005 (teabox-fast: 6.4 of at most 8 rounds).
+        rarely settles below 0.0005 (teabox-fast: 6.4 of at most 8 rounds). On the Table II
+        analogue (all cues, 640x480, with restarts) the per-segment measure instead of the
+        body's mean took the refinement from 1.1 to 2.4 rounds per frame at 24 fps (+0.1 s);
+        together with ``chain_search.retarget_flow`` and ``articulated_min_part_width_px``,
+        which the extra rounds called for, the knee and elbow error went from 0.85 / 1.08 /
+        1.15 / 1.19 to 0.78 / 0.83 / 1.03 / 1.12 deg at 120 / 40 / 30 / 24 fps (the tracker's
+        Notes have the steps).
     refinement_extrapolate : bool
         Also stop when the next round is predicted to move less than ``refinement_tol``: with
         the vertex motions d1, d2 of the last two rounds and d2 below twice the tolerance, the
@@ -288,12 +298,14 @@ class TrackerConfig:
         the paper) from the prediction, the constant-velocity extrapolation and the last
         frame's angles. A limb whose search result agrees better with frame t+1 than the
         prediction and moves it by more than ``chain_search.min_shift_px`` replaces it there,
-        and the limb's flow and SIFT correspondences (the motion the search replaced) are left
-        out of the refinement. Default True. Measured on the Table II analogue (640x480, 4
-        cameras, all cues, restarted after every failed frame): 3 / 12 / 14 / 17 failures at
-        120 / 40 / 30 / 24 fps -> 0 / 0 / 0 / 0, mean knee+elbow error 1.46 / 3.17 / 4.99 /
-        6.20 -> 0.85 / 1.08 / 1.15 / 1.19 deg; 0.64 -> 1.10 s per frame at 24 fps. The
-        tracker's Notes have the variants.
+        and the limb's SIFT matches are left out of the refinement; its flow correspondences
+        (the motion the search replaced) are moved to the searched pose
+        (``chain_search.retarget_flow``). Default True. Measured on the Table II analogue
+        (640x480, 4 cameras, all cues, restarted after every failed frame): 3 / 12 / 14 / 17
+        failures at 120 / 40 / 30 / 24 fps -> 0 / 0 / 0 / 0, mean knee+elbow error 1.46 / 3.17
+        / 4.99 / 6.20 -> 0.85 / 1.08 / 1.15 / 1.19 deg (0.78 / 0.83 / 1.03 / 1.12 with the later
+        body defaults, ``refinement_tol``); 0.64 -> 1.10 s per frame at 24 fps. The tracker's
+        Notes have the variants.
     articulated_prior_relative_curvature : bool
         Articulated models use ``RegionConfig.prior_relative_curvature`` (the level set's
         curvature term measured relative to the shape prior's curvature). Default True: with the
@@ -302,6 +314,16 @@ class TrackerConfig:
         38-49, left and right elbow: refinement added +0.71 / +0.76 deg to the prediction's
         error; relative: +0.24 / +0.14). On rigid objects it did not help: RBOT-style set,
         success at S = 1 / 2 / 3 / 4, 97.2 / 96.0 / 92.8 / 88.8 % -> 97.1 / 95.1 / 93.0 / 86.4 %.
+    articulated_min_part_width_px : float
+        Articulated models leave out the contour pixels of parts of the projected silhouette
+        narrower than this (``RegionConfig.min_part_width_px``, the larger of the two applies).
+        Default 3: where a limb is only a few pixels wide the level set cannot follow it, its
+        contour correspondences shorten it, and with the rounds that the per-segment
+        ``refinement_tol`` allows the elbow then bent away by 1-2 deg per round. Measured with
+        ``bench_table2.py`` (all cues, 180 frames): at 320x240, 0 -> 3 -> 5 px, mean knee+elbow
+        error at 40 / 30 / 24 fps 1.67 / 2.46 / 2.26 -> 1.82 / 1.93 / 2.02 -> 1.78 / 1.84 /
+        lost at 40 (120 fps: an elbow lost at frame 90 with each); 8 frames at 200x150 in two
+        views (the test suite's sequence), elbows 12.8 -> 3.0 deg.
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -413,6 +435,7 @@ class TrackerConfig:
     articulated_flow_group_seed: bool = True
     articulated_chain_search: bool = True
     articulated_prior_relative_curvature: bool = True
+    articulated_min_part_width_px: float = 3.0
     arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.9
@@ -470,6 +493,9 @@ class TrackerConfig:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and (value > 0 if positive else value >= 0)):
                 bound = "> 0" if positive else ">= 0"
                 raise ConfigError(f"expected a finite number {bound} for `{name}`, got {value!r}")
+        width = self.articulated_min_part_width_px
+        if not (isinstance(width, (int, float)) and math.isfinite(width) and width >= 0):
+            raise ConfigError(f"expected a finite number >= 0 for `articulated_min_part_width_px`, got {width!r}")
         if not (isinstance(self.articulated_flow_smoothness, (int, float)) and self.articulated_flow_smoothness >= 0):
             raise ConfigError(
                 f"expected a number >= 0 for `articulated_flow_smoothness`, got {self.articulated_flow_smoothness!r}"
@@ -495,10 +521,12 @@ class TrackerConfig:
         """``region`` with the density window rho scaled to a silhouette of this many pixels
         (``region_window_relative``, clipped to ``region_window_range_px``), so the region cue
         behaves the same at any resolution; for an articulated model also
-        ``articulated_prior_relative_curvature``."""
+        ``articulated_prior_relative_curvature`` and ``articulated_min_part_width_px``."""
         region = self.region
         if articulated and self.articulated_prior_relative_curvature:
             region = replace(region, prior_relative_curvature=True)
+        if articulated and self.articulated_min_part_width_px > region.min_part_width_px:
+            region = replace(region, min_part_width_px=self.articulated_min_part_width_px)
         if self.region_window_relative <= 0:
             return region
         low, high = self.region_window_range_px

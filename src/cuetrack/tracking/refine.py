@@ -113,6 +113,25 @@ def mean_vertex_motion(model: Model, a: Pose, b: Pose) -> float:
     return float(np.linalg.norm(va - vb, axis=1).mean())
 
 
+def largest_segment_motion(model: Model, a: Pose, b: Pose) -> float:
+    """The largest over the model's segments of the mean displacement of its vertices between
+    two poses (metres); for a rigid model :func:`mean_vertex_motion`.
+
+    A limb still moving by centimetres moves a whole body's vertices by millimetres on average,
+    so a refinement that stops on the mean stops before the limb has settled.
+    """
+    if not model.is_articulated:
+        return mean_vertex_motion(model, a, b)
+    index = slice(None, None, max(1, model.vertices.shape[0] // 5000))  # about 5000 vertices
+    labels = model.vertex_segments[index]
+    va = model.tree.posed_points(a, model.vertices[index], labels)
+    vb = model.tree.posed_points(b, model.vertices[index], labels)
+    moved = np.linalg.norm(va - vb, axis=1)
+    counts = np.bincount(labels)
+    sums = np.bincount(labels, weights=moved, minlength=counts.size)
+    return float(np.max(sums[counts > 0] / counts[counts > 0]))
+
+
 def scaled_views(cameras, images, scale: float) -> tuple[list[Camera], list[np.ndarray]]:
     """The cameras and images of a coarser level: sizes times ``scale`` (area averaging)."""
     if scale == 1:

@@ -157,7 +157,8 @@ worse arm, 10.0 cm without the search; initial step 8 deg, shift 2 px): computin
 again from the searched pose and solving the prediction again, 2.07 cm (even a flow started
 from the exact pose drifts 5-12 px on a limb that frame t+1 hides, and its smoothness lags
 across the elbow); taking the searched angles and leaving the limb's flow and SIFT
-correspondences out of the refinement (the default), 0.54 cm. Table II analogue (640x480, 4
+correspondences out of the refinement, 0.54 cm (with one refinement round, see below for
+more rounds). Table II analogue (640x480, 4
 cameras, all cues, 180 frames), at 120 / 40 / 30 / 24 fps:
 
 | search | restarted after failures: failures, mean knee+elbow (deg) | without restarts |
@@ -186,7 +187,42 @@ search; with it tracked at 40 / 30 / 24 fps (1.98 / 2.15 / 2.30 deg) and lost at
 120 fps (9.1 deg mean) without meeting the suite's failure criterion: the shoulder twist turns while
 the search's samples, taken at the drifting frame-t pose, keep the cost below the truth's (the
 photometric cost follows the estimate's own error). waving-2cam (2 views, 320x240, paper suite):
-mean joint error 5.1 -> 2.3 deg.
+mean joint error 5.1 -> 2.3 deg. (These measurements predate the two changes below.)
+
+Refinement rounds on bodies. The refinement stops when a round moves the model by less than
+``refinement_tol`` of its diameter (3.4 mm on a body). Measured as the mean over all vertices, a
+body stopped after 1.1 rounds per frame (24 fps, all cues) while a limb still moved by
+centimetres: a forearm moving 1 cm moves a body's vertices by about 1 mm on average. The
+tolerance now applies to the largest per-segment mean (:func:`cuetrack.tracking.refine.
+largest_segment_motion`): 2.4 rounds per frame, 84 -> 191 ms of refinement, 1.31 -> 1.53 s per
+frame (4 views, 640x480, 20 frames at 24 fps, interleaved). With the rounds that allows, the
+contour alone pulled a searched limb away where it is thin: at 320x240 (an arm 4-5 px wide), in
+16 rounds of one frame, a right arm went from 2.8 to 12 cm off, each round a little further (from
+the true pose the same refinement settles within 1 cm). So a searched limb keeps its flow
+correspondences, moved to where the searched angles project their points
+(``chain_search.retarget_flow``), instead of dropping them. Where a limb is only 2-3 px wide
+(200x150) the contour still bent an elbow away by 1-2 deg per round (12.8 deg mean elbow error
+over 8 frames in two views, against 2.0 with the mean criterion): contour pixels of parts
+narrower than 3 px are now left out (``articulated_min_part_width_px``; 3.0 deg). All cues,
+``bench_table2.py``, mean knee+elbow error (deg) and failures, restarted after failures except
+at 320x240:
+
+| convergence, searched limb's flow, part width | 640x480, 120 / 40 / 30 / 24 fps | seed 1, 30 / 24 fps | dark, 120 / 40 / 30 / 24 fps | 320x240: first failure (120 fps frames) or mean, 120 / 40 / 30 / 24 fps |
+|---|---|---|---|---|
+| mean, dropped, 0 (before) | 0.85 / 1.08 / 1.15 / 1.19; 0 | 1.07 / 1.58; 2 / 2 | 1.89 / 1.93 / 3.02 / 4.20; 1 / 2 / 6 / 11 | 158; 1.98 / 2.15 / 2.30 |
+| per segment, dropped, 0 | 0.78 / 0.78 / 0.95 / 1.00; 0 | 0.84 / 1.02; 2 / 1 | - / - / 2.70 / 3.17; 4 / 9 at 30 / 24 | 46 / 48 / 48 / 90 |
+| per segment, moved, 0 | 0.83 / 0.95 / 0.90 / 1.13; 0 | 0.80 / 1.00; 2 / 1 | - / - / 3.70 / 3.79; 5 / 11 at 30 / 24 | 90; 1.67 / 2.46 / 2.26 |
+| per segment, moved, 3 px (defaults) | 0.78 / 0.83 / 1.03 / 1.12; 0 | 0.77 / 0.90; 2 / 1 | 1.42 / 2.01 / 3.46 / 3.83; 4 / 5 / 5 / 11 | 90; 1.82 / 1.93 / 2.02 |
+| per segment, moved, 5 px | | | | 90; 1.78 / 1.84 / lost at 40 |
+
+(-: not run. The dark preset's failure counts vary by a few between near-identical settings,
+one lost limb drags the next frames along; its arms, lost at 120 and 40 fps 4 and 5 times
+against 1 and 2 before, are the one clear loss. The 120 fps elbow at 320x240, lost at 90 now,
+drifted before as well, see above.) ``cuetrack bench --suite paper`` (320x240), before -> now:
+all cues 9.06 (drifting, not failed) / 1.74 / 2.00 / 2.21 -> failed at 170 (9.23) / 1.97 / 1.66
+/ 2.54 deg at 120 / 40 / 30 / 24 fps; region+flow 2.12 / 1.65 / 2.00 / 1.93 -> failed at 168 /
+1.56 / 1.66 / 8.03 (worse at 24 fps, not examined yet); waving-2cam 2.28 -> 2.25 deg (elbows and
+knees 3.53 -> 3.18).
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
@@ -220,7 +256,7 @@ from cuetrack.model.mesh import Model
 from cuetrack.render.tracking import TrackingRender, render_tracking
 from cuetrack.solver import GaussNewtonSolver
 from cuetrack.tracking.config import TrackerConfig
-from cuetrack.tracking.refine import mean_vertex_motion, refine_initial_pose
+from cuetrack.tracking.refine import largest_segment_motion, mean_vertex_motion, refine_initial_pose
 
 
 @dataclass
@@ -689,7 +725,7 @@ class Tracker:
                 num_refinements += 1
                 if not result.pose_estimated:
                     break
-                change = mean_vertex_motion(self.model, pose, result.pose)
+                change = largest_segment_motion(self.model, pose, result.pose)
                 pose = result.pose
                 if change < tol:
                     break
@@ -766,7 +802,8 @@ class Tracker:
         """``articulated_chain_search``: each limb's joint angles searched photometrically
         between frame t and t+1 (:mod:`cuetrack.cues.chain_search`). A limb whose result is
         cheaper than the prediction and moves it by more than ``chain_search.min_shift_px``
-        takes it, and its flow and SIFT correspondences are dropped. Returns the pose and the
+        takes it; its SIFT matches are dropped and its flow correspondences moved to the
+        searched pose (or dropped, ``chain_search.retarget_flow``). Returns the pose and the
         flow and SIFT correspondences to refine with."""
         from cuetrack.cues.chain_search import (
             ChainCost,
@@ -826,15 +863,34 @@ class Tracker:
             return pose, flow_corrs, sift_corrs
         # The flow and SIFT correspondences of a limb that the search moved describe the motion
         # that the search replaced (a fraction of it, or the motion of whatever the flow
-        # followed instead): they are left out of the refinement, where the contour and the
-        # other limbs' correspondences carry on from the searched pose.
-        flow_corrs = [c.subset(~np.isin(c.segment_ids, taken_segments)) for c in flow_corrs]
+        # followed instead). The flow's are moved to where the searched pose projects their
+        # model points (``retarget_flow``): the limb keeps the flow's weight in the refinement,
+        # now pulling toward the searched angles; otherwise they, like the SIFT matches, are
+        # left out and the contour alone refines the limb.
+        searched = Pose(pose.object2world, angles)
+        if config.retarget_flow:
+            flow_corrs = [self._retargeted(c, searched, taken_segments) for c in flow_corrs]
+        else:
+            flow_corrs = [c.subset(~np.isin(c.segment_ids, taken_segments)) for c in flow_corrs]
         sift_corrs = [c.subset(~np.isin(c.segment_ids, taken_segments)) for c in sift_corrs]
-        return (
-            Pose(pose.object2world, angles),
-            [c for c in flow_corrs if len(c)],
-            [c for c in sift_corrs if len(c)],
-        )
+        return searched, [c for c in flow_corrs if len(c)], [c for c in sift_corrs if len(c)]
+
+    def _retargeted(self, corr: Correspondences, pose: Pose, segments) -> Correspondences:
+        """``corr`` with the pixels of its points on ``segments`` replaced by their projections
+        at ``pose`` (points behind the camera are left out)."""
+        on = np.isin(corr.segment_ids, segments)
+        if not on.any():
+            return corr
+        world = self.model.tree.posed_points(pose, corr.points_model[on], corr.segment_ids[on])
+        camera = self.cameras[corr.camera_index]
+        local = camera.world_to_camera(world)
+        ahead = local[:, 2] > 1e-6
+        pixels = corr.pixels.copy()
+        rows = np.flatnonzero(on)
+        pixels[rows[ahead]] = camera.project_camera_points(local[ahead])
+        keep = np.ones(len(corr), bool)
+        keep[rows[~ahead]] = False
+        return replace(corr, pixels=pixels).subset(keep)
 
     def _motion_factor(self) -> float:
         """``motion_model``, or ``articulated_motion_model`` for an articulated model."""
