@@ -63,7 +63,7 @@ numbering, limbs over the limits):
 | region+flow | 0.77 ± 0.86 | 0.77 ± 0.73 | 0.80 ± 0.89 | 1.12 ± 1.60 |
 | all | 0.78 ± 0.82 | 0.83 ± 0.67 | 1.03 ± 1.01 | 1.12 ± 1.49 |
 
-(flow only: measured before the last two changes, which do not act without the region cue; the
+(flow only: measured before the last three changes, none of which acts without the region cue; the
 120 fps cell again with them.) Paper: flow only fails at every rate (30 / 30 / 33 / 21); region
 only tracks at 120 fps (4.29) and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only;
 all cues 4.46 / 4.29 / 4.73 / 5.83. Flow only tracks here at the lower rates because the limb
