@@ -51,20 +51,21 @@ with flow weight 3 as well, 2.9 / 11.0 and 9.9 / 40.1. On two cameras at 200x150
 made the knees worse (1.9 -> 4.9). Neither is the default.
 
 Measured with the defaults (``--size 640x480 --frames 180``, with the photometric limb search
-of ``articulated_chain_search``, the per-segment ``refinement_tol`` and
-``articulated_min_part_width_px``), mean knee+elbow error (deg) or the first failure (120 fps
-numbering, limbs over the limits):
+of ``articulated_chain_search`` and its first-segment stage, the per-segment
+``refinement_tol`` and ``articulated_min_part_width_px``), mean knee+elbow error (deg) or the
+first failure (120 fps numbering, limbs over the limits):
 
 | cues | 120 fps | 40 fps | 30 fps | 24 fps |
 |---|---|---|---|---|
-| flow only | fails at 125 (left leg) | 2.94 ± 2.70 | 3.03 ± 3.43 | 3.72 ± 3.33 |
+| flow only | fails at 123 (left leg) | 2.42 ± 2.29 | 2.14 ± 2.31 | 2.70 ± 2.61 |
 | region only | fails at 24 (left arm) | fails at 6 | fails at 8 | fails at 5 |
 | region+SIFT | fails at 4 (left arm) | fails at 9 | fails at 8 | fails at 5 |
-| region+flow | 0.77 ± 0.86 | 0.77 ± 0.73 | 0.80 ± 0.89 | 1.12 ± 1.60 |
-| all | 0.78 ± 0.82 | 0.83 ± 0.67 | 1.03 ± 1.01 | 1.12 ± 1.49 |
+| region+flow | 0.78 ± 0.93 | 0.78 ± 0.71 | 0.85 ± 1.11 | 1.18 ± 1.84 |
+| all | 0.88 ± 1.00 | 0.82 ± 0.78 | 0.91 ± 1.13 | 1.01 ± 1.19 |
 
-(flow only: measured before the last three changes, none of which acts without the region cue; the
-120 fps cell again with them.) Paper: flow only fails at every rate (30 / 30 / 33 / 21); region
+(Before the first-segment stage: flow only fails at 125 / 2.94 / 3.03 / 3.72, region+flow 0.77 /
+0.77 / 0.80 / 1.12, all 0.78 / 0.83 / 1.03 / 1.12; region only and region+SIFT do not run the
+search.) Paper: flow only fails at every rate (30 / 30 / 33 / 21); region
 only tracks at 120 fps (4.29) and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only;
 all cues 4.46 / 4.29 / 4.73 / 5.83. Flow only tracks here at the lower rates because the limb
 search (not in the paper) runs with the flow cue. Region only and region+SIFT, without a motion
@@ -86,6 +87,14 @@ Where a part's d' is well below 1 the level set cannot separate it from the back
 stays at the projected model: the region cue has nothing to pull the arm with. The left arm,
 below 0.5 in three of four views, is the one lost. In view 0, for instance, the arm passes in
 front of the dark sky.
+
+``--preset running-4cam-plain`` keeps the ground and removes the walls and boxes, so that the
+arms are seen against a plain sky: upper arms d' 3.4-6.2, forearms 0.2-3.1 (frame 1; the
+low values where a forearm lies in front of the torso, of the same clothing). Region only then
+fails at 36 / 9 / 8 / 5 and region+SIFT at 35 / 6 / 4 / 5 (120 fps numbering; the right arm
+at 120 fps): an arm lasts 12 frames longer at 120 fps, and is still lost. Inside the
+silhouette the region cue has no contour to pull a limb with. With the flow: region+flow 0.63 /
+0.60 / 0.70 / 0.90, all cues 0.77 / 0.82 / 0.74 / 1.30 deg.
 
 Usage::
 
@@ -344,8 +353,10 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
-        "--preset", default="running-4cam", choices=("running-4cam", "running-4cam-dark"),
-        help="the sequence (running-4cam-dark: dark, low-contrast clothing)",
+        "--preset", default="running-4cam",
+        choices=("running-4cam", "running-4cam-dark", "running-4cam-plain"),
+        help="the sequence (running-4cam-dark: dark, low-contrast clothing; running-4cam-plain: "
+        "the ground before a plain sky, no walls or boxes)",
     )
     parser.add_argument("--rates", default="120,40,30,24")
     parser.add_argument("--combinations", default=",".join(COMBINATIONS))

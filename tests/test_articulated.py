@@ -55,7 +55,7 @@ def _gt_lines(folder):
 
 def test_presets_registered():
     names = [name for name, _ in list_presets()]
-    for name in ("running-4cam", "running-4cam-dark", "waving-2cam"):
+    for name in ("running-4cam", "running-4cam-dark", "running-4cam-plain", "waving-2cam"):
         assert name in names
 
 
@@ -168,6 +168,25 @@ def test_dark_clothing_has_fewer_features():
             total += len(sift.detect(image, inner * 255))
         counts[name] = total
     assert counts["running-4cam-dark"] < 0.75 * counts["running-4cam"]
+
+
+def test_plain_variant_moves_the_same_body_before_a_plainer_background():
+    """``running-4cam-plain``: the same motion and cameras, without walls or boxes; the background
+    next to the body varies less than in the cluttered scene."""
+    spreads, scenes = {}, {}
+    for name in ("running-4cam", "running-4cam-plain"):
+        scenes[name] = scene = build_preset(name, frames=2, size=(320, 240))
+        rendered = render_frame(scene, 1)
+        values = []
+        for image, mask in zip(rendered.images, rendered.masks):
+            near = cv2.dilate(mask.astype(np.uint8), np.ones((25, 25), np.uint8)).astype(bool) & ~mask
+            values.append(np.asarray(image, np.float64)[near])
+        spreads[name] = float(np.std(np.concatenate(values)))
+    plain, cluttered = scenes["running-4cam-plain"], scenes["running-4cam"]
+    assert [o.model.name for o in plain.others] == ["ground"]
+    np.testing.assert_allclose(plain.target.poses[1].joint_angles, cluttered.target.poses[1].joint_angles)
+    # measured: std 45.0 (clutter) -> 25.4 (plain)
+    assert spreads["running-4cam-plain"] < 0.75 * spreads["running-4cam"]
 
 
 def test_grey_degradations_and_bad_input():
@@ -513,6 +532,70 @@ def test_chain_search_finds_a_fast_arm(running_fast_step):
         ChainSearchConfig(coarse_sigma=-1.0)
     with pytest.raises(ConfigError, match="truncation"):
         ChainSearchConfig(truncation=0.0)
+
+
+def test_first_segment_search_moves_the_upper_arm_on_its_own_samples(running_fast_step):
+    """``chain_search.proximal_first``: the first stage searches the shoulder's joints on the
+    upper arm's samples alone and brings the upper arm to frame 5's; a one-segment chain (the
+    head) has no such stage; the search with it ends no worse than without."""
+    from cuetrack.cues.chain_search import (
+        ChainCost,
+        ChainSearchConfig,
+        _compass,
+        chain_joints,
+        chain_samples,
+        first_segment_cost,
+        search_chain,
+        smooth_for_search,
+    )
+    from cuetrack.tracking.tracker import to_grey
+
+    scene = running_fast_step
+    model, truth = scene.target.model, scene.target.poses
+    tree, cameras = model.tree, list(scene.cameras)[:2]
+    names = [s.name for s in tree.segments]
+    config = ChainSearchConfig()
+    groups = flow_groups(tree, "chains")
+    frame0 = [smooth_for_search(to_grey(im), config) for im in render_frame(scene, 0).images[:2]]
+    frame5 = [smooth_for_search(to_grey(im), config) for im in render_frame(scene, 5).images[:2]]
+    renders = [render_tracking(model, truth[0], camera) for camera in cameras]
+
+    def chain_cost(segment_name):
+        group = groups[names.index(segment_name)]
+        joints = chain_joints(tree, groups, group)
+        samples = chain_samples(renders, frame0, np.flatnonzero(groups == group), config)
+        angles = truth[5].joint_angles.copy()
+        angles[joints] = truth[0].joint_angles[joints]
+        base = Pose(truth[5].object2world, angles)
+        return ChainCost(tree, base, joints, cameras, samples, frame5, config), joints
+
+    cost, joints = chain_cost("l_upper_arm")
+    start = truth[0].joint_angles[joints]
+    first, positions = first_segment_cost(cost, start)
+    assert [tree.joints[j].name for j in first.joints] == ["l_shoulder_flex", "l_shoulder_abd", "l_shoulder_twist"]
+    assert positions.tolist() == [0, 1, 2]
+    upper = names.index("l_upper_arm")
+    assert all(np.all(s == upper) for s in first.samples.segments.values())
+    assert first.samples.count == sum(np.count_nonzero(s == upper) for s in cost.samples.segments.values())
+
+    def upper_arm_error(pose):
+        index = np.flatnonzero(model.vertex_segments == upper)
+        posed = tree.posed_points(pose, model.vertices[index], model.vertex_segments[index])
+        true = tree.posed_points(truth[5], model.vertices[index], model.vertex_segments[index])
+        return float(np.linalg.norm(posed - true, axis=1).mean())
+
+    end, _ = _compass(first, start[positions], first(start[positions]), np.radians(16), np.radians(0.7))
+    searched = start.copy()
+    searched[positions] = end
+    before, after = upper_arm_error(cost.pose(start)), upper_arm_error(cost.pose(searched))
+    # measured: 1.8 cm -> 0.3 cm
+    assert before > 0.01
+    assert after < 0.3 * before
+    plain = search_chain(cost, {"prediction": start}, dataclasses.replace(config, proximal_first=False))
+    staged = search_chain(cost, {"prediction": start}, config)
+    assert staged.cost <= plain.cost + 1e-9 and staged.evaluations > plain.evaluations
+    head, head_joints = chain_cost("head")
+    assert first_segment_cost(head, truth[0].joint_angles[head_joints]) is None
 
 
 def test_searched_limb_keeps_its_flow_correspondences_moved_to_the_searched_pose(running_fast_step):

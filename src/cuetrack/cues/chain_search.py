@@ -21,7 +21,8 @@ parts hide, from dominating. The search:
 2. from each, runs a compass (pattern) search over the chain's joints: every joint is tried at
    plus and minus the step (all 2J trials evaluated in one batch), the best improvement is
    taken, and the step halves when none improves, from ``initial_step_deg`` down to
-   ``final_step_deg``;
+   ``final_step_deg``; and (``proximal_first``) the same search first over the joints of the
+   chain's first segment on that segment's samples alone, then over the whole chain;
 3. runs the same search on frames smoothed more (``coarse_sigma``: a wider basin around the
    minimum, for limbs whose start lies beyond a local minimum of the fine cost) from the
    cheapest candidate there, and polishes its end point on the fine cost;
@@ -76,6 +77,13 @@ class ChainSearchConfig:
         moving on a still upper arm counts); smaller corrections are left to the flow and the
         refinement. Default 0.5 (2 lost an elbow at 120 fps and an arm at 24 fps on the Table
         II analogue; the tracker's Notes).
+    proximal_first : bool
+        From each start the search also runs in two stages: first over the joints of the
+        chain's first segment (the shoulder's for an arm, the hip's for a leg) on that
+        segment's samples alone, then over the whole chain; the cheaper end point wins. Where
+        the first segment is far off, the whole-chain search can settle by bending the distal
+        joints instead (at 320x240, an elbow bent by 49 degrees with the upper arm 18 degrees
+        off); the first segment's samples alone have no such way out. Default True.
     retarget_flow : bool
         What the tracker does with the flow correspondences of a limb that takes the search's
         result: True (default) keeps them, each pixel moved to where the searched angles
@@ -91,6 +99,7 @@ class ChainSearchConfig:
     smoothing_sigma: float = 1.0
     coarse_sigma: float = 0.0
     min_shift_px: float = 0.5
+    proximal_first: bool = True
     retarget_flow: bool = True
 
     def __post_init__(self):
@@ -335,12 +344,66 @@ def _compass(cost: ChainCost, angles, value: float, initial_step: float, final_s
     return angles, value
 
 
+#: A first segment seen in fewer samples is not searched on its own.
+_MIN_FIRST_SEGMENT_SAMPLES = 20
+
+
+def first_segment_cost(cost: ChainCost, chain_angles) -> tuple[ChainCost, np.ndarray] | None:
+    """The cost of the chain's first sampled segment alone (the one nearest the core: an upper
+    arm, a thigh) over the chain joints that move it, the other joints at ``chain_angles``,
+    and the positions of those joints in ``cost.joints``; None where they are all of the
+    chain's joints or the segment has fewer than ``_MIN_FIRST_SEGMENT_SAMPLES`` samples."""
+    tree, order = cost.tree, {j: i for i, j in enumerate(cost.joints)}
+    sampled = [int(k) for k in np.unique(np.concatenate(list(cost.samples.segments.values())))]
+    sampled = [k for k in sampled if tree.segments[k].joint in order]
+    if not sampled:
+        return None
+    first = min(sampled, key=lambda k: order[tree.segments[k].joint])
+    positions, joint = [], tree.segments[first].joint
+    while joint in order:
+        positions.append(order[joint])
+        joint = tree.joints[joint].parent
+    if len(positions) == len(cost.joints):
+        return None
+    positions = np.sort(positions)
+    keep = {c: segments == first for c, segments in cost.samples.segments.items()}
+    keep = {c: k for c, k in keep.items() if k.any()}
+    samples = ChainSamples(
+        {c: cost.samples.points[c][k] for c, k in keep.items()},
+        {c: cost.samples.segments[c][k] for c, k in keep.items()},
+        {c: cost.samples.values[c][k] for c, k in keep.items()},
+    )
+    if samples.count < _MIN_FIRST_SEGMENT_SAMPLES:
+        return None
+    joints = [cost.joints[i] for i in positions]
+    base = cost.pose(chain_angles)
+    return ChainCost(tree, base, joints, cost.cameras, samples, cost.frames, cost.config), positions
+
+
+def _compass_first_segment_first(cost: ChainCost, angles, initial_step: float, final_step: float):
+    """``proximal_first``: the compass search over the first segment's joints on its samples,
+    then over the whole chain from there; None where :func:`first_segment_cost` is None.
+    Returns the end point, its cost and the first stage's evaluations."""
+    first = first_segment_cost(cost, angles)
+    if first is None:
+        return None
+    first_cost, positions = first
+    sub = angles[positions]
+    sub, _ = _compass(first_cost, sub, first_cost(sub), initial_step, final_step)
+    start = angles.copy()
+    start[positions] = sub
+    end, value = _compass(cost, start, cost(start), initial_step, final_step)
+    return end, value, first_cost.evaluations
+
+
 def search_chain(
     cost: ChainCost, candidates: dict, config: ChainSearchConfig, coarse: ChainCost | None = None
 ) -> ChainSearchResult:
     """Compass search of ``cost`` from the two cheapest of ``candidates`` (name -> chain angles
     of ``cost.joints``), within the joint limits: all 2J neighbours at the current step are
     evaluated together and the best one taken if it improves, otherwise the step halves.
+    With ``config.proximal_first`` each of the two also starts a two-stage search (first
+    segment, then the whole chain; ``start`` then ends in ``", first segment first"``).
 
     With ``coarse`` (the same cost on more smoothed frames, whose minimum has a wider basin)
     the search also runs on it from the cheapest candidate there, and its end point is polished
@@ -354,13 +417,20 @@ def search_chain(
     costs = {n: float(v) for n, v in zip(names, values)}
     initial, final = math.radians(config.initial_step_deg), math.radians(config.final_step_deg)
     ends = []
+    extra_evaluations = 0
     for index in np.argsort(values, kind="stable")[:2]:
         ends.append((*_compass(cost, starts[index], float(values[index]), initial, final), names[index]))
+        if config.proximal_first:
+            staged = _compass_first_segment_first(cost, starts[index], initial, final)
+            if staged is not None:
+                ends.append((staged[0], staged[1], names[index] + ", first segment first"))
+                extra_evaluations += staged[2]
     if coarse is not None:
         coarse_values = coarse.batch(starts)
         index = int(np.argmin(coarse_values))
         angles, _ = _compass(coarse, starts[index], float(coarse_values[index]), initial, 2 * final)
         ends.append((*_compass(cost, angles, cost(angles), 4 * final, final), "coarse"))
     angles, value, start = min(ends, key=lambda end: end[1])
-    evaluations = cost.evaluations + (coarse.evaluations if coarse is not None else 0)
+    evaluations = cost.evaluations + extra_evaluations
+    evaluations += coarse.evaluations if coarse is not None else 0
     return ChainSearchResult(angles, value, start, costs, evaluations)

@@ -256,12 +256,13 @@ def photo_plane(
 
 
 def outdoor_surroundings(
-    seed, *, half_size: float = 5.5, wall_height: float = 5.0
+    seed, *, half_size: float = 5.5, wall_height: float = 5.0, clutter: bool = True
 ) -> list[SceneObject]:
     """Outdoor-like clutter around the origin: a grass ground, four photo walls and some boxes.
 
     Walls stand ``half_size`` metres from the origin on every side (so every camera of a ring
     inside sees a wall behind the subject), photos from :func:`~cuetrack.synth.presets.background_photo`.
+    With ``clutter`` False, the ground alone (above the horizon, the scene's plain background).
     """
     from cuetrack.synth.presets import background_photo
 
@@ -282,6 +283,8 @@ def outdoor_surroundings(
             "clutter",
         )
     ]
+    if not clutter:
+        return out
     walls = (
         ("rocket", (0, h, 0), (-1, 0, 0)),
         ("chelsea", (h, 0, 0), (0, 1, 0)),
@@ -320,11 +323,12 @@ def _static(objects: list[SceneObject], num_frames: int) -> list[SceneObject]:
 
 
 # -- scenes ---------------------------------------------------------------------------------
-def running_scene(options, default_frames: int, *, dark: bool = False) -> Scene:
-    """The ``running-4cam`` scene (``running-4cam-dark`` with ``dark``): see the module docstring."""
+def running_scene(options, default_frames: int, *, dark: bool = False, plain: bool = False) -> Scene:
+    """The ``running-4cam`` scene (``running-4cam-dark`` with ``dark``, ``running-4cam-plain``
+    with ``plain``: the ground alone, no walls or boxes): see the module docstring."""
     from cuetrack.synth.presets import DEFAULT_SIZE, _degradations, _finish, _seed, _select
 
-    name = "running-4cam-dark" if dark else "running-4cam"
+    name = "running-4cam-dark" if dark else "running-4cam-plain" if plain else "running-4cam"
     model = build_body_model(resolution="medium")
     if dark:
         model = dark_clothing(model)
@@ -355,11 +359,13 @@ def running_scene(options, default_frames: int, *, dark: bool = False) -> Scene:
         name=name,
         description=(
             "26-DOF body running on the spot (DeepMimic run mocap), 4 grey-scale cameras, 120 fps, "
-            "outdoor-like clutter" + (", dark clothing" if dark else "") + " (paper Table II)"
+            + ("ground before a plain sky" if plain else "outdoor-like clutter")
+            + (", dark clothing" if dark else "")
+            + " (paper Table II)"
         ),
         target=SceneObject(model, list(poses), "target"),
         cameras=rig,
-        others=_static(outdoor_surroundings(seed), total),
+        others=_static(outdoor_surroundings(seed, clutter=not plain), total),
         background=(120, 140, 170),
         degradations=degradations,
         lighting={"ambient": 0.45, "diffuse": 0.55, "direction_world": (0.4, -0.3, 0.85)},

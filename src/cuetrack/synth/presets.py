@@ -14,7 +14,8 @@ preset                 paper analogue
 ``occluders``          Figs. 12–13: two boxes moving across a swaying teapot, stereo, with
                        ``gt/occlusion`` masks
 ``running-4cam``       Table II: 26-DOF body running (mocap), 4 grey cameras, 120 fps;
-                       ``every=3/4/5`` for 40/30/24 fps; ``running-4cam-dark``: dark clothing
+                       ``every=3/4/5`` for 40/30/24 fps; ``running-4cam-dark``: dark clothing;
+                       ``running-4cam-plain``: the ground alone, no walls or boxes
 ``waving-2cam``        Fig. 14: body waving its arms, 2 cameras (:mod:`cuetrack.synth.human`)
 ``rbot-style``         RBOT-like set (one camera, RBOT intrinsics, 640x512, random smooth 6-DOF
                        motion): variants ``a_regular``, ``b_dynamiclight``, ``c_noisy``,
@@ -712,6 +713,13 @@ PRESETS = {
             "running-4cam with dark, low-contrast clothing (few SIFT features)",
             180,
             lambda options, frames: _human("running_scene", options, frames, dark=True),
+            fps=120.0,
+        ),
+        Preset(
+            "running-4cam-plain",
+            "running-4cam on the ground before a plain sky (no walls or boxes: the arms stand out)",
+            180,
+            lambda options, frames: _human("running_scene", options, frames, plain=True),
             fps=120.0,
         ),
         Preset(

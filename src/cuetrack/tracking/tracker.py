@@ -212,7 +212,7 @@ at 320x240:
 | mean, dropped, 0 (before) | 0.85 / 1.08 / 1.15 / 1.19; 0 | 1.07 / 1.58; 2 / 2 | 1.89 / 1.93 / 3.02 / 4.20; 1 / 2 / 6 / 11 | 158; 1.98 / 2.15 / 2.30 |
 | per segment, dropped, 0 | 0.78 / 0.78 / 0.95 / 1.00; 0 | 0.84 / 1.02; 2 / 1 | - / - / 2.70 / 3.17; 4 / 9 at 30 / 24 | 46 / 48 / 48 / 90 |
 | per segment, moved, 0 | 0.83 / 0.95 / 0.90 / 1.13; 0 | 0.80 / 1.00; 2 / 1 | - / - / 3.70 / 3.79; 5 / 11 at 30 / 24 | 90; 1.67 / 2.46 / 2.26 |
-| per segment, moved, 3 px (defaults) | 0.78 / 0.83 / 1.03 / 1.12; 0 | 0.77 / 0.90; 2 / 1 | 1.42 / 2.01 / 3.46 / 3.83; 4 / 5 / 5 / 11 | 90; 1.82 / 1.93 / 2.02 |
+| per segment, moved, 3 px (the defaults until the first-segment stage below) | 0.78 / 0.83 / 1.03 / 1.12; 0 | 0.77 / 0.90; 2 / 1 | 1.42 / 2.01 / 3.46 / 3.83; 4 / 5 / 5 / 11 | 90; 1.82 / 1.93 / 2.02 |
 | per segment, moved, 5 px | | | | 90; 1.78 / 1.84 / lost at 40 |
 
 (-: not run. The dark preset's failure counts vary by a few between near-identical settings,
@@ -223,6 +223,32 @@ all cues 9.06 (drifting, not failed) / 1.74 / 2.00 / 2.21 -> failed at 170 (9.23
 / 2.54 deg at 120 / 40 / 30 / 24 fps; region+flow 2.12 / 1.65 / 2.00 / 1.93 -> failed at 168 /
 1.56 / 1.66 / 8.03 (worse at 24 fps, not examined yet); waving-2cam 2.28 -> 2.25 deg (elbows and
 knees 3.53 -> 3.18).
+
+The first segment first (``chain_search.proximal_first``). The suite's 24 fps region+flow
+failure, traced (``bench_table2.py --size 320x240 --rates 24``, frame 8): the search put the
+right arm 19 cm off, its elbow bent 49 deg the wrong way with the upper arm 18 deg off in
+flexion, while the compass search started at the true angles settled in a basin of lower cost
+(9.1 against 12.0). Over the whole chain the search can lower the cost by bending the distal
+joints while the first segment is still off; on the first segment's samples alone it cannot. So
+from each start the search also runs over the first segment's joints on its samples alone, then
+over the whole chain, and the cheaper end wins (that frame: 1.5 cm off). All cues, before ->
+with it (restarted after failures unless said): 640x480, 0 -> 0 failures, 0.78 / 0.83 / 1.03 /
+1.12 -> 0.88 / 0.82 / 0.91 / 1.01 deg at 120 / 40 / 30 / 24 fps; seed 1 at 30 / 24 fps, 2 / 1
+-> 1 / 1 failures; dark clothing, 4 / 5 / 5 / 11 -> 3 / 2 / 5 / 7 failures (1.42 / 2.01 / 3.46
+/ 3.83 -> 1.31 / 1.70 / 1.93 / 2.43 deg); 320x240 without restarts, lost at 90 / 1.82 / 1.93 /
+2.02 deg -> lost at 91 / 1.59 deg / lost at 144 / 2.22 deg. The new 30 fps failure at 320x240 is
+the refinement's: the search left the right arm 3.5 cm off, then 16 rounds moved it 1.2-1.8 cm
+each, steadily away, to 24.7 cm: the dark forearm slid out along a dark strip of background
+above the ground, which the segmentation, following the model through the shape prior, took
+as foreground (capping the rounds at 8 did not help). The right elbow's drift at 320x240 from
+source frame 40 on is not the search's either: at 120 fps the arm drifts from 1 to 7 cm off
+over frames 40-58 (shoulder twist 12 deg off) while the search is rarely taken (shifts under
+0.5 px). ``cuetrack bench --suite paper`` (320x240), before -> with it: all cues failed at 170
+/ 1.97 / 1.66 / 2.54 -> 3.04 / 1.93 / 1.61 / 1.79 deg (tracked at every rate), region+flow
+failed at 168 / 1.56 / 1.66 / 8.03 -> 1.65 / 1.42 / 1.57 / 1.68, flow only failed at 58 / 4.01
+/ 3.38 / 3.05 -> failed at 123 / 2.79 / 2.59 / 2.47; waving-2cam 2.25 -> 2.41 deg (elbows and
+knees 3.18 -> 3.72). Time, 24 fps, 4 views, 640x480 (12 frames, interleaved): 1.15 -> 1.45 s
+per frame, the search 0.46 -> 0.80 s.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
