@@ -284,6 +284,45 @@ def test_tracks_running_elbows(running_track):
     assert tracked.mean() < 0.5 * still.mean()
 
 
+def test_refinement_of_a_body_stops_when_its_rounds_move_more(running_track):
+    """``articulated_stop_when_motion_grows``: from the third round on, a round that moves the
+    body more than the one before is discarded and the refinement stops there."""
+    scene, _ = running_track
+    model, truth = scene.target.model, scene.target.poses
+    elbow = model.tree.joint_names.index("l_elbow")
+    images = [render_frame(scene, f).images[:2] for f in (0, 1)]
+
+    def refine(stop):
+        config = dataclasses.replace(
+            TrackerConfig().with_cues("region"), region_grey=True, articulated_stop_when_motion_grows=stop
+        )
+        tracker = Tracker(model, list(scene.cameras)[:2], config)
+        tracker.start(images[0], truth[0])
+        solve, steps = tracker.solver.solve, []
+
+        def growing(m, cameras, fused, pose, *args, **kwargs):
+            # each round bends the elbow 0.02 rad more than the round before
+            result = solve(m, cameras, fused, pose, *args, **kwargs)
+            steps.append(0.02 * (len(steps) + 1))
+            angles = pose.joint_angles.copy()
+            angles[elbow] += steps[-1]
+            return dataclasses.replace(result, pose=Pose(pose.object2world, angles))
+
+        tracker.solver.solve = growing
+        result = tracker.step(images[1])
+        tracker.close()
+        return result, result.pose.joint_angles[elbow] - truth[0].joint_angles[elbow]
+
+    stopped, bent = refine(True)
+    assert stopped.diagnostics["refinement_stopped_growing"] == 2
+    assert stopped.diagnostics["refinement_iterations"] == 3
+    np.testing.assert_allclose(bent, 0.02 + 0.04, atol=1e-9)  # the third round is discarded
+    carried, bent = refine(False)
+    assert "refinement_stopped_growing" not in carried.diagnostics
+    assert carried.diagnostics["refinement_iterations"] == TrackerConfig().max_refinement_iter
+    assert bent > 1.0
+
+
 def test_articulated_flow_smoothness_applies_to_bodies_only(running_track, monkeypatch):
     import cuetrack.cues.flow as flow_module
 

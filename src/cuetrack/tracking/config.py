@@ -324,6 +324,14 @@ class TrackerConfig:
         error at 40 / 30 / 24 fps 1.67 / 2.46 / 2.26 -> 1.82 / 1.93 / 2.02 -> 1.78 / 1.84 /
         lost at 40 (120 fps: an elbow lost at frame 90 with each); 8 frames at 200x150 in two
         views (the test suite's sequence), elbows 12.8 -> 3.0 deg.
+    articulated_stop_when_motion_grows : bool
+        Articulated models: from the third refinement round of a frame on, a round that moves
+        some segment more than the round before (``largest_segment_motion``) is discarded and
+        the refinement stops. A converging refinement moves less each round; one that moves
+        more is being carried along, as by a level set that follows a thin limb through its
+        shape prior onto background of the limb's own darkness (at 320x240 a forearm slid
+        away by 1.2-1.8 cm in each of 16 rounds). Default True (tracker Notes, "Rounds that
+        move more").
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -436,6 +444,7 @@ class TrackerConfig:
     articulated_chain_search: bool = True
     articulated_prior_relative_curvature: bool = True
     articulated_min_part_width_px: float = 3.0
+    articulated_stop_when_motion_grows: bool = True
     arbitrate_predictions: bool = True
     num_threads: int = 0
     lost_agreement_threshold: float = 0.9

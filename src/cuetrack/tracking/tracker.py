@@ -250,6 +250,16 @@ failed at 168 / 1.56 / 1.66 / 8.03 -> 1.65 / 1.42 / 1.57 / 1.68, flow only faile
 knees 3.18 -> 3.72). Time, 24 fps, 4 views, 640x480 (12 frames, interleaved): 1.15 -> 1.45 s
 per frame, the search 0.46 -> 0.80 s.
 
+Rounds that move more (``articulated_stop_when_motion_grows``). In that 320x240 failure the
+rounds' largest per-segment motions were 8.8, 12.5, 12.2, 15.3, ... 23.0 mm: a refinement that
+converges moves less each round. From the third round on, a round that moves some segment more
+than the round before is now discarded and the refinement stops (bodies only). That frame: 2.3
+cm off instead of 24.7. ``bench_table2.py``, all cues, before -> with it: 320x240 without
+restarts, lost at 91 / 1.59 / lost at 144 / 2.22 -> lost at 91 / 1.84 / 2.01 / 1.80 deg;
+restarted after failures, dark clothing 3 / 2 / 5 / 7 -> 2 / 0 / 2 / 9 failures (1.31 / 1.70 /
+1.93 / 2.43 -> 1.25 / 1.03 / 1.47 / 3.43 deg), seed 1 at 30 / 24 fps 1 / 1 -> 1 / 1 (0.85 /
+0.91 -> 0.86 / 0.94), 640x480 0 -> 0 failures (0.88 / 0.82 / 0.91 / 1.01 -> 0.88 / 0.82 / 0.91 / 0.98 deg).
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
 cameras), when the refinement used every allowed round without settling
@@ -752,6 +762,15 @@ class Tracker:
                 if not result.pose_estimated:
                     break
                 change = largest_segment_motion(self.model, pose, result.pose)
+                if (
+                    cfg.articulated_stop_when_motion_grows
+                    and self.model.is_articulated
+                    and round_index >= 2
+                    and change > last_change
+                ):
+                    # the rounds move the model more and more: keep the last round's pose
+                    diagnostics["refinement_stopped_growing"] = round_index
+                    break
                 pose = result.pose
                 if change < tol:
                     break
