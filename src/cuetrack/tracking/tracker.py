@@ -258,7 +258,8 @@ cm off instead of 24.7. ``bench_table2.py``, all cues, before -> with it: 320x24
 restarts, lost at 91 / 1.59 / lost at 144 / 2.22 -> lost at 91 / 1.84 / 2.01 / 1.80 deg;
 restarted after failures, dark clothing 3 / 2 / 5 / 7 -> 2 / 0 / 2 / 9 failures (1.31 / 1.70 /
 1.93 / 2.43 -> 1.25 / 1.03 / 1.47 / 3.43 deg), seed 1 at 30 / 24 fps 1 / 1 -> 1 / 1 (0.85 /
-0.91 -> 0.86 / 0.94), 640x480 0 -> 0 failures (0.88 / 0.82 / 0.91 / 1.01 -> 0.88 / 0.82 / 0.91 / 0.98 deg).
+0.91 -> 0.86 / 0.94), 640x480 0 -> 0 failures (0.88 / 0.82 / 0.91 / 1.01 -> 0.88 / 0.82 /
+0.91 / 0.98 deg). The paper-suite numbers above predate this stop.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
