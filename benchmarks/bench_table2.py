@@ -61,12 +61,14 @@ first failure (120 fps numbering, limbs over the limits):
 | region only | fails at 24 (left arm) | fails at 6 | fails at 8 | fails at 5 |
 | region+SIFT | fails at 4 (left arm) | fails at 9 | fails at 8 | fails at 5 |
 | region+flow | 0.78 ± 0.93 | 0.78 ± 0.71 | 0.85 ± 1.11 | 1.18 ± 1.84 |
-| all | 0.88 ± 1.00 | 0.82 ± 0.78 | 0.91 ± 1.13 | 0.98 ± 1.21 |
+| all | 0.75 ± 0.80 | 0.90 ± 1.13 | 0.72 ± 0.73 | 0.85 ± 1.05 |
 
 (Before the first-segment stage: flow only fails at 125 / 2.94 / 3.03 / 3.72, region+flow 0.77 /
 0.77 / 0.80 / 1.12, all 0.78 / 0.83 / 1.03 / 1.12; region only and region+SIFT do not run the
 search. The rows other than all cues predate ``articulated_stop_when_motion_grows``, which left
-all cues unchanged at 120 / 40 / 30 fps and took 24 fps from 1.01 to 0.98.) Paper: flow only fails at every rate (30 / 30 / 33 / 21); region
+all cues unchanged at 120 / 40 / 30 fps and took 24 fps from 1.01 to 0.98, and the second search
+after the refinement (``chain_search.after_refinement``), which took all cues from 0.88 / 0.82 /
+0.91 / 0.98 to the row above; flow only has no refinement and so no second search.) Paper: flow only fails at every rate (30 / 30 / 33 / 21); region
 only tracks at 120 fps (4.29) and fails at 40 / 30 / 24 fps; region+SIFT fails at 24 fps only;
 all cues 4.46 / 4.29 / 4.73 / 5.83. Flow only tracks here at the lower rates because the limb
 search (not in the paper) runs with the flow cue. Region only and region+SIFT, without a motion

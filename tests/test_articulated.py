@@ -298,11 +298,12 @@ def test_refinement_of_a_body_stops_when_its_rounds_move_more(running_track):
         )
         tracker = Tracker(model, list(scene.cameras)[:2], config)
         tracker.start(images[0], truth[0])
-        solve, steps = tracker.solver.solve, []
+        solve, steps, solved = tracker.solver.solve, [], []
 
         def growing(m, cameras, fused, pose, *args, **kwargs):
             # each round bends the elbow 0.02 rad more than the round before
             result = solve(m, cameras, fused, pose, *args, **kwargs)
+            solved.append(result)
             steps.append(0.02 * (len(steps) + 1))
             angles = pose.joint_angles.copy()
             angles[elbow] += steps[-1]
@@ -311,16 +312,68 @@ def test_refinement_of_a_body_stops_when_its_rounds_move_more(running_track):
         tracker.solver.solve = growing
         result = tracker.step(images[1])
         tracker.close()
-        return result, result.pose.joint_angles[elbow] - truth[0].joint_angles[elbow]
+        return result, result.pose.joint_angles[elbow] - truth[0].joint_angles[elbow], solved
 
-    stopped, bent = refine(True)
+    stopped, bent, solved = refine(True)
     assert stopped.diagnostics["refinement_stopped_growing"] == 2
     assert stopped.diagnostics["refinement_iterations"] == 3
+    # the reported solve is the kept (second) round's, not the discarded one's
+    assert solved[1].rms_residual != solved[2].rms_residual
+    assert stopped.diagnostics["solver"]["rms_residual_m"] == solved[1].rms_residual
     np.testing.assert_allclose(bent, 0.02 + 0.04, atol=1e-9)  # the third round is discarded
-    carried, bent = refine(False)
+    carried, bent, _ = refine(False)
     assert "refinement_stopped_growing" not in carried.diagnostics
     assert carried.diagnostics["refinement_iterations"] == TrackerConfig().max_refinement_iter
     assert bent > 1.0
+
+
+def test_limbs_are_searched_again_after_the_refinement(running_track):
+    """``chain_search.after_refinement``: a limb that the refinement left in a wrong basin (here
+    the first refinement's result has the left elbow bent 0.5 rad off) is searched again from
+    the refined pose, taken back near the truth, and refined again (measured: 1.9 deg off
+    after, against the 28.6 deg it is left at without the second search)."""
+    scene, _ = running_track
+    model, truth = scene.target.model, scene.target.poses
+    tree = model.tree
+    elbow = tree.joint_names.index("l_elbow")
+    images = [render_frame(scene, f).images[:2] for f in (0, 1)]
+    wrong = truth[1].joint_angles[elbow] + 0.5
+    if wrong > tree.upper[elbow]:
+        wrong = truth[1].joint_angles[elbow] - 0.5
+
+    def track(after):
+        base = TrackerConfig()
+        config = dataclasses.replace(
+            base, region_grey=True,
+            chain_search=dataclasses.replace(base.chain_search, after_refinement=after),
+        )
+        tracker = Tracker(model, list(scene.cameras)[:2], config)
+        tracker.start(images[0], truth[0])
+        rounds, passes = tracker._refinement_rounds, []
+
+        def first_pass_bends_the_elbow(pose, *args):
+            result = rounds(pose, *args)
+            passes.append(result.num_rounds)
+            if len(passes) == 1:
+                angles = result.pose.joint_angles.copy()
+                angles[elbow] = wrong
+                result.pose = Pose(result.pose.object2world, angles)
+            return result
+
+        tracker._refinement_rounds = first_pass_bends_the_elbow
+        result = tracker.step(images[1])
+        tracker.close()
+        return result, abs(result.pose.joint_angles[elbow] - truth[1].joint_angles[elbow]), passes
+
+    searched, error, passes = track(True)
+    assert len(passes) == 2  # refined again after the search
+    assert searched.diagnostics["chain_search_after_refinement"]["l_upper_arm"]["taken"]
+    assert searched.diagnostics["refinement_iterations"] == sum(passes)
+    assert error < 0.1
+    kept, error, passes = track(False)
+    assert len(passes) == 1
+    assert "chain_search_after_refinement" not in kept.diagnostics
+    np.testing.assert_allclose(error, 0.5, atol=1e-9)
 
 
 def test_articulated_flow_smoothness_applies_to_bodies_only(running_track, monkeypatch):

@@ -84,6 +84,16 @@ class ChainSearchConfig:
         the first segment is far off, the whole-chain search can settle by bending the distal
         joints instead (at 320x240, an elbow bent by 49 degrees with the upper arm 18 degrees
         off); the first segment's samples alone have no such way out. Default True.
+    after_refinement : bool
+        The tracker searches the limbs a second time after the refinement, from the refined
+        pose (its angles are the candidate named ``"prediction"`` then; the tracker's
+        diagnostics ``chain_search_after_refinement``), and where a limb takes the result, the
+        refinement runs again from there with the same cues (its flow correspondences are not
+        moved to the result, unlike after the first search). The first search works with the torso the motion cues predicted; where
+        that is off, the limb's true angles do not put it where the image shows it, and the
+        search can settle in a wrong basin that the refinement then keeps. The refinement
+        corrects the torso first. Default True (measurements in the tracker's Notes,
+        "Searched twice").
     retarget_flow : bool
         What the tracker does with the flow correspondences of a limb that takes the search's
         result: True (default) keeps them, each pixel moved to where the searched angles
@@ -100,6 +110,7 @@ class ChainSearchConfig:
     coarse_sigma: float = 0.0
     min_shift_px: float = 0.5
     proximal_first: bool = True
+    after_refinement: bool = True
     retarget_flow: bool = True
 
     def __post_init__(self):

@@ -261,6 +261,37 @@ restarted after failures, dark clothing 3 / 2 / 5 / 7 -> 2 / 0 / 2 / 9 failures 
 0.91 -> 0.86 / 0.94), 640x480 0 -> 0 failures (0.88 / 0.82 / 0.91 / 1.01 -> 0.88 / 0.82 /
 0.91 / 0.98 deg). The paper-suite numbers above predate this stop.
 
+Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
+failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
+at the true angles, once with the rest of the body at the predicted pose (as the search sees it)
+and once with the whole body at the truth. In 5 of the 9 the true configuration was cheaper than
+where the search ended (e.g. 2.2 against 3.6), but with the predicted torso the true arm angles
+cost 6.5: the torso was off, the search made up for it in a wrong basin, and the refinement,
+while it corrected the torso, kept the limb there. In the other 4 the search's end was cheaper
+than the truth (the photometric cost of uniformly dark sleeves is ambiguous). The limbs are now
+searched again from the refined pose, and where one moves the refinement runs again from there,
+with the same cues. Moving that limb's flow correspondences to the second search's result as
+well (as ``retarget_flow`` does after the first search) doubled the search's pull: at 320x240
+the second search takes some limb in almost every frame for a sub-pixel to 4 px correction
+toward its photometric optimum, and an arm drifted (at 24 fps the right arm 3 -> 11 cm off over
+frames 8-11, against 1.4 -> 3.3 cm with one search). ``bench_table2.py``, all cues, one search
+-> two [with the flow moved again]: 640x480 restarted after failures, 0 -> 0 [0] failures, 0.88
+/ 0.82 / 0.91 / 0.98 -> 0.75 / 0.90 / 0.72 / 0.85 [0.81 / 0.73 / 0.78 / 0.88] deg at 120 / 40 /
+30 / 24 fps; dark clothing at 30 / 24 fps 2 / 9 -> 2 / 7 [0 / 5] failures (1.47 / 3.43 -> 1.43 /
+2.62 [0.95 / 2.59] deg), at 120 / 40 fps 2 / 0 -> [2 / 0]; seed 1 at 30 / 24 fps 1 / 1 -> 1 / 1
+[1 / 1] failures (0.86 / 0.94 -> 0.84 / 0.89 [1.05 / 0.86] deg); 320x240 without restarts, lost
+at 91 / 1.84 / 2.01 / 1.80 deg -> 1.80 / 1.93 / 2.03 deg / lost at 55 [lost at 94 / lost at 150
+/ 1.92 deg / lost at 55] (120 fps numbering): tracked at 120 fps, and the same right-arm failure
+at 24 fps. ``cuetrack bench --suite paper`` (320x240, 60 frames), one search -> two [with the
+flow moved again]: all cues 2.77 / 1.62 / 1.83 / 1.61 -> 1.45 / 1.60 / 1.92 / 1.67 [2.43 / 1.48
+/ 1.93 / 1.73] deg, region+flow 2.13 / 6.14 / 1.63 / 1.64 -> 1.62 / 1.74 / 1.58 / 1.54 [1.40 /
+1.73 / 1.46 / 1.64] (in the 40 fps run with one search the body's mean vertex error had risen
+from 8 to 37 mm from frame 30 on, under the suite's failure limits); but waving-2cam (upper
+body, 2 views) 2.25 -> 3.59 [2.42] deg mean joint error, elbows and knees 3.48 -> 6.39 deg,
+still tracked: not traced yet. Time per frame (interleaved, 640x480, all cues): full body in 4
+views 1.30 -> 1.75 s at 120 fps and 1.45 -> 2.50 s at 24 fps, upper body in 2 views 0.64 -> 1.24
+s.
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
 cameras), when the refinement used every allowed round without settling
@@ -327,6 +358,17 @@ class FrameResult:
 
 
 _MIN_FLOW_GROUP_PIXELS = 20  # smaller groups (a hand at the image border) give no flow
+
+
+@dataclass
+class _Rounds:
+    """What :meth:`Tracker._refinement_rounds` ends with."""
+
+    pose: Pose
+    num_rounds: int = 0
+    exhausted: bool = False  # every allowed round ran without the pose settling
+    solve: object = None  # the last kept round's SolverResult
+    contour_corrs: list = field(default_factory=list)
 
 
 def segment_parents(tree) -> np.ndarray:
@@ -724,11 +766,11 @@ class Tracker:
         region_diag = {}
         last_solve = prediction
         contour_corrs: list[Correspondences] = []
+        refinement_search_ms = 0.0  # the limb search after the refinement, timed apart
         if "region" in cfg.cues:
             regions = self._cues["region"]
             for region in regions:
                 region.new_frame()
-            tol = cfg.refinement_tol * self.model.diameter
             region_images = grey if cfg.region_grey else images
 
             def region_step(c, render):
@@ -737,56 +779,41 @@ class Tracker:
                 regions[c].config = self._region_config(render)
                 return regions[c].step(c, region_images[c], render)
 
-            last_change = math.inf
-            for round_index in range(cfg.max_refinement_iter):
-                if round_index > 0:
-                    renders = self._render_all(pose)
-                contour_corrs = []
-                for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
-                    if out is not None:
-                        corr = out[0]
-                        if occluded_full is not None and occluded_full[c] is not None and len(corr):
-                            source = np.round(corr.info["source_pixels"]).astype(int)
-                            hidden = occluded_full[c][source[:, 1], source[:, 0]]
-                            out[1]["num_occluded_contour"] = int(hidden.sum())
-                            corr = corr.subset(~hidden)
-                        contour_corrs.append(corr)
-                        # the frame's first round is the one that starts at frame t's densities
-                        first = region_diag.get(c, out[1])["previous_frame_densities"]
-                        region_diag[c] = out[1] | {"previous_frame_densities": first}
-                fused = fuse(contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
-                if not fused:
-                    break
-                result = self.solver.solve(self.model, self.cameras, fused, pose)
-                last_solve = result
-                num_refinements += 1
-                if not result.pose_estimated:
-                    break
-                change = largest_segment_motion(self.model, pose, result.pose)
-                if (
-                    cfg.articulated_stop_when_motion_grows
-                    and self.model.is_articulated
-                    and round_index >= 2
-                    and change > last_change
-                ):
-                    # the rounds move the model more and more: keep the last round's pose
-                    diagnostics["refinement_stopped_growing"] = round_index
-                    break
-                pose = result.pose
-                if change < tol:
-                    break
-                if (
-                    cfg.refinement_extrapolate
-                    and round_index > 0
-                    and change < 2 * tol
-                    and change * change < tol * last_change
-                ):
-                    # linear convergence: the next round would move about change^2 / last_change
-                    break
-                last_change = change
-            else:
-                exhausted = cfg.max_refinement_iter > 1
-        timings["refinement"] = 1e3 * (time.perf_counter() - t0)
+            rounds = self._refinement_rounds(
+                pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics
+            )
+            if (
+                self.model.is_articulated
+                and cfg.articulated_chain_search
+                and cfg.chain_search.after_refinement
+                and "flow" in cfg.cues
+                and rounds.solve is not None
+            ):
+                # the limbs searched again from the refined pose, whose torso the contour has
+                # corrected; where a limb moves, the refinement runs again from there with the
+                # same cues (Notes: "Searched twice")
+                t1 = time.perf_counter()
+                report = {}
+                searched, _, _ = self._search_chains(
+                    rounds.pose, previous_pose, extrapolated, grey, flow_corrs, sift_corrs, report
+                )
+                diagnostics["chain_search_after_refinement"] = report["chain_search"]
+                search_ms = 1e3 * (time.perf_counter() - t1)
+                timings["chain_search"] += search_ms
+                refinement_search_ms += search_ms
+                if searched is not rounds.pose:
+                    again = self._refinement_rounds(
+                        searched, self._render_all(searched), flow_corrs, sift_corrs, region_step,
+                        occluded_full, region_diag, diagnostics,
+                    )
+                    again.num_rounds += rounds.num_rounds
+                    again.solve = again.solve or rounds.solve
+                    rounds = again
+            pose, contour_corrs = rounds.pose, rounds.contour_corrs
+            num_refinements, exhausted = rounds.num_rounds, rounds.exhausted
+            if rounds.solve is not None:
+                last_solve = rounds.solve
+        timings["refinement"] = 1e3 * (time.perf_counter() - t0) - refinement_search_ms
         diagnostics["refinement_iterations"] = num_refinements
         diagnostics["refinement_converged"] = not exhausted
         diagnostics["solver"] = _solver_summary(last_solve)
@@ -841,6 +868,71 @@ class Tracker:
         self._renders = renders
         self._track_boxes(renders)
         return FrameResult(self.frame, pose, status, diagnostics, renders)
+
+    def _refinement_rounds(
+        self, pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics
+    ) -> _Rounds:
+        """Step 5: render -> region step per camera -> fusion -> solve, until the pose settles
+        (``refinement_tol``), ``max_refinement_iter`` rounds ran, or (bodies,
+        ``articulated_stop_when_motion_grows``) a round moves some segment more than the one
+        before. ``renders`` are those of ``pose``; ``region_diag`` collects each camera's last
+        region diagnostics."""
+        cfg = self.config
+        tol = cfg.refinement_tol * self.model.diameter
+        rounds = _Rounds(pose)
+        last_change = math.inf
+        for round_index in range(cfg.max_refinement_iter):
+            if round_index > 0:
+                renders = self._render_all(pose)
+            rounds.contour_corrs = []
+            for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
+                if out is not None:
+                    corr = out[0]
+                    if occluded_full is not None and occluded_full[c] is not None and len(corr):
+                        source = np.round(corr.info["source_pixels"]).astype(int)
+                        hidden = occluded_full[c][source[:, 1], source[:, 0]]
+                        out[1]["num_occluded_contour"] = int(hidden.sum())
+                        corr = corr.subset(~hidden)
+                    rounds.contour_corrs.append(corr)
+                    # the frame's first round is the one that starts at frame t's densities
+                    first = region_diag.get(c, out[1])["previous_frame_densities"]
+                    region_diag[c] = out[1] | {"previous_frame_densities": first}
+            fused = fuse(rounds.contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
+            if not fused:
+                break
+            result = self.solver.solve(self.model, self.cameras, fused, pose)
+            rounds.num_rounds += 1
+            if not result.pose_estimated:
+                rounds.solve = result
+                break
+            change = largest_segment_motion(self.model, pose, result.pose)
+            if (
+                cfg.articulated_stop_when_motion_grows
+                and self.model.is_articulated
+                and round_index >= 2
+                and change > last_change
+            ):
+                # the rounds move the model more and more: keep the last round's pose (and
+                # report its solve); the discarded round still counts as run
+                diagnostics["refinement_stopped_growing"] = round_index
+                break
+            rounds.solve = result
+            pose = result.pose
+            if change < tol:
+                break
+            if (
+                cfg.refinement_extrapolate
+                and round_index > 0
+                and change < 2 * tol
+                and change * change < tol * last_change
+            ):
+                # linear convergence: the next round would move about change^2 / last_change
+                break
+            last_change = change
+        else:
+            rounds.exhausted = cfg.max_refinement_iter > 1
+        rounds.pose = pose
+        return rounds
 
     def _search_chains(
         self, pose, previous_pose, extrapolated, grey, flow_corrs, sift_corrs, diagnostics
