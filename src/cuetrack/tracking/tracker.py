@@ -288,9 +288,12 @@ flow moved again]: all cues 2.77 / 1.62 / 1.83 / 1.61 -> 1.45 / 1.60 / 1.92 / 1.
 1.73 / 1.46 / 1.64] (in the 40 fps run with one search the body's mean vertex error had risen
 from 8 to 37 mm from frame 30 on, under the suite's failure limits); but waving-2cam (upper
 body, 2 views) 2.25 -> 3.59 [2.42] deg mean joint error, elbows and knees 3.48 -> 6.39 deg,
-still tracked: not traced yet. Time per frame (interleaved, 640x480, all cues): full body in 4
-views 1.30 -> 1.75 s at 120 fps and 1.45 -> 2.50 s at 24 fps, upper body in 2 views 0.64 -> 1.24
-s.
+still tracked: over frames 55-87 the body's mean vertex error climbs to 51 mm and recovers (at
+most 23 mm with one search). Taking the second search's result only where it moves the limb by
+more than 2 px (instead of ``min_shift_px``) brought waving-2cam back to 2.30 deg, and dark
+clothing at 24 fps back to 9 failures (2 at 30 fps), so it is not done. Time per frame
+(interleaved, 640x480, all cues): full body in 4 views 1.30 -> 1.75 s at 120 fps and 1.45 ->
+2.50 s at 24 fps, upper body in 2 views 0.64 -> 1.24 s.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
