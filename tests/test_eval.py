@@ -232,3 +232,10 @@ def test_evaluate_run_and_report(tmp_path, box, camera, rng):
     assert '"failure_frame": 6' in paths["json"].read_text()
     with pytest.raises(InputError, match="poses.jsonl"):
         evaluate_run(tmp_path / "nothing", tmp_path / "seq")
+    with pytest.raises(InputError, match="a missing folder"):
+        evaluate_run(run, tmp_path / "no-such-sequence")
+    with PoseWriter(run / "poses.jsonl") as writer:
+        writer.write(12, gt[0])  # frames the sequence has no ground truth for
+        writer.write(13, gt[1])
+    with pytest.raises(InputError, match=r"frames 12-13 \(a run of another sequence\?\)"):
+        evaluate_run(run, tmp_path / "seq")

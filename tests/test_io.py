@@ -107,6 +107,42 @@ def test_read_poses_ignores_truncated_last_line_but_not_bad_middle_line(tmp_path
         read_poses_jsonl(path)
 
 
+def test_pose_files_name_the_line_of_a_bad_transform(tmp_path, rng):
+    path = tmp_path / "poses.jsonl"
+    good = PoseRecord(0, _random_pose(rng)).to_json()
+    for matrix, message in (
+        ([[float("nan")] * 4] * 4, "finite numbers on line 2, got NaN"),
+        ((2 * np.eye(4)).tolist(), "rigid transform on line 2"),
+        ("eye", "expected numbers on line 2"),
+    ):
+        bad = dict(good, frame=1, T_world_object=matrix)
+        path.write_text(json.dumps(good) + "\n" + json.dumps(bad) + "\n")
+        with pytest.raises(FileFormatError, match=message):
+            read_poses_jsonl(path)
+    path.write_text(json.dumps(good) + "\n[1, 2]\n")
+    with pytest.raises(FileFormatError, match="JSON object on line 2, got list"):
+        read_poses_jsonl(path)
+
+
+def test_unreadable_or_mistyped_sequence_files_name_the_file(tmp_path, rng):
+    folder, _, _ = _make_sequence(tmp_path / "seq", rng)
+    meta = json.loads((folder / "sequence.json").read_text())
+    (folder / "sequence.json").write_bytes(b"\x89PNG\x00\xff binary")
+    with pytest.raises(FileFormatError, match="sequence.json: expected a UTF-8 text file, got binary"):
+        open_sequence(folder)
+    (folder / "sequence.json").unlink()
+    (folder / "sequence.json").mkdir()
+    with pytest.raises(FileFormatError, match="sequence.json: expected a file, got a folder"):
+        open_sequence(folder)
+    (folder / "sequence.json").rmdir()
+    (folder / "sequence.json").write_text(json.dumps(meta | {"model": 5}))
+    with pytest.raises(FileFormatError, match="field `model`: expected a path"):
+        open_sequence(folder).model  # noqa: B018 (read for its error)
+    (folder / "sequence.json").write_text(json.dumps(meta | {"initial_pose": [1, 2]}))
+    with pytest.raises(FileFormatError, match="field `initial_pose`: expected an object"):
+        open_sequence(folder).initial_pose  # noqa: B018 (read for its error)
+
+
 def test_pose_record_rejects_bad_input():
     with pytest.raises(InputError, match="expected a \\(4, 4\\) transform"):
         pose_record(0, np.eye(3))

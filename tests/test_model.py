@@ -127,6 +127,19 @@ def test_skeleton_cycle_and_bad_fields(tmp_path):
     path = _two_link(tmp_path, [{"name": "a", "parent": None, "axis": [1, 0, 0]}], labels=[0, 1])
     with pytest.raises(FileFormatError, match="vertex_segments"):
         load_model(path)
+    path = _two_link(tmp_path, [{"name": "a", "parent": None, "axis": [1, 0, 0], "lower": "abc"}])
+    with pytest.raises(FileFormatError, match=r"joints\[0\]\.lower/upper"):
+        load_model(path)
+    path = _two_link(tmp_path, [{"name": "a", "parent": None, "axis": [1, 0, 0]}], labels=[[0], [0, 1]])
+    with pytest.raises(FileFormatError, match="flat list of integers"):
+        load_model(path)
+    data = json.loads((tmp_path / "skeleton.json").read_text()) | {"segments": 5}
+    (tmp_path / "skeleton.json").write_text(json.dumps(data))
+    with pytest.raises(FileFormatError, match="`segments`: expected a list"):
+        load_model(path)
+    (tmp_path / "skeleton.json").write_bytes(b"\xff\xfe\x00binary")
+    with pytest.raises(FileFormatError, match="skeleton.json: expected a UTF-8 text file"):
+        load_model(path)
 
 
 def test_posed_vertices_follow_segments():

@@ -11,6 +11,7 @@ from cuetrack.cli import main
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.geometry.chain import Pose
 from cuetrack.io.sequence import open_sequence
+from cuetrack.model.mesh import Model
 from cuetrack.synth import write_preset
 from cuetrack.tracking.config import TrackerConfig
 from cuetrack.tracking.run import build_config, track_sequence
@@ -85,6 +86,14 @@ def test_run_folder_overlays_resume_and_report(teabox, tmp_path):
                  "--cues", "flow,sift", "--no-overlays"]) == 0
     frames = [json.loads(p)["frame"] for p in (run / "poses.jsonl").read_text().splitlines()]
     assert frames == [0, 1, 2, 3, 4]
+    # A gap or a malformed line is an error naming the file, not a guess.
+    lines = (run / "poses.jsonl").read_text().splitlines()
+    (run / "poses.jsonl").write_text("\n".join(lines[:2] + lines[3:4]) + "\n")
+    assert main(["track", str(teabox), "--out", str(run), "--quiet", "--frames", "0:6", "--resume",
+                 "--cues", "flow,sift", "--no-overlays"]) == 2
+    (run / "poses.jsonl").write_text("\n".join(lines[:2] + ["7", lines[3]]) + "\n")
+    assert main(["track", str(teabox), "--out", str(run), "--quiet", "--frames", "0:6", "--resume",
+                 "--cues", "flow,sift", "--no-overlays"]) == 2
 
 
 def test_streaming_api_and_bad_input(teabox):
@@ -105,6 +114,9 @@ def test_streaming_api_and_bad_input(teabox):
     away[:3, 3] += 100.0
     with pytest.raises(InputError, match="outside every view"):
         tracker.start(sequence.images(0), Pose(away))
+    in_millimetres = Model(model.vertices * 1000.0, model.faces)  # a mesh read without its scale
+    with pytest.raises(InputError, match="camera `cam0` inside its bounding box"):
+        Tracker(in_millimetres, cameras, TrackerConfig()).start(sequence.images(0), sequence.initial_pose)
     tracker.start(sequence.images(0), sequence.initial_pose)
     result = tracker.step(sequence.images(1))
     rot, trans = pose_error(result.pose, sequence.gt_poses[1])
@@ -166,6 +178,38 @@ def test_cli_errors_are_one_line(tmp_path, capsys, teabox):
     code = main(["track", str(tmp_path), "--out", str(tmp_path / "r"), "--camera-file", str(teabox / "cameras.json"),
                  "--model", str(teabox / "model" / "model.obj"), "--initial-pose", str(tmp_path / "nan.txt")])
     assert code == 2 and "finite" in capsys.readouterr().err
+
+
+def test_cli_output_folders_and_files_it_cannot_use(tmp_path, capsys, teabox):
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(SystemExit):  # argparse: exit status 2
+        main(["track", str(teabox), "--out", str(tmp_path / "file")])
+    assert "expected a folder, got the existing file" in capsys.readouterr().err
+    code = main(["track", str(teabox), "--out", str(tmp_path / "file" / "run"), "--frames", "0:2", "--quiet"])
+    assert code == 2 and "cannot use" in capsys.readouterr().err
+    (tmp_path / "config.yaml").write_bytes(b"\xff\xfe\x00")
+    code = main(["track", str(teabox), "--out", str(tmp_path / "r"), "--config", str(tmp_path / "config.yaml")])
+    assert code == 2 and "config.yaml: expected a UTF-8 text file" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["synth", "teabox-fast", "--seed", "-1", "--out", str(tmp_path / "s")])
+    assert "--seed: expected an integer >= 0" in capsys.readouterr().err
+
+
+def test_config_rejects_wrong_types_and_ranges():
+    for key, value, message in (
+        ("max_refinement_iter", 2.5, "an integer for `max_refinement_iter`"),
+        ("roi_margin_px", -100, "`roi_margin_px` >= 0"),
+        ("outlier_threshold_px", float("nan"), "finite number for `outlier_threshold_px`"),
+        ("lost_agreement_threshold", 2.0, "`lost_agreement_threshold` <= 1.0"),
+        ("occlusion_detection", "yes", "true or false for `occlusion_detection`"),
+        ("region_window_range_px", (24.0, 4.0), "0 < low <= high"),
+        ("region_window_range_px", (4.0,), "0 < low <= high"),
+    ):
+        with pytest.raises(ConfigError, match=message):
+            TrackerConfig(**{key: value})
+    with pytest.raises(ConfigError, match="max_refinement_iter"):
+        build_config(None, ["max_refinement_iter=2.5"])
+    assert TrackerConfig(region_window_range_px=[4, 24]).region_window_range_px == (4.0, 24.0)
 
 
 def test_config_file_and_overrides(tmp_path):

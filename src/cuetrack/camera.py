@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cuetrack.errors import FileFormatError, InputError, ShapeError, check_array
+from cuetrack.errors import FileFormatError, InputError, ShapeError, check_array, read_text
 from cuetrack.geometry.plucker import lines_from_rays
 from cuetrack.geometry.twist import invert_transform
 
@@ -244,11 +244,7 @@ def load_cameras(path) -> CameraRig:
     """
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(path, f"cannot read: {exc}") from None
+        data = json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise FileFormatError(path, f"invalid JSON at line {exc.lineno}: {exc.msg}") from None
     if isinstance(data, dict) and "cameras" in data:
@@ -272,12 +268,7 @@ def load_rbot_calibration(path, width: int = 640, height: int = 512, name: str =
     ``k1 k2 p1 p2`` lines (values may share one line). RBOT images are 640x512.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(path, f"cannot read: {exc}") from None
+    text = read_text(path)
     numbers = []
     for token in text.replace(",", " ").split():
         try:
@@ -286,8 +277,12 @@ def load_rbot_calibration(path, width: int = 640, height: int = 512, name: str =
             continue  # header words such as "fx fy cx cy"
     if len(numbers) < 4:
         raise FileFormatError(path, f"expected at least 4 numbers (fx fy cx cy), got {len(numbers)}", field="fx fy cx cy")
+    if 4 < len(numbers) < 8:
+        raise FileFormatError(path, f"expected 4 numbers (fx fy cx cy) or 8 (and k1 k2 p1 p2), got {len(numbers)}")
     fx, fy, cx, cy = numbers[:4]
     dist = np.asarray(numbers[4:8] if len(numbers) >= 8 else [], dtype=np.float64)
+    if not np.all(np.isfinite(numbers[:8])):
+        raise FileFormatError(path, "expected finite numbers, got NaN or inf", field="fx fy cx cy k1 k2 p1 p2")
     if fx <= 0 or fy <= 0:
         raise FileFormatError(path, f"expected positive focal lengths, got fx={fx}, fy={fy}", field="fx fy")
     k = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]])

@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -36,6 +37,43 @@ def _frame_range(text: str) -> tuple[int | None, int | None]:
         raise argparse.ArgumentTypeError(f"expected A:B such as 0:100, got {text!r}") from None
 
 
+def _folder(text: str) -> Path:
+    """An output folder: new or an existing folder, not a file."""
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise argparse.ArgumentTypeError(f"expected a folder, got the existing file {text!r}")
+    return path
+
+
+def _count(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = None
+        if value is None or value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+def _number(low: float, high: float = math.inf, *, low_open: bool = False):
+    """A finite float in [low, high] (or (low, high] with ``low_open``)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not (math.isfinite(value) and (value > low if low_open else value >= low) and value <= high):
+            bounds = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+            raise argparse.ArgumentTypeError(f"expected a finite number in {bounds}, got {text!r}")
+        return value
+
+    return parse
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cuetrack",
@@ -46,29 +84,29 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     demo = sub.add_parser("demo", help="synthesise a sequence, track it with all cues, write overlays and an error plot")
-    demo.add_argument("--out", type=Path, default=Path("cuetrack-demo"), help="output folder (default: ./cuetrack-demo)")
-    demo.add_argument("--frames", type=int, default=None, help="number of frames (default: the preset's)")
+    demo.add_argument("--out", type=_folder, default=Path("cuetrack-demo"), help="output folder (default: ./cuetrack-demo)")
+    demo.add_argument("--frames", type=_count(2), default=None, help="number of frames (default: the preset's)")
     demo.add_argument("--preset", default="teabox-fast", help="synthetic preset to track (default: teabox-fast)")
     demo.add_argument("--size", type=_size, default=None, metavar="WxH", help="image size (default: the preset's)")
 
     synth = sub.add_parser("synth", help="write a synthetic sequence with ground truth")
     synth.add_argument("preset", nargs="?", help="preset name (see --list)")
     synth.add_argument("--list", action="store_true", help="list the presets and exit")
-    synth.add_argument("--out", type=Path, help="sequence folder to write")
-    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--out", type=_folder, help="sequence folder to write")
+    synth.add_argument("--seed", type=_count(0), default=0)
     synth.add_argument("--frames", type=int, default=None, help="number of frames (before --every)")
-    synth.add_argument("--noise", type=float, default=None, metavar="SIGMA", help="Gaussian noise, 0-255 scale")
-    synth.add_argument("--uniform-noise", type=float, default=None, metavar="FRACTION",
+    synth.add_argument("--noise", type=_number(0.0), default=None, metavar="SIGMA", help="Gaussian noise, 0-255 scale")
+    synth.add_argument("--uniform-noise", type=_number(0.0, 1.0), default=None, metavar="FRACTION",
                        help="fraction of pixels replaced by uniform random values, e.g. 0.5")
-    synth.add_argument("--blur", type=float, default=None, metavar="SIGMA", help="Gaussian blur in pixels")
+    synth.add_argument("--blur", type=_number(0.0), default=None, metavar="SIGMA", help="Gaussian blur in pixels")
     synth.add_argument("--every", type=int, default=1, metavar="K", help="keep every K-th frame (frame-rate subsampling)")
     synth.add_argument("--size", type=_size, default=None, metavar="WxH", help="image size, e.g. 640x480")
-    synth.add_argument("--rbot", type=Path, default=None, metavar="DIR", help="also write the sequence in RBOT's layout")
+    synth.add_argument("--rbot", type=_folder, default=None, metavar="DIR", help="also write the sequence in RBOT's layout")
 
     track = sub.add_parser("track", help="track a sequence folder, an RBOT folder, an image folder or a video")
     track.add_argument("sequence", type=Path, nargs="?",
                        help="sequence folder, RBOT object folder, image folder or video file")
-    track.add_argument("--out", type=Path, default=None, help="run folder to write (required)")
+    track.add_argument("--out", type=_folder, default=None, help="run folder to write (required)")
     track.add_argument("--config", type=Path, default=None, help="YAML config file (see `cuetrack track --print-config`)")
     track.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a config key, e.g. --set flow.smoothness_weight=400")
@@ -86,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--video", action="store_true", help="also write an overlay video (mp4)")
     track.add_argument("--camera-file", type=Path, default=None, help="cameras.json or RBOT camera_calibration.txt")
     track.add_argument("--model", type=Path, default=None, help="mesh file (with skeleton.json beside it if articulated)")
-    track.add_argument("--model-scale", type=float, default=1.0, help="scale of the mesh file, e.g. 0.001 for mm")
+    track.add_argument("--model-scale", type=_number(0.0, low_open=True), default=1.0, help="scale of the mesh file, e.g. 0.001 for mm")
     track.add_argument("--initial-pose", type=Path, default=None,
                        help="JSON/JSONL with T_world_object (4x4) [and joints], or a text file with 16 or 12 numbers")
     track.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -94,12 +132,12 @@ def build_parser() -> argparse.ArgumentParser:
     evaluate = sub.add_parser("eval", help="errors of a run against a sequence's ground truth")
     evaluate.add_argument("run", type=Path)
     evaluate.add_argument("sequence", type=Path)
-    evaluate.add_argument("--out", type=Path, default=None, help="report folder (default: the run folder)")
+    evaluate.add_argument("--out", type=_folder, default=None, help="report folder (default: the run folder)")
 
     bench = sub.add_parser("bench", help="run the paper's experiments or the RBOT protocol")
     bench.add_argument("--suite", default="paper", choices=["paper", "rbot"])
     bench.add_argument("--quick", action="store_true", help="small sizes and few frames (minutes)")
-    bench.add_argument("--out", type=Path, default=Path("cuetrack-bench"))
+    bench.add_argument("--out", type=_folder, default=Path("cuetrack-bench"))
     bench.add_argument("--data", type=Path, default=None, help="RBOT dataset folder (rbot suite)")
     bench.add_argument(
         "--workers",
@@ -154,6 +192,11 @@ def main(argv: list[str] | None = None) -> int:
             return bench_command(args)
     except CuetrackError as exc:
         print(f"cuetrack: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        # a file or folder the command could not create, write or read
+        where = f" {exc.filename}" if exc.filename else ""
+        print(f"cuetrack: error: cannot use{where}: {exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("cuetrack: interrupted; finished results are kept", file=sys.stderr)

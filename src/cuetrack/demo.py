@@ -24,7 +24,7 @@ def run_demo(out=Path("cuetrack-demo"), preset: str = "teabox-fast", frames: int
     from cuetrack.tracking.run import track_sequence
 
     out = Path(out)
-    frames = frames or DEMO_FRAMES
+    frames = DEMO_FRAMES if frames is None else frames
     sequence_dir = out / "sequence"
     run_dir = out / "run"
     _clear_previous_demo(sequence_dir, run_dir)

@@ -43,6 +43,24 @@ class ModelError(InputError):
     """A mesh or skeleton is degenerate or inconsistent."""
 
 
+def read_text(path) -> str:
+    """The UTF-8 text of the file at ``path``; :class:`FileFormatError` naming the file where it
+    is missing, a folder, binary or unreadable."""
+    from pathlib import Path
+
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileFormatError(path, "file not found") from None
+    except IsADirectoryError:
+        raise FileFormatError(path, "expected a file, got a folder") from None
+    except UnicodeDecodeError:
+        raise FileFormatError(path, "expected a UTF-8 text file, got binary data") from None
+    except OSError as exc:
+        raise FileFormatError(path, f"cannot read it ({exc.strerror or exc})") from None
+
+
 def check_array(value, shape: tuple, name: str, dtype=np.float64, finite: bool = True) -> np.ndarray:
     """Convert ``value`` to an array of ``dtype`` and check its shape.
 

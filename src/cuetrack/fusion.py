@@ -13,7 +13,14 @@ flow against SIFT. Measured on running-4cam (320x240, 4 cameras, all cues, 16 fr
 the arms where the silhouette hardly changes along a shoulder/elbow combination); applied in
 the prediction step too, factor 3 broke tracking at 24 fps (knees 2.8 -> 17 deg, with a
 3-pass prediction). On two cameras at 200x150 the same factor made the knees worse
-(1.9 -> 4.9 deg) without helping the elbows, so the default stays the paper's 1.
+(1.9 -> 4.9 deg) without helping the elbows, so the default stays the paper's 1. On rigid
+objects no factor wins either: on the RBOT-style set (4 objects, 100 frames, success rate in %
+at S = 1 / 2 / 3 / 4), factor 1 -> 3 -> 10 took the occlusion variant from 90.2 / 86.7 / 81.1 /
+72.9 to 90.9 / 88.3 / 85.6 / 75.0 and 93.2 / 88.3 / 84.1 / 70.8, but the noisy variant from
+99.5 / 98.5 / 94.7 / 87.5 to 99.5 / 96.4 / 91.7 / 81.2 and 98.7 / 94.9 / 87.9 / 74.0 (regular
+and dynamic light: up to 3 points lower). With factor 1 the flow's total weight
+there (its mean confidence c times n_C) is 4-16 % of the contour's, 2 % on the noisy variant
+(medians per run at S = 1): the contour carries the refinement.
 
 Counts are totals over all cameras, as the paper's single least-squares sum implies
 (``flow_normalisation="global"``, the default).

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cuetrack.errors import FileFormatError, InputError
+from cuetrack.errors import FileFormatError, InputError, read_text
 from cuetrack.geometry.chain import Pose
 
 FAILURE_ROTATION_DEG = 10.0
@@ -409,17 +409,22 @@ def summarize_diagnostics(path) -> dict:
     path = Path(path)
     if not path.exists():
         return {}
-    lines = path.read_text().splitlines()
+    lines = read_text(path).splitlines()
     records = []
     for number, line in enumerate(lines, start=1):
         if not line.strip():
             continue
         try:
-            records.append(json.loads(line))
+            record = json.loads(line)
         except json.JSONDecodeError:
             if number == len(lines):
                 break  # interrupted write
             raise FileFormatError(path, f"invalid JSON on line {number}") from None
+        if not isinstance(record, dict):
+            raise FileFormatError(
+                path, f"expected a JSON object on line {number}, got {type(record).__name__}"
+            )
+        records.append(record)
     lost_records = [
         r for r in records if r.get("lost") or r.get("lost_track") or r.get("status") == "lost"
     ]
@@ -467,6 +472,8 @@ def evaluate_run(run_dir, seq_dir, *, compute_iou: bool = True, iou_every: int =
     poses_file = run_dir / "poses.jsonl"
     if not poses_file.exists():
         raise InputError(f"expected a run folder with poses.jsonl, got {run_dir}")
+    if not seq_dir.is_dir():
+        raise InputError(f"expected a sequence folder, got a missing folder {seq_dir}")
     if (seq_dir / "sequence.json").exists():
         sequence = open_sequence(seq_dir, validate=False)
     else:
@@ -479,6 +486,12 @@ def evaluate_run(run_dir, seq_dir, *, compute_iou: bool = True, iou_every: int =
     if not estimated:
         raise InputError(f"expected at least one pose in {poses_file}, got none")
     gt = sequence.gt_poses
+    if not any(r.frame in gt for r in estimated):
+        # sparse ground truth is fine; none for any frame of the run is a mix-up
+        raise InputError(
+            f"expected ground truth for some frame of {poses_file}, got none in {seq_dir} for "
+            f"frames {estimated[0].frame}-{estimated[-1].frame} (a run of another sequence?)"
+        )
     first = min(r.frame for r in estimated)
     frames = [f for f in sorted(gt) if f >= first]
     return evaluate(

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from cuetrack.camera import CameraRig, load_cameras, load_rbot_calibration
-from cuetrack.errors import FileFormatError, InputError
+from cuetrack.errors import FileFormatError, InputError, read_text
 from cuetrack.geometry.chain import Pose
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".ppm", ".pgm"}
@@ -45,9 +45,7 @@ def load_initial_pose(path, joint_names: list[str]) -> Pose:
     """Initial pose from JSON ({"T_world_object": 4x4, "joints": {...}}), JSONL (first line) or
     text with 16 numbers (4x4 row-major) or 12 (3x3 rotation row-major + translation, metres)."""
     path = Path(path)
-    if not path.exists():
-        raise FileFormatError(path, "file not found")
-    text = path.read_text().strip()
+    text = read_text(path).strip()
     record = None
     if text.startswith("{"):
         try:
@@ -56,7 +54,10 @@ def load_initial_pose(path, joint_names: list[str]) -> Pose:
             raise FileFormatError(path, f"invalid JSON: {exc.msg}") from None
         if "T_world_object" not in record:
             raise FileFormatError(path, "missing", field="T_world_object")
-        matrix = np.asarray(record["T_world_object"], dtype=np.float64)
+        try:
+            matrix = np.asarray(record["T_world_object"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise FileFormatError(path, "expected a 4x4 nested list of numbers", field="T_world_object") from None
     else:
         try:
             numbers = np.array([float(v) for v in text.replace(",", " ").split()])
@@ -75,10 +76,15 @@ def load_initial_pose(path, joint_names: list[str]) -> Pose:
     if not np.all(np.isfinite(matrix)):
         raise FileFormatError(path, "expected finite numbers, got NaN or inf", field="T_world_object")
     joints = (record or {}).get("joints", {}) or {}
+    if not isinstance(joints, dict):
+        raise FileFormatError(path, "expected an object of joint angles (radians)", field="joints")
     unknown = sorted(set(joints) - set(joint_names))
     if unknown:
         raise FileFormatError(path, f"unknown joints {unknown}", field="joints")
-    angles = np.array([float(joints.get(n, 0.0)) for n in joint_names])
+    try:
+        angles = np.array([float(joints.get(n, 0.0)) for n in joint_names])
+    except (TypeError, ValueError):
+        raise FileFormatError(path, "expected numbers (radians)", field="joints") from None
     try:
         return Pose(matrix, angles)
     except InputError as exc:
@@ -96,10 +102,13 @@ class FrameSource:
         self.initial_pose = initial_pose
         self.gt_poses = None
         self.fps = fps
-        lengths = {len(r) for r in frame_readers}
-        if not lengths or min(lengths) == 0:
-            raise InputError(f"no frames found in {path}")
-        self.num_frames = min(lengths)
+        counts = {camera.name: len(r) for camera, r in zip(self.cameras, frame_readers)}
+        if not counts or min(counts.values()) == 0:
+            empty = [name for name, n in counts.items() if n == 0]
+            raise InputError(f"no frames found in {path}" + (f" for camera(s) {empty}" if empty else ""))
+        if len(set(counts.values())) > 1:
+            raise InputError(f"expected the same number of frames for every camera in {path}, got {counts}")
+        self.num_frames = min(counts.values())
 
     def images(self, frame: int) -> list[np.ndarray]:
         out = []
@@ -168,12 +177,27 @@ def open_any(path, camera_file=None, model_file=None, model_scale: float = 1.0, 
     if path.is_dir() and (path / "sequence.json").exists():
         from cuetrack.io.sequence import open_sequence
 
+        given = [n for n, v in (("--camera-file", camera_file), ("--model", model_file),
+                                ("--initial-pose", initial_pose_file)) if v is not None]
+        given += ["--model-scale"] if model_scale != 1.0 else []
+        if given:
+            raise InputError(
+                f"{path} is a sequence folder, which names its own cameras, model and initial "
+                f"pose (sequence.json): {', '.join(given)} only for image folders and videos"
+            )
         return open_sequence(path)
     if path.is_dir() and (path / "frames").is_dir() and any(
         (folder / "poses_first.txt").exists() for folder in (path, path.parent)
     ):
         from cuetrack.io.rbot import open_rbot
 
+        given = [n for n, v in (("--initial-pose", initial_pose_file),) if v is not None]
+        given += ["--model-scale"] if model_scale != 1.0 else []
+        if given:
+            raise InputError(
+                f"{path} is an RBOT folder, whose first pose and model scale are RBOT's; "
+                f"{', '.join(given)} only for image folders and videos"
+            )
         return open_rbot(path, camera_file=camera_file, model_file=model_file)
     missing = [n for n, v in (("--camera-file", camera_file), ("--model", model_file),
                               ("--initial-pose", initial_pose_file)) if v is None]
@@ -185,7 +209,7 @@ def open_any(path, camera_file=None, model_file=None, model_scale: float = 1.0, 
     from cuetrack.model.mesh import load_model
 
     camera_file = Path(camera_file)
-    if camera_file.suffix == ".json":
+    if camera_file.suffix.lower() == ".json":
         cameras = list(load_cameras(camera_file))
     else:
         cameras = [load_rbot_calibration(camera_file)]
@@ -214,7 +238,7 @@ def open_any(path, camera_file=None, model_file=None, model_scale: float = 1.0, 
     # The first frame's size must match the calibration.
     first = readers[0][0]
     if first.shape[:2] != (cameras[0].height, cameras[0].width):
-        if camera_file.suffix != ".json" and len(cameras) == 1:
+        if camera_file.suffix.lower() != ".json" and len(cameras) == 1:
             cameras = [cameras[0].__class__(cameras[0].name, first.shape[1], first.shape[0], cameras[0].K,
                                             cameras[0].dist, cameras[0].world2camera)]
         else:

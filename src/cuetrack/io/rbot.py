@@ -39,7 +39,7 @@ from cuetrack.camera import (
     save_cameras,
     save_rbot_calibration,
 )
-from cuetrack.errors import FileFormatError, InputError
+from cuetrack.errors import FileFormatError, InputError, read_text
 from cuetrack.geometry.chain import Pose
 from cuetrack.io.sequence import (
     FRAME_DIGITS,
@@ -63,12 +63,7 @@ def read_rbot_poses(path) -> np.ndarray:
     The first line is a header; each further non-empty line holds 12 numbers (tabs or spaces).
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(path, f"cannot read: {exc}") from None
+    lines = read_text(path).splitlines()
     out = []
     for number, line in enumerate(lines[1:], start=2):
         if not line.strip():
@@ -79,10 +74,10 @@ def read_rbot_poses(path) -> np.ndarray:
             raise FileFormatError(
                 path, f"expected 12 numbers on line {number}, got {line[:60]!r}"
             ) from None
-        if len(values) != 12 or not np.all(np.isfinite(values)):
-            raise FileFormatError(
-                path, f"expected 12 finite numbers on line {number}, got {len(values)}"
-            )
+        if len(values) != 12:
+            raise FileFormatError(path, f"expected 12 numbers on line {number}, got {len(values)}")
+        if not np.all(np.isfinite(values)):
+            raise FileFormatError(path, f"expected finite numbers on line {number}, got NaN or inf")
         t = np.eye(4)
         t[:3, :3] = np.reshape(values[:9], (3, 3))
         t[:3, 3] = np.asarray(values[9:]) * 1e-3

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from cuetrack.camera import CameraRig, load_cameras
-from cuetrack.errors import FileFormatError, InputError
+from cuetrack.errors import FileFormatError, InputError, read_text
 from cuetrack.geometry.chain import Pose
 
 FRAME_DIGITS = 6
@@ -98,11 +98,12 @@ def pose_record(frame: int, pose, joint_names=None, **extra) -> PoseRecord:
     return PoseRecord(int(frame), matrix, joints, dict(extra))
 
 
-def _parse_record(data, path, line_number) -> PoseRecord:
-    where = f"line {line_number}"
+def _parse_record(data, path, where: str) -> PoseRecord:
+    """A :class:`PoseRecord` from one parsed JSON object; ``where`` ("line 3") names it in errors."""
     if not isinstance(data, dict):
         raise FileFormatError(path, f"expected a JSON object on {where}, got {type(data).__name__}")
-    if not isinstance(data.get("frame"), int) or data["frame"] < 0:
+    frame = data.get("frame")
+    if not isinstance(frame, int) or isinstance(frame, bool) or frame < 0:
         raise FileFormatError(
             path,
             f"expected a non-negative integer on {where}, got {data.get('frame')!r}",
@@ -116,12 +117,24 @@ def _parse_record(data, path, line_number) -> PoseRecord:
         raise FileFormatError(
             path, f"expected numbers on {where}", field="T_world_object"
         ) from None
-    if matrix.shape != (4, 4) or not np.all(np.isfinite(matrix)):
+    if matrix.shape != (4, 4):
         raise FileFormatError(
-            path,
-            f"expected a finite 4x4 nested list on {where}, got shape {matrix.shape}",
+            path, f"expected a 4x4 nested list on {where}, got shape {matrix.shape}",
             field="T_world_object",
         )
+    if not np.all(np.isfinite(matrix)):
+        raise FileFormatError(
+            path, f"expected finite numbers on {where}, got NaN or inf", field="T_world_object"
+        )
+    try:
+        Pose(matrix)
+    except InputError:
+        raise FileFormatError(
+            path,
+            f"expected a rigid transform on {where} (orthonormal rotation with determinant +1, "
+            "last row 0 0 0 1)",
+            field="T_world_object",
+        ) from None
     joints = data.get("joints") or {}
     if not isinstance(joints, dict) or not all(
         isinstance(v, (int, float)) for v in joints.values()
@@ -140,12 +153,7 @@ def read_poses_jsonl(path) -> list[PoseRecord]:
     any other malformed line raises :class:`FileFormatError` naming the line.
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise FileFormatError(path, f"cannot read: {exc}") from None
+    text = read_text(path)
     lines = text.split("\n")
     records = {}
     for number, line in enumerate(lines, start=1):
@@ -157,7 +165,7 @@ def read_poses_jsonl(path) -> list[PoseRecord]:
             if number == len(lines) and not text.endswith("\n"):
                 break  # interrupted write of the last frame
             raise FileFormatError(path, f"invalid JSON on line {number}: {exc.msg}") from None
-        record = _parse_record(data, path, number)
+        record = _parse_record(data, path, f"line {number}")
         records[record.frame] = record
     return [records[k] for k in sorted(records)]
 
@@ -372,6 +380,12 @@ class Sequence:
     @property
     def model_path(self) -> Path | None:
         name = self.meta.get("model")
+        if name is not None and not isinstance(name, str):
+            raise FileFormatError(
+                self.path / "sequence.json",
+                f"expected a path relative to the sequence folder, got {type(name).__name__}",
+                field="model",
+            )
         return None if name is None else self.path / name
 
     @property
@@ -403,9 +417,13 @@ class Sequence:
         names = self.model.tree.joint_names if self.model_path is not None else None
         data = self.meta.get("initial_pose")
         if data is not None:
-            return _parse_record({"frame": 0, **data}, self.path / "sequence.json", 0).to_pose(
-                names
-            )
+            path = self.path / "sequence.json"
+            if not isinstance(data, dict):
+                raise FileFormatError(
+                    path, f"expected an object with `T_world_object`, got {type(data).__name__}",
+                    field="initial_pose",
+                )
+            return _parse_record({"frame": 0, **data}, path, "`initial_pose`").to_pose(names)
         records = self.gt_records() if self.has_ground_truth else []
         if records and records[0].frame == 0:
             return records[0].to_pose(names)
@@ -430,20 +448,18 @@ def open_sequence(path, *, validate: bool = True) -> Sequence:
         raise InputError(f"expected a sequence folder, got a missing folder {path}")
     meta_path = path / "sequence.json"
     try:
-        meta = json.loads(meta_path.read_text())
-    except FileNotFoundError:
-        raise FileFormatError(meta_path, "file not found") from None
+        meta = json.loads(read_text(meta_path))
     except json.JSONDecodeError as exc:
         raise FileFormatError(meta_path, f"invalid JSON at line {exc.lineno}: {exc.msg}") from None
     if not isinstance(meta, dict):
         raise FileFormatError(meta_path, "expected a JSON object")
     num = meta.get("num_frames")
-    if not isinstance(num, int) or num < 1:
+    if not isinstance(num, int) or isinstance(num, bool) or num < 1:
         raise FileFormatError(
             meta_path, f"expected a positive integer, got {num!r}", field="num_frames"
         )
     fps = meta.get("fps", 30.0)
-    if not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+    if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not math.isfinite(fps) or fps <= 0:
         raise FileFormatError(meta_path, f"expected a positive number, got {fps!r}", field="fps")
     cameras = load_cameras(path / "cameras.json")
     return Sequence(path, meta, cameras, validate=validate)

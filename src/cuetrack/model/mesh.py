@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cuetrack.errors import FileFormatError, ModelError
+from cuetrack.errors import FileFormatError, ModelError, read_text
 from cuetrack.geometry.chain import Joint, KinematicTree, Pose, Segment, rigid_tree
 
 
@@ -220,9 +220,7 @@ def load_skeleton(path, num_vertices: int) -> tuple[KinematicTree, np.ndarray]:
     """Read ``skeleton.json`` (see the module docstring) -> (tree, vertex_segments)."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
+        data = json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise FileFormatError(path, f"invalid JSON at line {exc.lineno}: {exc.msg}") from None
     if not isinstance(data, dict) or not isinstance(data.get("joints"), list):
@@ -273,8 +271,11 @@ def load_skeleton(path, num_vertices: int) -> tuple[KinematicTree, np.ndarray]:
             raise FileFormatError(path, "expected 3 finite numbers each", field=f"joints[{i}].axis/point")
         if np.linalg.norm(axis) < 1e-12:
             raise FileFormatError(path, "expected a non-zero axis", field=f"joints[{i}].axis")
-        lower = float(item.get("lower", -np.inf) if item.get("lower") is not None else -np.inf)
-        upper = float(item.get("upper", np.inf) if item.get("upper") is not None else np.inf)
+        try:
+            lower = float(item["lower"]) if item.get("lower") is not None else -np.inf
+            upper = float(item["upper"]) if item.get("upper") is not None else np.inf
+        except (TypeError, ValueError):
+            raise FileFormatError(path, "expected numbers (radians) or null", field=f"joints[{i}].lower/upper") from None
         if not lower <= upper:
             raise FileFormatError(path, f"expected lower <= upper, got {lower} > {upper}", field=f"joints[{i}].lower")
         parent = parents[name]
@@ -283,6 +284,8 @@ def load_skeleton(path, num_vertices: int) -> tuple[KinematicTree, np.ndarray]:
     if raw_segments is None:
         segments = None
     else:
+        if not isinstance(raw_segments, list):
+            raise FileFormatError(path, f"expected a list, got {type(raw_segments).__name__}", field="segments")
         segments = []
         for i, item in enumerate(raw_segments):
             joint = item.get("joint") if isinstance(item, dict) else None
@@ -295,7 +298,10 @@ def load_skeleton(path, num_vertices: int) -> tuple[KinematicTree, np.ndarray]:
     labels = data.get("vertex_segments")
     if labels is None:
         raise FileFormatError(path, "missing", field="vertex_segments")
-    labels = np.asarray(labels)
+    try:
+        labels = np.asarray(labels)
+    except ValueError:
+        raise FileFormatError(path, "expected a flat list of integers", field="vertex_segments") from None
     if labels.shape != (num_vertices,) or labels.dtype.kind not in "iu":
         raise FileFormatError(
             path, f"expected {num_vertices} integer labels (one per mesh vertex), got shape {labels.shape}",

@@ -46,7 +46,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from cuetrack.errors import FileFormatError, InputError
+from cuetrack.errors import FileFormatError, InputError, read_text
 from cuetrack.geometry.chain import Pose
 from cuetrack.model.body import BODY_JOINTS, SEGMENT_NAMES, body_info, joint_indices
 from cuetrack.model.mesh import Model
@@ -291,9 +291,7 @@ def load_deepmimic(path, skeleton=None, name: str | None = None) -> MocapClip:
 
 def _read_json(path: Path):
     try:
-        return json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
+        return json.loads(read_text(path))
     except json.JSONDecodeError as exc:
         raise FileFormatError(path, f"invalid JSON at line {exc.lineno}: {exc.msg}") from None
 
@@ -351,10 +349,7 @@ def load_bvh(
     ``LeftAnkle``, ``LeftToe``, ``LeftShoulder``, ``LeftElbow``, ``LeftWrist``, ``Chest2``).
     """
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
+    text = read_text(path)
     head, separator, motion = text.partition("MOTION")
     if not separator or "HIERARCHY" not in head:
         raise FileFormatError(path, "expected HIERARCHY and MOTION sections")

@@ -8,7 +8,8 @@ choice and its measurement are documented on the field.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+import numbers
+from dataclasses import dataclass, field, fields, replace
 
 from cuetrack.cues.chain_search import ChainSearchConfig
 from cuetrack.cues.flow import FlowConfig
@@ -21,6 +22,19 @@ from cuetrack.fusion import FusionConfig
 from cuetrack.solver import SolverConfig
 
 CUES = ("region", "flow", "sift")
+
+
+#: Lower bounds of TrackerConfig's numeric settings (inclusive, or exclusive for those in
+#: ``_EXCLUSIVE_BOUNDS``); settings not listed need only be finite.
+_LOWER_BOUNDS = {
+    "max_refinement_iter": 1, "refinement_tol": 0.0, "roi_margin_px": 0,
+    "flow_boundary_margin_px": 0.0, "flow_max_points": 1, "sift_boundary_margin_px": 0.0,
+    "sift_min_matches_per_camera": 0, "min_sift_for_flow_guess": 0, "flow_levels_with_guess": 1,
+    "outlier_threshold_px": 0.0, "region_window_relative": 0.0,
+    "occlusion_contour_margin_px": 0.0, "num_threads": 0, "lost_agreement_threshold": 0.0,
+}
+_EXCLUSIVE_BOUNDS = ("refinement_tol", "outlier_threshold_px")
+_UPPER_BOUNDS = {"lost_agreement_threshold": 1.0}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -248,7 +262,11 @@ class TrackerConfig:
     occlusion_masks_contour : bool
         Leave out contour correspondences where the occlusion detector (at the predicted pose in
         the new frame) finds the object hidden: there the segmented contour is the occluder's.
-        Not in the paper, which applies r(x) to the motion cues only.
+        Not in the paper, which applies r(x) to the motion cues only. The detection runs once
+        per frame: running it again at each refinement round's pose (adding what it finds) took
+        the RBOT-style set (100 frames) at S = 1 / 2 / 3 / 4 from 90.2 / 86.7 / 81.1 / 72.9 to
+        87.6 / 84.7 / 81.8 / 75.0 % on the occlusion variant and from 87.5 to 82.3 % on the
+        noisy one at S = 4, so it is not done.
     occlusion_contour_margin_px : float
         The occluded area is grown by this before masking contour pixels.
     motion_model : float
@@ -331,7 +349,10 @@ class TrackerConfig:
         more is being carried along, as by a level set that follows a thin limb through its
         shape prior onto background of the limb's own darkness (at 320x240 a forearm slid
         away by 1.2-1.8 cm in each of 16 rounds). Default True (tracker Notes, "Rounds that
-        move more").
+        move more"). Not for rigid objects: there it took the RBOT-style set (4 objects x 4
+        variants, 100 frames) at S = 3 / 4 from 100 / 98.5 / 94.7 / 81.1 % and 100 / 95.8 /
+        87.5 / 72.9 % to 99.2 / 97.7 / 90.2 / 81.1 % and 95.8 / 91.7 / 74.0 / 63.5 % (regular,
+        dynamic light, noisy, occlusion; S = 1 unchanged, at S = 2 noisy 98.5 -> 97.4 %).
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -465,6 +486,7 @@ class TrackerConfig:
     solver: SolverConfig = field(default_factory=SolverConfig)
 
     def __post_init__(self):
+        self._check_types_and_ranges()
         cues = tuple(self.cues)
         unknown = [c for c in cues if c not in CUES]
         if unknown or not cues:
@@ -483,10 +505,6 @@ class TrackerConfig:
         object.__setattr__(self, "sift_search_motion", search)
         if self.sift_transfer not in ("pixels", "vertices"):
             raise ConfigError(f"expected 'pixels' or 'vertices' for `sift_transfer`, got {self.sift_transfer!r}")
-        if self.max_refinement_iter < 1:
-            raise ConfigError(f"expected max_refinement_iter >= 1, got {self.max_refinement_iter}")
-        if not self.refinement_tol > 0:
-            raise ConfigError(f"expected refinement_tol > 0, got {self.refinement_tol}")
         if self.initial_refinement and "region" not in cues:
             raise ConfigError(f"expected the region cue for `initial_refinement`, got cues {list(cues)}")
         rounds = self.initial_refinement_rounds
@@ -520,6 +538,38 @@ class TrackerConfig:
                 raise ConfigError(f"expected a number in [0, 1] for `{name}`, got {value!r}")
         if not (isinstance(self.flow_translation_search, (int, float)) and self.flow_translation_search >= 0):
             raise ConfigError(f"expected a number >= 0 for `flow_translation_search`, got {self.flow_translation_search!r}")
+
+    def _check_types_and_ranges(self) -> None:
+        """Every ``bool``, ``int`` and ``float`` setting has its type and is finite; the bounds
+        of ``_LOWER_BOUNDS`` and ``_UPPER_BOUNDS``; ``region_window_range_px`` is (low, high)."""
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if item.type == "bool" and not isinstance(value, bool):
+                raise ConfigError(f"expected true or false for `{item.name}`, got {value!r}")
+            if item.type not in ("int", "float"):
+                continue
+            integral = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+            real = isinstance(value, numbers.Real) and not isinstance(value, bool)
+            if item.type == "int" and not integral:
+                raise ConfigError(f"expected an integer for `{item.name}`, got {value!r}")
+            if not real or not math.isfinite(value):
+                raise ConfigError(f"expected a finite number for `{item.name}`, got {value!r}")
+            low, high = _LOWER_BOUNDS.get(item.name), _UPPER_BOUNDS.get(item.name)
+            exclusive = item.name in _EXCLUSIVE_BOUNDS
+            if low is not None and (value <= low if exclusive else value < low):
+                raise ConfigError(f"expected `{item.name}` {'>' if exclusive else '>='} {low}, got {value!r}")
+            if high is not None and value > high:
+                raise ConfigError(f"expected `{item.name}` <= {high}, got {value!r}")
+        window = self.region_window_range_px
+        try:
+            low, high = (float(v) for v in window)
+        except (TypeError, ValueError):
+            low = high = math.nan
+        if not (0 < low <= high < math.inf):
+            raise ConfigError(
+                f"expected two numbers 0 < low <= high (pixels) for `region_window_range_px`, got {window!r}"
+            )
+        object.__setattr__(self, "region_window_range_px", (low, high))
 
     def with_cues(self, cues) -> TrackerConfig:
         if isinstance(cues, str):

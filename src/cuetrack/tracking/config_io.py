@@ -13,7 +13,7 @@ from pathlib import Path
 
 import yaml
 
-from cuetrack.errors import ConfigError, FileFormatError
+from cuetrack.errors import ConfigError, FileFormatError, read_text
 
 
 def config_to_dict(config) -> dict:
@@ -108,9 +108,7 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
 def load_config_file(path) -> dict:
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise FileFormatError(path, "file not found") from None
+        data = yaml.safe_load(read_text(path))
     except yaml.YAMLError as exc:
         raise FileFormatError(path, f"invalid YAML: {exc}") from None
     if data is None:

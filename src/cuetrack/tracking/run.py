@@ -23,7 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from cuetrack.errors import InputError
+from cuetrack.errors import FileFormatError, InputError, read_text
 from cuetrack.geometry.chain import Pose
 from cuetrack.tracking.config import TrackerConfig
 from cuetrack.tracking.config_io import (
@@ -81,12 +81,32 @@ def pose_from_record(record: dict, joint_names: list[str]) -> Pose:
     return Pose(np.asarray(record["T_world_object"], dtype=np.float64), angles)
 
 
+def _finished_records(poses_path: Path, start: int, stop: int) -> list[dict]:
+    """``--resume``: the pose lines of ``poses_path`` for frames ``start``, ``start + 1``, ...
+    below ``stop`` (a torn last line is dropped; any other malformed line, or a gap in the
+    frames, is an error naming the file)."""
+    if not poses_path.exists():
+        return []
+    from cuetrack.io.sequence import read_poses_jsonl
+
+    records = [r for r in read_poses_jsonl(poses_path) if start <= r.frame < stop]
+    frames = [r.frame for r in records]
+    if frames != list(range(start, start + len(frames))):
+        missing = sorted(set(range(start, frames[-1] + 1)) - set(frames))
+        raise FileFormatError(
+            poses_path,
+            f"expected the frames from {start} on without gaps to resume, got none for frame(s) "
+            f"{missing[:5]}",
+        )
+    return [r.to_json() for r in records]
+
+
 def _read_jsonl(path: Path) -> list[dict]:
     """Lines of a JSONL file; a torn last line (a crash mid-write) is dropped."""
     out = []
     if not path.exists():
         return out
-    for line in path.read_text().splitlines():
+    for line in read_text(path).splitlines():
         line = line.strip()
         if not line:
             continue
@@ -118,9 +138,9 @@ def track_sequence(
     joint_names = model.tree.joint_names
     start = frames[0] if frames and frames[0] is not None else 0
     stop = frames[1] if frames and frames[1] is not None else sequence.num_frames
-    stop = min(stop, sequence.num_frames)
-    if not 0 <= start < stop:
+    if not 0 <= start < min(stop, sequence.num_frames):
         raise InputError(f"expected a frame range within 0:{sequence.num_frames}, got {start}:{stop}")
+    stop = min(stop, sequence.num_frames)
     gt = sequence.gt_poses if getattr(sequence, "gt_poses", None) else None
     if reset_on_failure and not gt:
         raise InputError("expected ground truth for --reset-on-failure, got a sequence without gt/poses.jsonl")
@@ -128,7 +148,7 @@ def track_sequence(
     poses_path, diag_path = run_dir / "poses.jsonl", run_dir / "diagnostics.jsonl"
     done: list[dict] = []
     if resume:
-        done = [r for r in _read_jsonl(poses_path) if start <= r.get("frame", -1) < stop]
+        done = _finished_records(poses_path, start, stop)
         diag_done = _read_jsonl(diag_path)[: len(done)]
     if not resume or not done:
         done, diag_done = [], []
@@ -146,7 +166,10 @@ def track_sequence(
     writers = {}
     first = start + len(done)
     if done:
-        initial = pose_from_record(done[-1], joint_names)
+        try:
+            initial = pose_from_record(done[-1], joint_names)
+        except InputError as exc:
+            raise FileFormatError(poses_path, f"frame {done[-1]['frame']}: {exc}") from None
         tracker.start(sequence.images(first - 1), initial, frame=first - 1, refine=False)
     else:
         # A range that starts later begins at the ground-truth pose of its first frame, if known.
@@ -293,8 +316,11 @@ def track_command(args) -> int:
         args.sequence, camera_file=args.camera_file, model_file=args.model, model_scale=args.model_scale,
         initial_pose_file=args.initial_pose,
     )
-    if args.cameras:
-        sequence = sequence.select_cameras([c.strip() for c in args.cameras.split(",") if c.strip()])
+    if args.cameras is not None:
+        names = [c.strip() for c in args.cameras.split(",") if c.strip()]
+        if not names:
+            raise InputError(f"expected camera names for --cameras, got {args.cameras!r}")
+        sequence = sequence.select_cameras(names)
     summary = track_sequence(
         sequence, args.out, config, frames=args.frames, reset_on_failure=args.reset_on_failure,
         resume=args.resume, overlays=not args.no_overlays, video=args.video, progress=not args.quiet,

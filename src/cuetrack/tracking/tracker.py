@@ -291,7 +291,15 @@ body, 2 views) 2.25 -> 3.59 [2.42] deg mean joint error, elbows and knees 3.48 -
 still tracked: over frames 55-87 the body's mean vertex error climbs to 51 mm and recovers (at
 most 23 mm with one search). Taking the second search's result only where it moves the limb by
 more than 2 px (instead of ``min_shift_px``) brought waving-2cam back to 2.30 deg, and dark
-clothing at 24 fps back to 9 failures (2 at 30 fps), so it is not done. Time per frame
+clothing at 24 fps back to 9 failures (2 at 30 fps), so it is not done. At 640x480 the same
+motion tracks with either (waving-2cam, 100 frames, mean joint error 0.86 deg with one search,
+0.89 with two): at 320x240 the forearm is 3-4 px wide and, bent toward the two frontal cameras,
+lags the true elbow by up to 25 deg with one search as well, which the second search can turn
+into a wrong shoulder twist. Keeping the second pass only where the searched limbs' contour
+correspondences are no longer than after the first pass (weighted mean length) gave 2.55 deg
+on waving-2cam at 320x240, but 5 instead of 2 failures for dark clothing at 30 fps (7 at 24)
+and 0.79 / 0.75 / 0.76 / 0.93 deg at 640x480: the lengths differ by a few hundredths of a pixel
+(0.3-0.5 px each), too little to choose by, so it is not done either. Time per frame
 (interleaved, 640x480, all cues): full body in 4 views 1.30 -> 1.75 s at 120 fps and 1.45 ->
 2.50 s at 24 fps, upper body in 2 views 0.64 -> 1.24 s.
 
@@ -549,6 +557,16 @@ class Tracker:
         if not isinstance(pose, Pose):
             raise InputError(f"expected a Pose, got {type(pose).__name__}")
         self.model.tree.check_angles(pose.joint_angles)
+        world2object = np.linalg.inv(pose.object2world)
+        low, high = self.model.vertices.min(axis=0), self.model.vertices.max(axis=0)
+        for camera in self.cameras:
+            centre = world2object[:3, :3] @ camera.center_world + world2object[:3, 3]
+            if np.all((centre > low) & (centre < high)):
+                raise InputError(
+                    f"expected every camera outside the model, got camera `{camera.name}` inside "
+                    "its bounding box at the initial pose (a mesh in millimetres needs a model "
+                    "scale of 0.001)"
+                )
         renders = self._render_all(pose)
         if not any(r.mask.any() for r in renders):
             raise InputError("expected the initial pose to show the object in at least one camera, got it outside every view")
