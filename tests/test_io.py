@@ -127,6 +127,8 @@ def test_pose_files_name_the_line_of_a_bad_transform(tmp_path, rng):
 def test_unreadable_or_mistyped_sequence_files_name_the_file(tmp_path, rng):
     folder, _, _ = _make_sequence(tmp_path / "seq", rng)
     meta = json.loads((folder / "sequence.json").read_text())
+    (folder / "sequence.json").write_text(json.dumps(meta), encoding="utf-8-sig")  # as Notepad saves it
+    assert open_sequence(folder).num_frames == meta["num_frames"]
     (folder / "sequence.json").write_bytes(b"\x89PNG\x00\xff binary")
     with pytest.raises(FileFormatError, match="sequence.json: expected a UTF-8 text file, got binary"):
         open_sequence(folder)

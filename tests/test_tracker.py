@@ -14,6 +14,7 @@ from cuetrack.io.sequence import open_sequence
 from cuetrack.model.mesh import Model
 from cuetrack.synth import write_preset
 from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.config_io import dump_config
 from cuetrack.tracking.run import build_config, track_sequence
 from cuetrack.tracking.tracker import Tracker, pose_error, to_grey
 
@@ -210,6 +211,11 @@ def test_config_rejects_wrong_types_and_ranges():
     with pytest.raises(ConfigError, match="max_refinement_iter"):
         build_config(None, ["max_refinement_iter=2.5"])
     assert TrackerConfig(region_window_range_px=[4, 24]).region_window_range_px == (4.0, 24.0)
+    # numpy scalars are taken as Python values (config.yaml is written from them)
+    from_numpy = TrackerConfig(occlusion_detection=np.bool_(False), refinement_tol=np.float64(1e-3),
+                               max_refinement_iter=np.int64(8))
+    assert from_numpy.occlusion_detection is False and type(from_numpy.refinement_tol) is float
+    assert type(from_numpy.max_refinement_iter) is int and "max_refinement_iter: 8" in dump_config(from_numpy)
 
 
 def test_config_file_and_overrides(tmp_path):

@@ -50,7 +50,7 @@ def read_text(path) -> str:
 
     path = Path(path)
     try:
-        return path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8-sig")  # a byte-order mark is dropped
     except FileNotFoundError:
         raise FileFormatError(path, "file not found") from None
     except IsADirectoryError:

@@ -49,7 +49,7 @@ def load_initial_pose(path, joint_names: list[str]) -> Pose:
     record = None
     if text.startswith("{"):
         try:
-            record = json.loads(text.splitlines()[0] if path.suffix == ".jsonl" else text)
+            record = json.loads(text.splitlines()[0] if path.suffix.lower() == ".jsonl" else text)
         except json.JSONDecodeError as exc:
             raise FileFormatError(path, f"invalid JSON: {exc.msg}") from None
         if "T_world_object" not in record:
@@ -102,13 +102,12 @@ class FrameSource:
         self.initial_pose = initial_pose
         self.gt_poses = None
         self.fps = fps
-        counts = {camera.name: len(r) for camera, r in zip(self.cameras, frame_readers)}
-        if not counts or min(counts.values()) == 0:
-            empty = [name for name, n in counts.items() if n == 0]
+        #: frames per camera; where they differ only the first ``num_frames`` are tracked
+        self.frame_counts = {camera.name: len(r) for camera, r in zip(self.cameras, frame_readers)}
+        if not self.frame_counts or min(self.frame_counts.values()) == 0:
+            empty = [name for name, n in self.frame_counts.items() if n == 0]
             raise InputError(f"no frames found in {path}" + (f" for camera(s) {empty}" if empty else ""))
-        if len(set(counts.values())) > 1:
-            raise InputError(f"expected the same number of frames for every camera in {path}, got {counts}")
-        self.num_frames = min(counts.values())
+        self.num_frames = min(self.frame_counts.values())
 
     def images(self, frame: int) -> list[np.ndarray]:
         out = []

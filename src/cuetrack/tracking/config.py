@@ -11,6 +11,8 @@ import math
 import numbers
 from dataclasses import dataclass, field, fields, replace
 
+import numpy as np
+
 from cuetrack.cues.chain_search import ChainSearchConfig
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.impulse_noise import ImpulseNoiseConfig
@@ -352,7 +354,8 @@ class TrackerConfig:
         move more"). Not for rigid objects: there it took the RBOT-style set (4 objects x 4
         variants, 100 frames) at S = 3 / 4 from 100 / 98.5 / 94.7 / 81.1 % and 100 / 95.8 /
         87.5 / 72.9 % to 99.2 / 97.7 / 90.2 / 81.1 % and 95.8 / 91.7 / 74.0 / 63.5 % (regular,
-        dynamic light, noisy, occlusion; S = 1 unchanged, at S = 2 noisy 98.5 -> 97.4 %).
+        dynamic light, noisy, occlusion; S = 1 unchanged, at S = 2 noisy 98.5 -> 97.4 %); the
+        same numbers when limited to frames where the occlusion detector found occluded pixels.
     arbitrate_predictions : bool
         Not in the paper. When the motion cues' prediction fails its consistency check (median
         residual above half of ``outlier_threshold_px``), keep it anyway if its silhouettes
@@ -544,8 +547,10 @@ class TrackerConfig:
         of ``_LOWER_BOUNDS`` and ``_UPPER_BOUNDS``; ``region_window_range_px`` is (low, high)."""
         for item in fields(self):
             value = getattr(self, item.name)
-            if item.type == "bool" and not isinstance(value, bool):
-                raise ConfigError(f"expected true or false for `{item.name}`, got {value!r}")
+            if item.type == "bool":
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ConfigError(f"expected true or false for `{item.name}`, got {value!r}")
+                object.__setattr__(self, item.name, bool(value))
             if item.type not in ("int", "float"):
                 continue
             integral = isinstance(value, numbers.Integral) and not isinstance(value, bool)
@@ -560,6 +565,8 @@ class TrackerConfig:
                 raise ConfigError(f"expected `{item.name}` {'>' if exclusive else '>='} {low}, got {value!r}")
             if high is not None and value > high:
                 raise ConfigError(f"expected `{item.name}` <= {high}, got {value!r}")
+            # numpy scalars become Python numbers (config.yaml is written from them)
+            object.__setattr__(self, item.name, int(value) if item.type == "int" else float(value))
         window = self.region_window_range_px
         try:
             low, high = (float(v) for v in window)

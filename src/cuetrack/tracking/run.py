@@ -92,6 +92,12 @@ def _finished_records(poses_path: Path, start: int, stop: int) -> list[dict]:
     records = [r for r in read_poses_jsonl(poses_path) if start <= r.frame < stop]
     frames = [r.frame for r in records]
     if frames != list(range(start, start + len(frames))):
+        if frames[0] != start:
+            raise FileFormatError(
+                poses_path,
+                f"expected frames from {start} on to resume, got a run that starts at frame "
+                f"{frames[0]} (resume it with --frames {frames[0]}:)",
+            )
         missing = sorted(set(range(start, frames[-1] + 1)) - set(frames))
         raise FileFormatError(
             poses_path,
@@ -321,6 +327,10 @@ def track_command(args) -> int:
         if not names:
             raise InputError(f"expected camera names for --cameras, got {args.cameras!r}")
         sequence = sequence.select_cameras(names)
+    counts = getattr(sequence, "frame_counts", None)
+    if counts and len(set(counts.values())) > 1:
+        print(f"cuetrack: warning: the cameras hold different numbers of frames {counts}; "
+              f"tracking the first {sequence.num_frames}", file=sys.stderr)
     summary = track_sequence(
         sequence, args.out, config, frames=args.frames, reset_on_failure=args.reset_on_failure,
         resume=args.resume, overlays=not args.no_overlays, video=args.video, progress=not args.quiet,
