@@ -270,7 +270,14 @@ class TrackerConfig:
         87.6 / 84.7 / 81.8 / 75.0 % on the occlusion variant and from 87.5 to 82.3 % on the
         noisy one at S = 4, so it is not done.
     occlusion_contour_margin_px : float
-        The occluded area is grown by this before masking contour pixels.
+        The occluded area is grown by this before masking contour pixels. Default 4. With 10
+        the occluders preset (2 cameras, 120 frames) tracked without a failure frame (4: over
+        the limits at frame 24, 38 mm off, the contour under the occluder carrying the model
+        along) and a mean vertex error of 0.88 instead of 1.35 mm; but on the RBOT-style set
+        (100 frames) the success rates at S = 1 / 2 / 3 / 4 went from 90.2 / 86.7 / 81.1 / 72.9
+        to 89.6 / 89.3 / 83.3 / 71.9 % (occlusion variant), 100 -> 94.8 % (regular, S = 4) and
+        94.7 / 87.5 -> 90.9 / 78.1 % (noisy, S = 3 / 4), presumably where the detector fires
+        without an occluder and the larger mask drops more of the contour (not traced).
     motion_model : float
         How much of the last frame's motion the next frame starts with: 0 starts at the last pose
         (the paper), 1 extrapolates the last motion at constant velocity (root motion in the
