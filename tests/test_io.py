@@ -145,6 +145,24 @@ def test_unreadable_or_mistyped_sequence_files_name_the_file(tmp_path, rng):
         open_sequence(folder).initial_pose  # noqa: B018 (read for its error)
 
 
+def test_image_folders_with_unequal_frame_counts_track_the_common_frames(tmp_path, rng, capsys):
+    from cuetrack.cli import main
+    from cuetrack.io.inputs import open_any
+
+    folder, _, poses = _make_sequence(tmp_path / "seq", rng)
+    (folder / "images" / "right" / frame_name(3)).unlink()
+    (tmp_path / "pose.json").write_text(json.dumps(pose_record(0, poses[0]).to_json()))
+    inputs = {"camera_file": folder / "cameras.json", "model_file": folder / "model" / "model.obj",
+              "initial_pose_file": tmp_path / "pose.json"}
+    source = open_any(folder / "images", **inputs)
+    assert source.frame_counts == {"left": 4, "right": 3} and source.num_frames == 3
+    assert source.select_cameras(["left"]).num_frames == 4  # --cameras can leave the short one out
+    main(["track", str(folder / "images"), "--out", str(tmp_path / "run"), "--frames", "0:1", "--quiet",
+          "--camera-file", str(inputs["camera_file"]), "--model", str(inputs["model_file"]),
+          "--initial-pose", str(inputs["initial_pose_file"])])
+    assert "different numbers of frames {'left': 4, 'right': 3}; tracking the first 3" in capsys.readouterr().err
+
+
 def test_pose_record_rejects_bad_input():
     with pytest.raises(InputError, match="expected a \\(4, 4\\) transform"):
         pose_record(0, np.eye(3))
