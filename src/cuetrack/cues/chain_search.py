@@ -89,11 +89,11 @@ class ChainSearchConfig:
         pose (its angles are the candidate named ``"prediction"`` then; the tracker's
         diagnostics ``chain_search_after_refinement``), and where a limb takes the result, the
         refinement runs again from there with the same cues (its flow correspondences are not
-        moved to the result, unlike after the first search). The first search works with the torso the motion cues predicted; where
-        that is off, the limb's true angles do not put it where the image shows it, and the
-        search can settle in a wrong basin that the refinement then keeps. The refinement
-        corrects the torso first. Default True (measurements in the tracker's Notes,
-        "Searched twice").
+        moved to the result, unlike after the first search). The first search works with the
+        torso the motion cues predicted; where that is off, the limb's true angles do not put
+        it where the image shows it, and the search can settle in a wrong basin that the
+        refinement then keeps. The refinement corrects the torso first. Default True
+        (measurements in the tracker's Notes, "Searched twice").
     retarget_flow : bool
         What the tracker does with the flow correspondences of a limb that takes the search's
         result: True (default) keeps them, each pixel moved to where the searched angles
