@@ -121,6 +121,35 @@ def test_featureless_image_keeps_the_shape_prior(rng, kind):
         assert diagnostics["mean_abs_log_ratio"] == pytest.approx(0.0, abs=1e-4)
 
 
+def test_hidden_pixels_leave_the_contour_to_the_shape_prior(rng):
+    # a bar with the background's colours over the right part of an object rendered at its
+    # true pose: unmasked, the segmentation gives the bar to the background and the contour
+    # correspondences pull the model away from it, on its hidden side and (through the smooth
+    # matching) on the other side too
+    true = _square((80, 80), 35)
+    occluder = np.zeros((SIZE, SIZE), bool)
+    occluder[:, 95:125] = True
+    image = _textured_scene(rng, true & ~occluder)
+    roi = (10, 10, 150, 150)
+    render = _render(true, roi)
+    hidden = cv2.dilate((occluder[10:150, 10:150] & render.mask).astype(np.uint8), np.ones((9, 9), np.uint8)) > 0
+    results = {}
+    for name, occluded in (("unmasked", None), ("masked", hidden)):
+        cue = RegionCue()
+        for _ in range(3):
+            correspondences, diagnostics = cue.step(0, image, render, occluded)
+        source = correspondences.info["source_pixels"]
+        lengths = np.linalg.norm(correspondences.pixels - source, axis=1)
+        right = source[:, 0] >= 95
+        results[name] = (diagnostics["agreement"], np.median(lengths[right]), np.median(lengths[~right]))
+    assert results["unmasked"][0] < 0.96 and results["unmasked"][1] > 1.0
+    agreement, hidden_side, open_side = results["masked"]
+    assert agreement > 0.98
+    assert hidden_side < 0.4 and open_side < 0.5 * results["unmasked"][2]
+    with pytest.raises(ShapeError, match="occluded"):
+        RegionCue().step(0, image, render, hidden[1:])
+
+
 def test_evolution_without_iterations_returns_start(rng):
     true = _square((80, 80), 30)
     image = _textured_scene(rng, true)

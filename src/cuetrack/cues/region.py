@@ -1357,7 +1357,9 @@ class RegionCue:
         """The densities stored for a camera, or None."""
         return self._densities.get(int(camera_index))
 
-    def step(self, camera_index: int, image: np.ndarray, render) -> tuple[Correspondences, dict]:
+    def step(
+        self, camera_index: int, image: np.ndarray, render, occluded=None
+    ) -> tuple[Correspondences, dict]:
         """One refinement step: features, densities, level set, contour matching.
 
         Parameters
@@ -1370,6 +1372,11 @@ class RegionCue:
             ``mask, sdf, points_model, segment_ids, roi`` of the model at the current pose
             (e.g. :class:`cuetrack.render.tracking.TrackingRender`); ``sdf`` None is
             computed from ``mask``.
+        occluded : (h, w) bool, optional
+            Pixels of the roi where something hides the object (an occlusion detector's
+            map). There the image says nothing about the object's outline: the level set
+            sees no region term (log p1/p2 = 0, so the shape prior and the curvature decide)
+            and the densities count those pixels as outside. Not in the paper.
 
         Returns
         -------
@@ -1405,6 +1412,21 @@ class RegionCue:
         start = time.perf_counter()
         features, phi0, roi = self._features_and_phi0(camera_index, image, mask, sdf, roi)
         timings["features"] = time.perf_counter() - start
+        hidden = None
+        if occluded is not None:
+            hidden = np.asarray(occluded, dtype=bool)
+            if hidden.shape != mask.shape:
+                raise ShapeError(
+                    f"expected shape {mask.shape} for `occluded` (the roi), got {hidden.shape}"
+                )
+            if not hidden.any():
+                hidden = None
+
+        def known_ratio():
+            # the log-ratio arrays of one evolution: zero and known where the object is hidden
+            if hidden is None:
+                return None, None
+            return np.zeros(mask.shape, np.float32), hidden.copy()
 
         start = time.perf_counter()
         phi = phi0
@@ -1420,21 +1442,25 @@ class RegionCue:
             # Section IV-A: a few iterations with the previous frame's densities first
             phi, _, _ = _evolve(
                 features, previous, roi, phi0, phi, config.num_iter_previous, config,
-                kappa0=kappa0,
+                *known_ratio(), kappa0=kappa0,
             )
         timings["level_set_previous"] = time.perf_counter() - start
 
         start = time.perf_counter()
+        partition = np.asarray(phi, np.float32)
+        if hidden is not None:
+            partition = np.where(hidden, np.float32(-1.0), partition)
         if previous is None and config.initial_density_margin > 0:
             margin = config.initial_density_margin * config.window_sigma
-            densities = _estimate_densities_apart(features, phi, config, roi, margin)
+            densities = _estimate_densities_apart(features, partition, config, roi, margin)
         else:
-            densities = _estimate_densities(features, np.asarray(phi, np.float32), config, roi)
+            densities = _estimate_densities(features, partition, config, roi)
         timings["densities"] = time.perf_counter() - start
 
         start = time.perf_counter()
         phi, log_ratio, known = _evolve(
-            features, densities, roi, phi0, phi, config.num_iter, config, kappa0=kappa0
+            features, densities, roi, phi0, phi, config.num_iter, config, *known_ratio(),
+            kappa0=kappa0,
         )
         timings["level_set"] = time.perf_counter() - start
         self._densities[camera_index] = densities
@@ -1452,7 +1478,8 @@ class RegionCue:
         source = correspondences.info.get("source_pixels")
         if source is not None and len(source):
             local = source - np.array(roi[:2])
-            ratios = log_ratio[local[:, 1], local[:, 0]][known[local[:, 1], local[:, 0]]]
+            measured = known if hidden is None else known & ~hidden
+            ratios = log_ratio[local[:, 1], local[:, 0]][measured[local[:, 1], local[:, 0]]]
             mean_abs_ratio = float(np.mean(np.abs(ratios))) if ratios.size else 0.0
         else:
             mean_abs_ratio = 0.0

@@ -273,11 +273,24 @@ class TrackerConfig:
         The occluded area is grown by this before masking contour pixels. Default 4. With 10
         the occluders preset (2 cameras, 120 frames) tracked without a failure frame (4: over
         the limits at frame 24, 38 mm off, the contour under the occluder carrying the model
-        along) and a mean vertex error of 0.88 instead of 1.35 mm; but on the RBOT-style set
+        along; measured before ``refinement_unsettled_keeps_best``) and a mean vertex error of 0.88 instead of 1.35 mm; but on the RBOT-style set
         (100 frames) the success rates at S = 1 / 2 / 3 / 4 went from 90.2 / 86.7 / 81.1 / 72.9
         to 89.6 / 89.3 / 83.3 / 71.9 % (occlusion variant), 100 -> 94.8 % (regular, S = 4) and
         94.7 / 87.5 -> 90.9 / 78.1 % (noisy, S = 3 / 4), presumably where the detector fires
         without an occluder and the larger mask drops more of the contour (not traced).
+    occlusion_masks_segmentation : bool
+        Also hand the occluded area (as masked for the contour) to the segmentation: there the
+        level set sees no region term, so its contour follows the shape prior, and the densities
+        count those pixels as outside (``RegionCue.step``'s ``occluded``). Without it the
+        segmentation gives an occluder to the background and the smooth matching of Eq. 15
+        spreads that pull to the unmasked contour nearby (a rendered square half under a bar:
+        median correspondence length on its open side 0.49 -> 0.10 px, see the region tests).
+        Not in the paper. Default False: on the occluders preset it lowered the median vertex
+        error (0.58 -> 0.41 mm) but left frames 72 and 118 25 mm off; on the RBOT-style set
+        (100 frames) at S = 1 / 2 / 3 / 4 it took the occlusion variant from 90.2 / 86.7 / 81.1
+        / 72.9 to 86.9 / 87.2 / 77.3 / 59.4 %, the noisy one from 99.5 / 98.5 / 94.7 / 87.5 to
+        99.0 / 97.4 / 90.2 / 82.3 % and the regular one at S = 4 from 100 to 96.9 % (where the
+        detector fires without an occluder, the contour there is no longer corrected).
     motion_model : float
         How much of the last frame's motion the next frame starts with: 0 starts at the last pose
         (the paper), 1 extrapolates the last motion at constant velocity (root motion in the
@@ -432,6 +445,13 @@ class TrackerConfig:
         flagged at their first lost frame. (Before the noise-adaptive smoothing of the region and
         flow cues, puncher-noise and stereo-noise σ = 80 region only were lost too: 281 lost
         frames, 39 % flagged, 0.6 % false alarms.)
+    refinement_unsettled_keeps_best : bool
+        When the refinement uses all ``max_refinement_iter`` rounds without settling and the
+        occlusion detector found part of the object hidden (``occlusion_masks_contour``), keep
+        the pose, of the rounds' starting poses and the last one, whose silhouettes explain the
+        new images best by the object and background colours of the previous frame (the
+        measure of ``arbitrate_predictions``), instead of the last. Not in the paper. Default
+        True; measured in the tracker's Notes ("Rounds that drift under an occluder").
     """
 
     cues: tuple = CUES
@@ -468,6 +488,7 @@ class TrackerConfig:
     region_window_range_px: tuple = (4.0, 24.0)
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
+    occlusion_masks_segmentation: bool = False
     motion_model: float = 0.0
     articulated_motion_model: float = 1.0
     articulated_flow_groups: str = "chains"
@@ -480,6 +501,7 @@ class TrackerConfig:
     num_threads: int = 0
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
+    refinement_unsettled_keeps_best: bool = True
     region: RegionConfig = field(
         default_factory=lambda: RegionConfig(
             texture=False, color_space="lab", denoise_per_grey_level=0.015

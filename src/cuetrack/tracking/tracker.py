@@ -261,6 +261,27 @@ restarted after failures, dark clothing 3 / 2 / 5 / 7 -> 2 / 0 / 2 / 9 failures 
 0.91 -> 0.86 / 0.94), 640x480 0 -> 0 failures (0.88 / 0.82 / 0.91 / 1.01 -> 0.88 / 0.82 /
 0.91 / 0.98 deg). The paper-suite numbers above predate this stop.
 
+Rounds that drift under an occluder (``refinement_unsettled_keeps_best``). On the occluders
+preset (2 cameras) frame 24 was 0.9 mm off after its first round, and each further round moved
+it 2-3 mm the same way, to 38 mm after 16; frames 118-119 passed within 0.3 mm of the true pose
+on their way to 12-15 mm. The contour next to the occluder pulls along a direction the rest of
+the contour hardly constrains (the segmentation's agreement with the silhouette stayed within
+0.002 over those rounds, so it cannot pick the round). Among the rounds' starting poses and the
+last, the previous frame's object and background colours pick a good one: frames 24 / 118 / 119
+end 0.9 / 3.9 / 6.7 mm off instead of 38.2 / 11.7 / 14.9, and the sequence has no frame over
+the failure limits (mean vertex error 1.35 -> 0.83 mm, max 38.1 -> 9.7 mm). The
+frames stay flagged lost (unconverged). RBOT-style set (100 frames), S = 1 / 2 / 3 / 4: regular
+and dynamic light unchanged, occlusion 90.2 / 86.7 / 81.1 / 72.9 -> 90.2 / 85.7 / 81.8 / 72.9 %,
+noisy 87.5 -> 86.5 % at S = 4 (three frames fewer tracked and one more, of 3 280). Without the
+occlusion condition the colours also picked among unsettled rounds where nothing hides the
+object, and chose badly under heavy noise: stereo-noise sigma = 80, region only, frame 86 kept
+a round 17.5 mm off where the last was 0.9 mm (failure at 145 -> 87). Choosing by that
+agreement instead of the colours: occlusion 89.9 / 85.2 / 79.5 / 71.9 %, noisy 84.4 % at S = 4;
+choosing only among the rounds' starts by it: 89.6 / 85.2 / 81.8 / 68.8 %, 83.3 %. Handing the
+occluded area to the segmentation as well (``occlusion_masks_segmentation``) is worse, see its
+entry in the config. The rest of the paper suite (Table II, waving-2cam, turntables, Table I
+with motion cues, Figs. 5 and 7) came out the same, run without the occlusion condition.
+
 Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
 failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
 at the true angles, once with the rest of the body at the predicted pose (as the search sees it)
@@ -798,10 +819,15 @@ class Tracker:
                 if not render.mask.any():
                     return None
                 regions[c].config = self._region_config(render)
-                return regions[c].step(c, region_images[c], render)
+                hidden = None
+                if cfg.occlusion_masks_segmentation and occluded_full is not None and occluded_full[c] is not None:
+                    x0, y0, x1, y1 = render.roi
+                    hidden = occluded_full[c][y0:y1, x0:x1]
+                return regions[c].step(c, region_images[c], render, hidden)
 
             rounds = self._refinement_rounds(
-                pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics
+                pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics,
+                (images, grey),
             )
             if (
                 self.model.is_articulated
@@ -825,7 +851,7 @@ class Tracker:
                 if searched is not rounds.pose:
                     again = self._refinement_rounds(
                         searched, self._render_all(searched), flow_corrs, sift_corrs, region_step,
-                        occluded_full, region_diag, diagnostics,
+                        occluded_full, region_diag, diagnostics, (images, grey),
                     )
                     again.num_rounds += rounds.num_rounds
                     again.solve = again.solve or rounds.solve
@@ -891,20 +917,24 @@ class Tracker:
         return FrameResult(self.frame, pose, status, diagnostics, renders)
 
     def _refinement_rounds(
-        self, pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics
+        self, pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics,
+        frame_images=None,
     ) -> _Rounds:
         """Step 5: render -> region step per camera -> fusion -> solve, until the pose settles
         (``refinement_tol``), ``max_refinement_iter`` rounds ran, or (bodies,
         ``articulated_stop_when_motion_grows``) a round moves some segment more than the one
         before. ``renders`` are those of ``pose``; ``region_diag`` collects each camera's last
-        region diagnostics."""
+        region diagnostics; ``frame_images`` (images, grey) are the frame's, for
+        ``refinement_unsettled_keeps_best``."""
         cfg = self.config
         tol = cfg.refinement_tol * self.model.diameter
         rounds = _Rounds(pose)
         last_change = math.inf
+        visited = []  # the pose each round started from
         for round_index in range(cfg.max_refinement_iter):
             if round_index > 0:
                 renders = self._render_all(pose)
+            visited.append(pose)
             rounds.contour_corrs = []
             for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
                 if out is not None:
@@ -952,6 +982,19 @@ class Tracker:
             last_change = change
         else:
             rounds.exhausted = cfg.max_refinement_iter > 1
+            occluded = occluded_full is not None and any(o is not None for o in occluded_full)
+            if rounds.exhausted and cfg.refinement_unsettled_keeps_best and occluded and frame_images is not None:
+                # the rounds kept moving the pose while something hides part of the object (the
+                # contour next to an occluder drags it along a direction the rest hardly
+                # constrains): keep the pose, of the rounds' starts and the last, whose
+                # silhouettes explain the new images best by the colours of the previous frame
+                # (the prediction arbitration's measure)
+                visited.append(pose)
+                scores = self._silhouette_scores(visited, *frame_images)
+                if scores is not None:
+                    best_round = int(np.argmax(scores))
+                    pose = visited[best_round]
+                    diagnostics["refinement_kept_round"] = best_round
         rounds.pose = pose
         return rounds
 
@@ -1293,6 +1336,32 @@ class Tracker:
             return False
         errors = np.concatenate([self._reprojection_errors(c, result.pose) for c in corrs]) if corrs else np.zeros(0)
         return errors.size >= self.config.min_sift_for_flow_guess and float(np.median(errors)) <= 0.5 * self.config.outlier_threshold_px
+
+    def _silhouette_scores(self, candidates: list[Pose], images, grey) -> np.ndarray | None:
+        """How well each candidate pose's silhouettes explain the new images: summed over the
+        cameras, the log-likelihood of the images under colour histograms of object and
+        background learnt from the previous frame at the last pose (as in
+        :meth:`_explains_image_better`), all candidates scored over one region per camera.
+        None where no camera has histograms."""
+        from cuetrack.cues.colour_model import ColourHistograms, silhouette_log_likelihood
+
+        previous = self._previous_grey if self.config.region_grey else self._previous_images
+        now = grey if self.config.region_grey else images
+        renders = [self._render_all(candidate) for candidate in candidates]
+        scores = np.zeros(len(candidates))
+        scored = False
+        for c, last in enumerate(self._renders):
+            if not last.mask.any():
+                continue
+            histograms = ColourHistograms.from_silhouette(previous[c], last.mask, last.roi)
+            if histograms is None:
+                continue
+            boxes = [last.roi] + [r[c].roi for r in renders if r[c].mask.any()]
+            region = (min(b[0] for b in boxes), min(b[1] for b in boxes), max(b[2] for b in boxes), max(b[3] for b in boxes))
+            for i, r in enumerate(renders):
+                scores[i] += silhouette_log_likelihood(now[c], histograms, r[c].mask, r[c].roi, region)
+            scored = True
+        return scores if scored else None
 
     def _explains_image_better(self, candidate: Pose, images, grey) -> bool:
         """Whether ``candidate``'s silhouettes explain the new images better than those of the
