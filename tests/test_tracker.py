@@ -528,21 +528,22 @@ def test_refinement_stops_when_the_next_round_is_predicted_below_the_tolerance(t
     assert rounds([0.5, 0.1], True) == 1
 
 
-def test_unsettled_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabox, monkeypatch):
+def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabox, monkeypatch):
     # A refinement whose rounds never settle (the motion check always says "moved a lot") while
     # each solve drifts the pose 3 mm further sideways than the last. Where the occlusion
-    # detector reports hidden pixels (here a stand-in map), refinement_unsettled_keeps_best
-    # keeps, of the rounds' starts and the last pose, the one whose silhouettes the previous
-    # frame's colours explain best, not the end of the drift; the frame is still flagged lost
-    # (unconverged). Without occlusion the last pose stays.
+    # detector reports hidden pixels (here a stand-in map), a refinement of at least
+    # refinement_keep_best_min_rounds rounds keeps, of the rounds' starts and the last pose, the
+    # one whose silhouettes the previous frame's colours explain best, not the end of the
+    # drift; the frame is still flagged lost (unconverged). Without occlusion, or with the rule
+    # off (0), the last pose stays.
     import cuetrack.tracking.tracker as tracker_module
 
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
     monkeypatch.setattr(tracker_module, "largest_segment_motion", lambda *_: 1.0)
 
-    def track(keep_best, occluded):
-        config = dataclasses.replace(TrackerConfig(), max_refinement_iter=8, refinement_unsettled_keeps_best=keep_best)
+    def track(min_rounds, occluded):
+        config = dataclasses.replace(TrackerConfig(), max_refinement_iter=8, refinement_keep_best_min_rounds=min_rounds)
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), gt[0])
         tracker.step(sequence.images(1))  # a settled frame first
@@ -567,11 +568,13 @@ def test_unsettled_refinement_under_occlusion_keeps_the_pose_the_image_explains_
         _, translation = pose_error(result.pose, gt[2])
         return result, 1e3 * translation
 
-    plain, plain_error = track(False, True)
+    plain, plain_error = track(0, True)
     assert plain.diagnostics["refinement_iterations"] == 8 and plain_error > 50.0
     assert "refinement_kept_round" not in plain.diagnostics
-    kept, kept_error = track(True, True)
+    kept, kept_error = track(3, True)
     assert kept.diagnostics["refinement_kept_round"] <= 2
     assert kept_error < 15.0 and kept.status == "lost"
-    unoccluded, unoccluded_error = track(True, False)
+    unoccluded, unoccluded_error = track(3, False)
     assert "refinement_kept_round" not in unoccluded.diagnostics and unoccluded_error > 50.0
+    beyond, _ = track(9, True)  # more rounds than ran
+    assert "refinement_kept_round" not in beyond.diagnostics

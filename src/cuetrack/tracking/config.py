@@ -34,6 +34,7 @@ _LOWER_BOUNDS = {
     "sift_min_matches_per_camera": 0, "min_sift_for_flow_guess": 0, "flow_levels_with_guess": 1,
     "outlier_threshold_px": 0.0, "region_window_relative": 0.0,
     "occlusion_contour_margin_px": 0.0, "num_threads": 0, "lost_agreement_threshold": 0.0,
+    "refinement_keep_best_min_rounds": 0,
 }
 _EXCLUSIVE_BOUNDS = ("refinement_tol", "outlier_threshold_px")
 _UPPER_BOUNDS = {"lost_agreement_threshold": 1.0}
@@ -273,7 +274,7 @@ class TrackerConfig:
         The occluded area is grown by this before masking contour pixels. Default 4. With 10
         the occluders preset (2 cameras, 120 frames) tracked without a failure frame (4: over
         the limits at frame 24, 38 mm off, the contour under the occluder carrying the model
-        along; measured before ``refinement_unsettled_keeps_best``) and a mean vertex error of 0.88 instead of 1.35 mm; but on the RBOT-style set
+        along; measured before ``refinement_keep_best_min_rounds``) and a mean vertex error of 0.88 instead of 1.35 mm; but on the RBOT-style set
         (100 frames) the success rates at S = 1 / 2 / 3 / 4 went from 90.2 / 86.7 / 81.1 / 72.9
         to 89.6 / 89.3 / 83.3 / 71.9 % (occlusion variant), 100 -> 94.8 % (regular, S = 4) and
         94.7 / 87.5 -> 90.9 / 78.1 % (noisy, S = 3 / 4), presumably where the detector fires
@@ -445,13 +446,13 @@ class TrackerConfig:
         flagged at their first lost frame. (Before the noise-adaptive smoothing of the region and
         flow cues, puncher-noise and stereo-noise σ = 80 region only were lost too: 281 lost
         frames, 39 % flagged, 0.6 % false alarms.)
-    refinement_unsettled_keeps_best : bool
-        When the refinement uses all ``max_refinement_iter`` rounds without settling and the
-        occlusion detector found part of the object hidden (``occlusion_masks_contour``), keep
-        the pose, of the rounds' starting poses and the last one, whose silhouettes explain the
-        new images best by the object and background colours of the previous frame (the
-        measure of ``arbitrate_predictions``), instead of the last. Not in the paper. Default
-        True; measured in the tracker's Notes ("Rounds that drift under an occluder").
+    refinement_keep_best_min_rounds : int
+        When the refinement ran at least this many rounds and the occlusion detector found part
+        of the object hidden (``occlusion_masks_contour``), keep the pose, of the rounds'
+        starting poses and the last one, whose silhouettes explain the new images best by the
+        object and background colours of the previous frame (the measure of
+        ``arbitrate_predictions``), instead of the last. 0 switches it off. Not in the paper.
+        Default 3; measured in the tracker's Notes ("Rounds that drift under an occluder").
     """
 
     cues: tuple = CUES
@@ -501,7 +502,7 @@ class TrackerConfig:
     num_threads: int = 0
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
-    refinement_unsettled_keeps_best: bool = True
+    refinement_keep_best_min_rounds: int = 3
     region: RegionConfig = field(
         default_factory=lambda: RegionConfig(
             texture=False, color_space="lab", denoise_per_grey_level=0.015

@@ -261,26 +261,38 @@ restarted after failures, dark clothing 3 / 2 / 5 / 7 -> 2 / 0 / 2 / 9 failures 
 0.91 -> 0.86 / 0.94), 640x480 0 -> 0 failures (0.88 / 0.82 / 0.91 / 1.01 -> 0.88 / 0.82 /
 0.91 / 0.98 deg). The paper-suite numbers above predate this stop.
 
-Rounds that drift under an occluder (``refinement_unsettled_keeps_best``). On the occluders
+Rounds that drift under an occluder (``refinement_keep_best_min_rounds``). On the occluders
 preset (2 cameras) frame 24 was 0.9 mm off after its first round, and each further round moved
 it 2-3 mm the same way, to 38 mm after 16; frames 118-119 passed within 0.3 mm of the true pose
 on their way to 12-15 mm. The contour next to the occluder pulls along a direction the rest of
 the contour hardly constrains (the segmentation's agreement with the silhouette stayed within
-0.002 over those rounds, so it cannot pick the round). Among the rounds' starting poses and the
-last, the previous frame's object and background colours pick a good one: frames 24 / 118 / 119
-end 0.9 / 3.9 / 6.7 mm off instead of 38.2 / 11.7 / 14.9, and the sequence has no frame over
-the failure limits (mean vertex error 1.35 -> 0.83 mm, max 38.1 -> 9.7 mm). The
-frames stay flagged lost (unconverged). RBOT-style set (100 frames), S = 1 / 2 / 3 / 4: regular
-and dynamic light unchanged, occlusion 90.2 / 86.7 / 81.1 / 72.9 -> 90.2 / 85.7 / 81.8 / 72.9 %,
-noisy 87.5 -> 86.5 % at S = 4 (three frames fewer tracked and one more, of 3 280). Without the
-occlusion condition the colours also picked among unsettled rounds where nothing hides the
-object, and chose badly under heavy noise: stereo-noise sigma = 80, region only, frame 86 kept
-a round 17.5 mm off where the last was 0.9 mm (failure at 145 -> 87). Choosing by that
-agreement instead of the colours: occlusion 89.9 / 85.2 / 79.5 / 71.9 %, noisy 84.4 % at S = 4;
-choosing only among the rounds' starts by it: 89.6 / 85.2 / 81.8 / 68.8 %, 83.3 %. Handing the
-occluded area to the segmentation as well (``occlusion_masks_segmentation``) is worse, see its
-entry in the config. The rest of the paper suite (Table II, waving-2cam, turntables, Table I
-with motion cues, Figs. 5 and 7) came out the same, run without the occlusion condition.
+0.002 over those rounds, so it cannot pick the round). On the RBOT-style occlusion variant the
+same happens after restarts from the truth: 5.6 -> 25.7 mm over 10 rounds, with 60 % of the
+contour masked. Among the rounds' starting poses and the last, the previous frame's object and
+background colours pick a good one. RBOT-style set (100 frames), success at S = 1 / 2 / 3 / 4,
+before -> at least 3 rounds (the default) / 5 rounds / only unsettled refinements (all 16
+rounds): occlusion 90.2 / 86.7 / 81.1 / 72.9 -> 93.2 / 89.3 / 84.1 / 69.8 | 92.4 / 89.3 /
+84.1 / 72.9 | 90.2 / 85.7 / 81.8 / 72.9 %; noisy 99.5 / 98.5 / 94.7 / 87.5 -> 99.5 / 99.0 /
+95.5 / 87.5 | 99.5 / 98.5 / 94.7 / 84.4 | 99.5 / 98.5 / 94.7 / 86.5 %; dynamic light 99.7 /
+99.5 / 98.5 / 95.8 -> 100 / 99.5 / 99.2 / 96.9 (3 rounds); regular 99.7 / 100 / 100 / 100 ->
+100 / 100 / 100 / 99.0 (3 rounds). The detector also fires without an occluder (with 3 rounds
+the rule acted in 59 of the 396 regular frames at S = 1 and changed the pose in 33), and there
+it helps too: mean error of the tracked frames at S = 1, regular 0.70 deg / 1.1 mm -> 0.62 /
+0.9, dynamic light 0.79 / 1.2 -> 0.59 / 0.9, occlusion 1.63 / 5.5 -> 1.46 / 3.0 (at S = 4
+1.67 / 4.8 -> 1.26 / 3.0), noisy 0.88 -> 0.96 deg. Without the occlusion condition the colours
+also chose where nothing hides the object, and badly under heavy noise: stereo-noise sigma =
+80, region only (no occlusion detection), frame 86 kept a round 17.5 mm off where the last was
+0.9 mm (failure at 145 -> 87). Choosing unsettled rounds by that agreement instead of the
+colours: occlusion 89.9 / 85.2 / 79.5 / 71.9 %, noisy 84.4 % at S = 4. Handing the occluded
+area to the segmentation as well (``occlusion_masks_segmentation``) is worse, see its entry in
+the config. The paper suite, before -> with 3 rounds (same machine): occluders with occlusion detection tracked to the end (before: over the limits at
+frame 24, 38 mm off), mean vertex error 1.35 -> 0.75 mm; waving-2cam 3.59 -> 2.48 deg (elbows
+and knees 6.39 -> 3.85); teapot turntable with 50 % uniform noise 2.88 -> 2.73 deg; teabox-fast
+all cues 0.31 -> 0.30 deg; under heavy noise a little worse: stereo-noise sigma = 60 / 80, all
+cues 0.70 / 0.92 -> 0.87 / 1.04 deg, region+SIFT 0.72 / 0.95 -> 0.89 / 1.75 (still tracked to
+the end). Table II at 320x240, all cues 1.45 / 1.60 / 1.92 / 1.67 -> 1.39 / 1.58 / 2.07 / 1.64
+deg at 120 / 40 / 30 / 24 fps, region+flow 1.62 / 1.74 / 1.58 / 1.54 -> 1.74 / 1.95 / 2.08 /
+2.25 (on bodies the detector fires at self-occlusions).
 
 Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
 failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
@@ -925,7 +937,7 @@ class Tracker:
         ``articulated_stop_when_motion_grows``) a round moves some segment more than the one
         before. ``renders`` are those of ``pose``; ``region_diag`` collects each camera's last
         region diagnostics; ``frame_images`` (images, grey) are the frame's, for
-        ``refinement_unsettled_keeps_best``."""
+        ``refinement_keep_best_min_rounds``."""
         cfg = self.config
         tol = cfg.refinement_tol * self.model.diameter
         rounds = _Rounds(pose)
@@ -982,19 +994,20 @@ class Tracker:
             last_change = change
         else:
             rounds.exhausted = cfg.max_refinement_iter > 1
-            occluded = occluded_full is not None and any(o is not None for o in occluded_full)
-            if rounds.exhausted and cfg.refinement_unsettled_keeps_best and occluded and frame_images is not None:
-                # the rounds kept moving the pose while something hides part of the object (the
-                # contour next to an occluder drags it along a direction the rest hardly
-                # constrains): keep the pose, of the rounds' starts and the last, whose
-                # silhouettes explain the new images best by the colours of the previous frame
-                # (the prediction arbitration's measure)
-                visited.append(pose)
-                scores = self._silhouette_scores(visited, *frame_images)
-                if scores is not None:
-                    best_round = int(np.argmax(scores))
-                    pose = visited[best_round]
-                    diagnostics["refinement_kept_round"] = best_round
+        occluded = occluded_full is not None and any(o is not None for o in occluded_full)
+        min_rounds = cfg.refinement_keep_best_min_rounds
+        if min_rounds and rounds.num_rounds >= min_rounds and occluded and frame_images is not None:
+            # the rounds went on while something hides part of the object (the contour next to
+            # an occluder can drag the pose along a direction the rest hardly constrains): keep
+            # the pose, of the rounds' starts and the last, whose silhouettes explain the new
+            # images best by the colours of the previous frame (the prediction arbitration's
+            # measure)
+            visited.append(pose)
+            scores = self._silhouette_scores(visited, *frame_images)
+            if scores is not None:
+                best_round = int(np.argmax(scores))
+                pose = visited[best_round]
+                diagnostics["refinement_kept_round"] = best_round
         rounds.pose = pose
         return rounds
 
