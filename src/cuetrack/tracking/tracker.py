@@ -1353,8 +1353,8 @@ class Tracker:
     def _silhouette_scores(self, candidates: list[Pose], images, grey) -> np.ndarray | None:
         """How well each candidate pose's silhouettes explain the new images: summed over the
         cameras, the log-likelihood of the images under colour histograms of object and
-        background learnt from the previous frame at the last pose (as in
-        :meth:`_explains_image_better`), all candidates scored over one region per camera.
+        background learnt from the previous frame at the last pose (the measure of
+        ``arbitrate_predictions``), all candidates scored over one region per camera.
         None where no camera has histograms."""
         from cuetrack.cues.colour_model import ColourHistograms, silhouette_log_likelihood
 
@@ -1378,24 +1378,9 @@ class Tracker:
 
     def _explains_image_better(self, candidate: Pose, images, grey) -> bool:
         """Whether ``candidate``'s silhouettes explain the new images better than those of the
-        last pose, by colour histograms of object and background learnt from the previous frame
-        at that pose (:mod:`cuetrack.cues.colour_model`), summed over the cameras."""
-        from cuetrack.cues.colour_model import ColourHistograms, silhouette_log_likelihood
-
-        previous = self._previous_grey if self.config.region_grey else self._previous_images
-        now = grey if self.config.region_grey else images
-        score = 0.0
-        for c, (a, b) in enumerate(zip(self._render_all(candidate), self._renders)):
-            if not b.mask.any():
-                continue
-            histograms = ColourHistograms.from_silhouette(previous[c], b.mask, b.roi)
-            if histograms is None:
-                continue
-            boxes = [r.roi for r in (a, b) if r.mask.any()]
-            region = (min(r[0] for r in boxes), min(r[1] for r in boxes), max(r[2] for r in boxes), max(r[3] for r in boxes))
-            score += silhouette_log_likelihood(now[c], histograms, a.mask, a.roi, region)
-            score -= silhouette_log_likelihood(now[c], histograms, b.mask, b.roi, region)
-        return score > 0.0
+        last pose (:meth:`_silhouette_scores`, :mod:`cuetrack.cues.colour_model`)."""
+        scores = self._silhouette_scores([candidate, self.pose], images, grey)
+        return scores is not None and scores[0] > scores[1]
 
     def _reprojection_errors(self, corr: Correspondences, pose: Pose) -> np.ndarray:
         camera = self.cameras[corr.camera_index]
