@@ -942,11 +942,15 @@ class Tracker:
         tol = cfg.refinement_tol * self.model.diameter
         rounds = _Rounds(pose)
         last_change = math.inf
-        visited = []  # the pose each round started from
+        occluded = occluded_full is not None and any(o is not None for o in occluded_full)
+        min_rounds = cfg.refinement_keep_best_min_rounds
+        keep_best = bool(min_rounds) and occluded and frame_images is not None
+        visited = []  # with keep_best: (pose, renders) each round started from
         for round_index in range(cfg.max_refinement_iter):
             if round_index > 0:
                 renders = self._render_all(pose)
-            visited.append(pose)
+            if keep_best:
+                visited.append((pose, renders))
             rounds.contour_corrs = []
             for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
                 if out is not None:
@@ -994,19 +998,17 @@ class Tracker:
             last_change = change
         else:
             rounds.exhausted = cfg.max_refinement_iter > 1
-        occluded = occluded_full is not None and any(o is not None for o in occluded_full)
-        min_rounds = cfg.refinement_keep_best_min_rounds
-        if min_rounds and rounds.num_rounds >= min_rounds and occluded and frame_images is not None:
+        if keep_best and rounds.num_rounds >= min_rounds:
             # the rounds went on while something hides part of the object (the contour next to
             # an occluder can drag the pose along a direction the rest hardly constrains): keep
             # the pose, of the rounds' starts and the last, whose silhouettes explain the new
             # images best by the colours of the previous frame (the prediction arbitration's
             # measure)
-            visited.append(pose)
-            scores = self._silhouette_scores(visited, *frame_images)
+            visited.append((pose, self._render_all(pose)))
+            scores = self._silhouette_scores([r for _, r in visited], *frame_images)
             if scores is not None:
                 best_round = int(np.argmax(scores))
-                pose = visited[best_round]
+                pose = visited[best_round][0]
                 diagnostics["refinement_kept_round"] = best_round
         rounds.pose = pose
         return rounds
@@ -1350,18 +1352,17 @@ class Tracker:
         errors = np.concatenate([self._reprojection_errors(c, result.pose) for c in corrs]) if corrs else np.zeros(0)
         return errors.size >= self.config.min_sift_for_flow_guess and float(np.median(errors)) <= 0.5 * self.config.outlier_threshold_px
 
-    def _silhouette_scores(self, candidates: list[Pose], images, grey) -> np.ndarray | None:
-        """How well each candidate pose's silhouettes explain the new images: summed over the
-        cameras, the log-likelihood of the images under colour histograms of object and
-        background learnt from the previous frame at the last pose (the measure of
-        ``arbitrate_predictions``), all candidates scored over one region per camera.
-        None where no camera has histograms."""
+    def _silhouette_scores(self, renders: list[list[TrackingRender]], images, grey) -> np.ndarray | None:
+        """How well each candidate's silhouettes (``renders[i]``: its renders, one per camera)
+        explain the new images: summed over the cameras, the log-likelihood of the images under
+        colour histograms of object and background learnt from the previous frame at the last
+        pose (the measure of ``arbitrate_predictions``), all candidates scored over one region
+        per camera. None where no camera has histograms."""
         from cuetrack.cues.colour_model import ColourHistograms, silhouette_log_likelihood
 
         previous = self._previous_grey if self.config.region_grey else self._previous_images
         now = grey if self.config.region_grey else images
-        renders = [self._render_all(candidate) for candidate in candidates]
-        scores = np.zeros(len(candidates))
+        scores = np.zeros(len(renders))
         scored = False
         for c, last in enumerate(self._renders):
             if not last.mask.any():
@@ -1379,7 +1380,7 @@ class Tracker:
     def _explains_image_better(self, candidate: Pose, images, grey) -> bool:
         """Whether ``candidate``'s silhouettes explain the new images better than those of the
         last pose (:meth:`_silhouette_scores`, :mod:`cuetrack.cues.colour_model`)."""
-        scores = self._silhouette_scores([candidate, self.pose], images, grey)
+        scores = self._silhouette_scores([self._render_all(candidate), self._renders], images, grey)
         return scores is not None and scores[0] > scores[1]
 
     def _reprojection_errors(self, corr: Correspondences, pose: Pose) -> np.ndarray:
