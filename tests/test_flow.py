@@ -318,6 +318,50 @@ def test_pyramid_recovers_large_motion(rng):
     assert np.linalg.norm(result.flow[result.mask] - shift, axis=-1).mean() < 0.05
 
 
+def test_large_region_is_solved_on_shrunk_frames_and_interpolated_back(rng):
+    # max_mask_pixels: an object region over the cap is solved at about half resolution; its
+    # fields come back on the full-resolution region, the flow scaled up
+    frame = 260
+    texture = multiscale_texture(rng, (frame, frame))
+    angle, centre, shift = np.radians(2.0), np.array([130.0, 130.0]), np.array([3.2, -2.1])
+    cos, sin = np.cos(angle), np.sin(angle)
+
+    def backward(x, y):  # inverse of: rotate about the centre, then shift
+        dx, dy = x - shift[0] - centre[0], y - shift[1] - centre[1]
+        return cos * dx + sin * dy + centre[0], -sin * dx + cos * dy + centre[1]
+
+    image1 = moved(texture, backward)
+    ys, xs = np.mgrid[0:frame, 0:frame].astype(np.float64)
+    flow_true = np.stack([
+        cos * (xs - centre[0]) - sin * (ys - centre[1]) + centre[0] + shift[0] - xs,
+        sin * (xs - centre[0]) + cos * (ys - centre[1]) + centre[1] + shift[1] - ys,
+    ], axis=-1)
+    mask = disc(105, centre=(130, 130), size=frame)
+    full = compute_flow(texture, image1, mask=mask)
+    cap = 8_600  # the disc has 34 609 pixels
+    shrunk = compute_flow(texture, image1, mask=mask, config=FlowConfig(max_mask_pixels=cap))
+    assert shrunk.roi == full.roi and shrunk.flow.shape == full.flow.shape
+    np.testing.assert_array_equal(shrunk.mask, full.mask)
+    assert shrunk.num_levels < full.num_levels  # the pyramid of a smaller region
+    error_full = roi_error(full, flow_true)[full.mask].mean()
+    error_shrunk = roi_error(shrunk, flow_true)[shrunk.mask].mean()
+    assert error_full < 0.05 and error_shrunk < 0.15  # measured 0.023 and 0.050 px
+    assert not np.allclose(shrunk.flow, full.flow, atol=1e-3)
+    assert np.all(shrunk.confidence[~shrunk.mask] == 0) and shrunk.confidence[shrunk.mask].mean() > 0.1
+    assert np.all(np.isnan(shrunk.energy_density[~shrunk.mask]))
+    # an initial flow (ROI-sized) enters the shrunk solve scaled down
+    x0, y0, x1, y1 = full.roi
+    guess = flow_true[y0:y1, x0:x1] + [0.6, -0.4]
+    single = FlowConfig(max_mask_pixels=cap, max_levels=1, num_warps=4)
+    guided = compute_flow(texture, image1, mask=mask, config=single, initial_flow=guess)
+    assert roi_error(guided, flow_true)[guided.mask].mean() < 0.15
+    # a region under the cap is solved as without it
+    small = compute_flow(texture, image1, mask=mask, config=FlowConfig(max_mask_pixels=10**6))
+    np.testing.assert_array_equal(small.flow, full.flow)
+    with pytest.raises(ConfigError, match="max_mask_pixels"):
+        FlowConfig(max_mask_pixels=-1)
+
+
 def test_result_is_roi_sized_and_maps_to_frame(translation_pair):
     image0, image1, _flow_true = translation_pair
     mask = disc(20, centre=(70, 50))

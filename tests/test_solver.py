@@ -706,6 +706,84 @@ def test_strong_joint_prior_holds_angles_and_estimates_the_rest():
         SolverConfig(joint_prior_weight=-1.0)
 
 
+# -- rigid-pose prior (SolverConfig.pose_prior_weight) ---------------------------------------
+def _rigid_prior_problem(seed=41):
+    rng = np.random.default_rng(seed)
+    tree = rigid_tree()
+    points = rng.normal(scale=0.08, size=(40, 3))
+    segments = np.zeros(len(points), int)
+    cameras = ring_cameras(1)
+    truth = random_pose(rng, tree)
+    start = perturb(rng, truth, translation=0.03, rotation=0.08)
+    corrs = observe(tree, cameras, truth, points, segments)
+    return tree, cameras, truth, start, corrs, points
+
+
+def test_pose_prior_result_minimises_the_augmented_cost():
+    tree, cameras, truth, start, corrs, points = _rigid_prior_problem()
+    mu = 0.2
+    result = GaussNewtonSolver(SolverConfig(pose_prior_weight=mu)).solve(
+        tree, cameras, corrs, start
+    )
+    assert result.converged and result.pose_estimated
+    arrays = stacked_arrays(tree, cameras, corrs)
+    centroid = np.append(points.mean(0), 1.0)  # equal weights: the model-frame centroid
+    center = (start.object2world @ centroid)[:3]
+    strength = mu * np.diag(normal_equations(tree, *arrays, start, center=center)[0])
+
+    def total(pose):
+        offset = np.concatenate([
+            (pose.object2world @ centroid - start.object2world @ centroid)[:3],
+            log_transform(pose.object2world @ invert_transform(start.object2world))[3:],
+        ])
+        return normal_equations(tree, *arrays, pose)[2] + strength @ offset**2
+
+    best = total(result.pose)
+    here = (result.pose.object2world @ centroid)[:3]
+    for k in range(6):
+        for sign in (1.0, -1.0):
+            xi = np.zeros(6)
+            xi[k] = sign * 1e-4
+            # a twist about the centroid: translation k < 3, rotation k >= 3
+            move = exp_twist(np.concatenate([xi[:3] - np.cross(xi[3:], here), xi[3:]]))
+            assert total(Pose(move @ result.pose.object2world)) >= best * (1 - 1e-9)
+    # between the anchor and the data's optimum; the reported cost is the data term alone
+    error = pose_error(truth, result.pose)
+    error_start = pose_error(truth, start)
+    assert 1e-5 < error[0] < error_start[0] and error[1] < error_start[1]
+    assert result.final_cost == pytest.approx(normal_equations(tree, *arrays, result.pose)[2])
+
+
+def test_pose_prior_holds_weak_directions_and_leaves_agreeing_data_alone():
+    tree, cameras, truth, start, corrs, _ = _rigid_prior_problem(seed=42)
+    plain = solve_pose(tree, cameras, corrs, start)
+    zero = solve_pose(tree, cameras, corrs, start, SolverConfig(pose_prior_weight=0.0))
+    np.testing.assert_array_equal(plain.pose.object2world, zero.pose.object2world)
+    # data and prior agree: the exact solution stays
+    agree = GaussNewtonSolver(SolverConfig(pose_prior_weight=0.5)).solve(
+        tree, cameras, corrs, start, prior_pose=truth
+    )
+    assert max(pose_error(truth, agree.pose)[:2]) < 1e-7
+    # a very strong prior keeps the anchor
+    held = GaussNewtonSolver(SolverConfig(pose_prior_weight=1e8)).solve(
+        tree, cameras, corrs, truth, prior_pose=start
+    )
+    assert max(pose_error(start, held.pose)[:2]) < 1e-6
+    # a moderate one moves the well-observed directions (across the view) to the data and
+    # holds the weak one (depth, seen only through the pattern's scale) nearer the anchor
+    moderate = GaussNewtonSolver(SolverConfig(pose_prior_weight=0.05)).solve(
+        tree, cameras, corrs, start
+    )
+    camera = cameras[0]
+    to_camera = camera.world2camera[:3, :3]
+    gap_start = to_camera @ (start.object2world[:3, 3] - truth.object2world[:3, 3])
+    gap = to_camera @ (moderate.pose.object2world[:3, 3] - truth.object2world[:3, 3])
+    assert np.abs(gap[:2]).max() < 0.2 * np.abs(gap_start[:2]).max()
+    assert abs(gap[2]) > 0.3 * abs(gap_start[2])
+    with pytest.raises(ConfigError, match="pose_prior_weight"):
+        SolverConfig(pose_prior_weight=-1.0)
+
+
 def test_stacked_lines_are_the_cameras_back_projections_across_repeated_solves(rng):
     # the solver keeps the lines of pixel arrays it has seen (a frame's flow and SIFT enter
     # several solves); a new array, or another camera, is back-projected afresh

@@ -41,6 +41,7 @@ from scipy.linalg import cho_solve
 from cuetrack.correspondences import Correspondences
 from cuetrack.errors import ConfigError, InputError, check_array
 from cuetrack.geometry.chain import KinematicTree, Pose
+from cuetrack.geometry.twist import left_jacobian, log_rotation
 
 __all__ = [
     "GaussNewtonSolver",
@@ -108,6 +109,19 @@ class SolverConfig:
         4 cameras, all cues, 16 frames at 120 fps, refinement anchored at the motion-cue
         prediction), knee/elbow error in deg: mu = 0 0.60/6.45, 0.01 0.68/6.81, 0.03 1.13/5.42,
         0.1 3.07/3.10, 1 fails: the prior holds the knees as much as the elbows.
+    pose_prior_weight : float
+        mu of a Tikhonov prior on the rigid pose toward the anchor's ``object2world``: the
+        cost gains ``sum_i mu H_ii^0 e_i^2`` over the six rigid parameters, ``e`` the offset of
+        the points' weighted centroid (translation) and the rotation vector of
+        ``R R_anchor^T``. As for the joints, in the Jacobi-scaled system this adds ``mu`` to
+        the diagonal of the rigid block: it holds directions the correspondences hardly
+        constrain near the anchor and barely moves well-observed ones. Not in the paper;
+        0 (default) is the paper's plain least squares. The tracker anchors its refinement
+        rounds at the frame's prediction. Measured with mu = 0.01 against 0: occluders (teapot
+        behind moving bars, all cues) 0.75 -> 0.67 mm mean vertex error, but the RBOT-style
+        set (4 objects x 4 variants, 100 frames) at S = 1 / 2 / 3 / 4 fell from 98.2 / 97.0 /
+        94.5 / 88.0 to 97.9 / 96.2 / 93.8 / 87.0 % (noisy variant at S = 4: 86.5 -> 82.3 %):
+        where the prediction is off, the prior holds the refinement back.
     """
 
     max_num_iter: int = 30
@@ -121,6 +135,7 @@ class SolverConfig:
     collinearity_tol: float = 1e-10
     error_metric: str = "distance"
     joint_prior_weight: float = 0.0
+    pose_prior_weight: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.max_num_iter, (int, np.integer)) or self.max_num_iter < 1:
@@ -128,7 +143,8 @@ class SolverConfig:
                 f"expected an integer >= 1 for `max_num_iter`, got {self.max_num_iter!r}"
             )
         for name in (
-            "tol_translation", "tol_rotation", "tol_cost_decrease", "damping", "joint_prior_weight"
+            "tol_translation", "tol_rotation", "tol_cost_decrease", "damping",
+            "joint_prior_weight", "pose_prior_weight",
         ):
             value = getattr(self, name)
             if not np.isfinite(value) or value < 0:
@@ -746,9 +762,9 @@ class GaussNewtonSolver:
         initial_pose : Pose
             Start of the iteration (the previous frame's or the predicted pose).
         prior_pose : Pose, optional
-            Anchor of the joint-angle prior (``SolverConfig.joint_prior_weight``), e.g. the
-            pose predicted from the motion cues; default ``initial_pose``. Only its joint
-            angles are used.
+            Anchor of the joint-angle and rigid-pose priors (``SolverConfig.joint_prior_weight``,
+            ``pose_prior_weight``), e.g. the pose predicted from the motion cues; default
+            ``initial_pose``.
 
         Returns
         -------
@@ -778,7 +794,10 @@ class GaussNewtonSolver:
             )
         if self.config.joint_prior_weight > 0 and tree.num_joints:
             anchor = angles if prior_pose is None else tree.clip_to_limits(prior_pose.joint_angles)
-        return self._solve_problem(problem, pose, anchor)
+        rigid_anchor = None
+        if self.config.pose_prior_weight > 0:
+            rigid_anchor = (pose if prior_pose is None else prior_pose).object2world
+        return self._solve_problem(problem, pose, anchor, rigid_anchor)
 
     # -- internals -----------------------------------------------------------------------
     def _degenerate_result(self, problem: _Problem, pose: Pose, reason: str) -> SolverResult:
@@ -803,7 +822,9 @@ class GaussNewtonSolver:
             joints_at_limit=_joints_at_limit(problem.tree, pose),
         )
 
-    def _solve_problem(self, problem: _Problem, pose: Pose, anchor=None) -> SolverResult:
+    def _solve_problem(
+        self, problem: _Problem, pose: Pose, anchor=None, rigid_anchor=None
+    ) -> SolverResult:
         config = self.config
         tree = problem.tree
         if problem.num_points == 0:
@@ -842,27 +863,16 @@ class GaussNewtonSolver:
                 frozen |= unobserved
         frozen_names = tuple(tree.joint_names[j] for j in np.flatnonzero(frozen))
 
-        # Joint-angle prior (SolverConfig.joint_prior_weight): fixed per-joint strengths from
-        # the first linearisation, so that the augmented cost is one function of the pose.
-        prior_strength = None
-        if anchor is not None:
-            prior_strength = config.joint_prior_weight * np.where(frozen, 0.0, np.diag(h)[6:])
-
-            def with_prior(h, g, cost, pose):
-                offset = pose.joint_angles - anchor
-                h = h.copy()
-                h[6:, 6:] += np.diag(prior_strength)
-                g = g.copy()
-                g[6:] += prior_strength * offset
-                return h, g, cost + float(prior_strength @ offset**2)
-
-            h, g, cost = with_prior(h, g, cost, pose)
+        # Tikhonov priors (SolverConfig.joint_prior_weight, pose_prior_weight): fixed
+        # strengths from the first linearisation, so that the augmented cost is one function
+        # of the pose.
+        prior = _Prior.build(config, h, frozen, pose, center, anchor, rigid_anchor)
+        if prior is not None:
+            h, g, cost = prior.augment(h, g, cost, pose)
 
         def total_cost(pose):
             value = problem.cost(pose)
-            if prior_strength is not None:
-                value += float(prior_strength @ (pose.joint_angles - anchor) ** 2)
-            return value
+            return value if prior is None else value + prior.cost(pose)
 
         cost_history = [cost]
         damping = config.damping
@@ -889,8 +899,8 @@ class GaussNewtonSolver:
                 converged = True
                 break
             new_h, new_g, new_cost, new_center = problem.normal_equations(new_pose)
-            if prior_strength is not None:
-                new_h, new_g, new_cost = with_prior(new_h, new_g, new_cost, new_pose)
+            if prior is not None:
+                new_h, new_g, new_cost = prior.augment(new_h, new_g, new_cost, new_pose)
             if new_cost <= cost * (1.0 + 1e-12) or not config.adaptive_damping:
                 decrease = (cost - new_cost) / cost if cost > 0 else 0.0
                 pose, h, g, center = new_pose, new_h, new_g, new_center
@@ -915,7 +925,7 @@ class GaussNewtonSolver:
                 f"ill-conditioned normal equations (condition number {condition_number:.3g}, "
                 f"limit {config.max_condition_number:.3g}): minimum-norm steps"
             )
-        if prior_strength is not None:
+        if prior is not None:
             # Report the data term of Eq. (4) alone.
             cost = problem.cost(pose)
         rms = float(np.sqrt(max(cost, 0.0) / problem.reference_weight))
@@ -965,6 +975,61 @@ class GaussNewtonSolver:
                 break
             free[6:] &= ~outward
         return _Step(delta, free, truncated)
+
+
+class _Prior:
+    """Tikhonov terms of :class:`SolverConfig` ``joint_prior_weight`` / ``pose_prior_weight``.
+
+    Offsets are in the step's parameters: the centroid's translation, the rotation vector,
+    the joint angles. Their Jacobian is the identity except for the rotation's, the inverse
+    left Jacobian of SO(3)."""
+
+    def __init__(self, strength, anchor, rigid_anchor, centroid_in_object):
+        self.strength = strength  # (D,) zero where no prior acts
+        self.anchor = anchor  # joint angles or None
+        self.rigid_anchor = rigid_anchor  # 4x4 or None
+        self.centroid = centroid_in_object  # homogeneous (4,)
+
+    @classmethod
+    def build(cls, config, h, frozen, pose, center, anchor, rigid_anchor):
+        if anchor is None and rigid_anchor is None:
+            return None
+        strength = np.zeros(h.shape[0])
+        if anchor is not None:
+            strength[6:] = config.joint_prior_weight * np.where(frozen, 0.0, np.diag(h)[6:])
+        centroid = None
+        if rigid_anchor is not None:
+            strength[:6] = config.pose_prior_weight * np.diag(h)[:6]
+            centroid = np.linalg.solve(pose.object2world, np.append(center, 1.0))
+        return cls(strength, anchor, rigid_anchor, centroid)
+
+    def offset(self, pose: Pose):
+        """Offsets from the anchor and the Jacobian of the rotation's (the rest: identity)."""
+        out = np.zeros(self.strength.size)
+        rotation_jacobian = None
+        if self.rigid_anchor is not None:
+            out[:3] = (pose.object2world @ self.centroid - self.rigid_anchor @ self.centroid)[:3]
+            out[3:6] = log_rotation(pose.object2world[:3, :3] @ self.rigid_anchor[:3, :3].T)
+            # d log(exp(omega) R R_anchor^T) / d omega = J_l(log)^-1
+            rotation_jacobian = np.linalg.inv(left_jacobian(out[3:6]))
+        if self.anchor is not None:
+            out[6:] = pose.joint_angles - self.anchor
+        return out, rotation_jacobian
+
+    def cost(self, pose: Pose) -> float:
+        return float(self.strength @ self.offset(pose)[0] ** 2)
+
+    def augment(self, h, g, cost, pose: Pose):
+        offset, rotation_jacobian = self.offset(pose)
+        h = h + np.diag(self.strength)
+        g = g + self.strength * offset
+        if rotation_jacobian is not None:
+            weighted = self.strength[3:6, None] * rotation_jacobian
+            h[3:6, 3:6] += rotation_jacobian.T @ weighted - np.diag(self.strength[3:6])
+            g[3:6] += rotation_jacobian.T @ (self.strength[3:6] * offset[3:6]) - (
+                self.strength[3:6] * offset[3:6]
+            )
+        return h, g, cost + float(self.strength @ offset**2)
 
 
 def _jacobi_scaled(h: np.ndarray):

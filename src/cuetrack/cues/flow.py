@@ -56,7 +56,7 @@ Choices (measured on ``benchmarks/bench_flow.py``, 256 x 240 object regions):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from time import perf_counter
 
 import cv2
@@ -176,6 +176,22 @@ class FlowConfig:
         The confidence is multiplied by d / (d + this), d the distance (pixels) to the edge of
         the mask, where the flow mixes the object's and the surroundings' motion. 0 switches
         the factor off. Not in the paper, see Notes.
+    max_mask_pixels : int
+        An object region Ω1 (``mask``) of more pixels is solved on frames shrunk (area
+        averaging) so that it has about this many, and the flow, energy and confidence are
+        interpolated back onto the full-resolution region of interest (the flow scaled up).
+        The other parameters then apply at the shrunk scale, except κ of the texture factor,
+        which follows the shrunk frames' steeper gradients. The flow's cost grows with the
+        region's pixels, so this bounds it for close or high-resolution objects. 0: always at
+        the frames' resolution. Not in the paper. Default 40 000 (a 200 x 200 px object): on
+        teabox-fast at 1280x960 (object region 69 000 px) one flow with the tracker's settings
+        took 65 instead of 100 ms, its median endpoint error against the model's motion 0.118
+        instead of 0.096 px (20 000: 37 ms, 0.154 px), and tracking the 40 frames with all
+        cues gave 0.17 deg mean rotation error either way. The 640x480 presets (object
+        regions up to 26 000 px) are not affected; on the RBOT-style set only the tea box's
+        closest frames (up to 41 000 px) are shrunk, by at most 1 %, and the success rates at
+        S = 1 / 2 / 3 / 4 went from 98.2 / 97.0 / 94.7 / 88.3 to 98.2 / 97.0 / 94.5 / 88.0 %
+        (one noisy frame each at S = 3 and 4).
 
     Notes
     -----
@@ -231,6 +247,7 @@ class FlowConfig:
     extension_band: int | None = 3
     energy_window_sigma: float = 4.0
     boundary_confidence_px: float = 6.0
+    max_mask_pixels: int = 40_000
 
     def __post_init__(self):
         if self.smoothness_weight is None:
@@ -290,6 +307,7 @@ class FlowConfig:
             "num_sor": (self.num_sor, 1),
             "roi_margin": (self.roi_margin, 0),
             "search_margin": (self.search_margin, 0),
+            "max_mask_pixels": (self.max_mask_pixels, 0),
         }
         for name, (value, lowest) in counts.items():
             if (
@@ -624,7 +642,8 @@ def compute_flow(
     anti-aliased pyramid (σ = 0.6 sqrt(1/f² − 1) per step of factor f, masks by area coverage
     ≥ 0.5, r(x) by area average), 5-point derivative stencils, Catmull-Rom warping of I1 and
     its first derivatives (second derivatives by central differences of the warped ones unless
-    ``warp_second_derivatives``).
+    ``warp_second_derivatives``). An object region of more than ``max_mask_pixels`` pixels is
+    solved on shrunk frames and its fields interpolated back.
     """
     time_start = perf_counter()
     shape = _check_images(image0, image1)
@@ -674,6 +693,13 @@ def compute_flow(
         if not np.all(np.isfinite(flow_start)):
             raise InputError("expected finite values for `initial_flow`, got NaN or inf")
         flow_start = np.ascontiguousarray(flow_start)
+
+    mask_pixels = int(np.count_nonzero(mask_roi))
+    if config.max_mask_pixels and mask_pixels > config.max_mask_pixels:
+        scale = math.sqrt(config.max_mask_pixels / mask_pixels)
+        return _compute_flow_shrunk(
+            image0, image1, mask_roi, weight_roi, roi, flow_start, config, scale, time_start
+        )
 
     # Search window: the ROI plus the motion margin, clipped to the frame.
     margin = config.search_margin
@@ -845,6 +871,87 @@ def compute_flow(
             "total": time_end - time_start,
         },
         num_levels=len(levels),
+    )
+
+
+def _compute_flow_shrunk(
+    image0, image1, mask_roi, weight_roi, roi, flow_start, config, scale, time_start
+) -> FlowResult:
+    """:func:`compute_flow` on frames shrunk by about ``scale`` (``FlowConfig.max_mask_pixels``),
+    its fields interpolated back onto the full-resolution region of interest."""
+    height, width = np.asarray(image0).shape[:2]
+    x0, y0, x1, y1 = roi
+    # the search window of the shrunk solve, in full-resolution pixels
+    margin = math.ceil(config.search_margin / scale)
+    if flow_start is not None:  # the whole region's largest start value: no mask gather
+        margin += math.ceil(np.abs(flow_start).max())
+    sx0, sy0 = max(x0 - margin, 0), max(y0 - margin, 0)
+    sx1, sy1 = min(x1 + margin, width), min(y1 + margin, height)
+    crop_w, crop_h = sx1 - sx0, sy1 - sy0
+    small_w, small_h = max(2, round(crop_w * scale)), max(2, round(crop_h * scale))
+    fx, fy = small_w / crop_w, small_h / crop_h
+
+    def shrink(array):
+        return cv2.resize(np.ascontiguousarray(array, np.float32), (small_w, small_h),
+                          interpolation=cv2.INTER_AREA)
+
+    grey0 = shrink(to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0"))
+    grey1 = shrink(to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1"))
+    mask_crop = np.zeros((crop_h, crop_w), np.uint8)
+    mask_crop[y0 - sy0 : y1 - sy0, x0 - sx0 : x1 - sx0][mask_roi] = 255
+    mask_small = cv2.resize(mask_crop, (small_w, small_h), interpolation=cv2.INTER_AREA) >= 128
+    weight_small = None
+    if not np.all(weight_roi == 1.0):
+        weight_crop = np.ones((crop_h, crop_w), np.float32)
+        weight_crop[y0 - sy0 : y1 - sy0, x0 - sx0 : x1 - sx0] = weight_roi
+        weight_small = np.clip(shrink(weight_crop), 0.0, 1.0)
+    # the shrunk region of interest covers the full one
+    rx0, ry0 = math.floor((x0 - sx0) * fx), math.floor((y0 - sy0) * fy)
+    rx1 = min(math.ceil((x1 - sx0) * fx), small_w)
+    ry1 = min(math.ceil((y1 - sy0) * fy), small_h)
+    if not mask_small[ry0:ry1, rx0:rx1].any():  # a sliver: keep its centre pixel
+        cy, cx = np.argwhere(mask_crop > 0).mean(0)
+        mask_small[min(int(cy * fy), small_h - 1), min(int(cx * fx), small_w - 1)] = True
+        rx0, ry0 = min(rx0, int(cx * fx)), min(ry0, int(cy * fy))
+        rx1, ry1 = max(rx1, int(cx * fx) + 1), max(ry1, int(cy * fy) + 1)
+    initial = None
+    if flow_start is not None:
+        initial = np.zeros((small_h, small_w, 2), np.float32)
+        region = cv2.resize(np.ascontiguousarray(flow_start, np.float32), (rx1 - rx0, ry1 - ry0),
+                            interpolation=cv2.INTER_AREA)
+        initial[ry0:ry1, rx0:rx1] = region * np.array([fx, fy], np.float32)
+    small = compute_flow(
+        grey0, grey1, mask_small, weight_small, (rx0, ry0, rx1, ry1),
+        replace(
+            config,
+            max_mask_pixels=0,
+            # κ is in (grey value / pixel)²: the shrunk frames' gradients are steeper
+            texture_weight_scale=config.texture_weight_scale / (fx * fy),
+        ),
+        initial,
+    )
+    # full-resolution ROI pixel centres in the shrunk ROI's pixel coordinates
+    cols = ((np.arange(x0, x1) - sx0 + 0.5) * fx - 0.5 - rx0).astype(np.float32)
+    rows = ((np.arange(y0, y1) - sy0 + 0.5) * fy - 0.5 - ry0).astype(np.float32)
+    map_x = np.broadcast_to(cols[None, :], mask_roi.shape).copy()
+    map_y = np.broadcast_to(rows[:, None], mask_roi.shape).copy()
+
+    def grow(field, interpolation=cv2.INTER_LINEAR):
+        return cv2.remap(np.ascontiguousarray(field, np.float32), map_x, map_y, interpolation,
+                         borderMode=cv2.BORDER_REPLICATE).astype(np.float64)
+
+    flow = np.stack([grow(small.flow[..., 0]) / fx, grow(small.flow[..., 1]) / fy], axis=-1)
+    confidence = np.where(mask_roi, np.maximum(grow(small.confidence), 0.0), 0.0)
+    energy = grow(np.where(small.mask, small.energy_density, np.inf), cv2.INTER_NEAREST)
+    energy = np.where(mask_roi, energy, np.nan)
+    confidence = np.where(np.isfinite(energy), confidence, 0.0)
+    texture = None if small.texture_weight is None else grow(small.texture_weight)
+    timings = dict(small.timings)
+    timings["total"] = perf_counter() - time_start
+    return FlowResult(
+        flow=flow, roi=roi, mask=mask_roi.copy(), energy_density=energy, confidence=confidence,
+        image_shape=(height, width), timings=timings, num_levels=small.num_levels,
+        texture_weight=texture,
     )
 
 

@@ -205,6 +205,9 @@ class KinematicTree:
         points_model = np.asarray(points_model, dtype=np.float64)
         segment_ids = np.asarray(segment_ids, dtype=np.int64)
         transforms = self.segment_transforms(pose)
+        if len(transforms) == 1:  # rigid: one transform for every point
+            t = transforms[0]
+            return points_model @ t[:3, :3].T + t[:3, 3]
         t = transforms[segment_ids]
         return np.einsum("nij,nj->ni", t[:, :3, :3], points_model) + t[:, :3, 3]
 

@@ -90,7 +90,9 @@ def log_rotation(rotation) -> np.ndarray:
     return axis_sin * (theta / np.sin(theta))
 
 
-def _left_jacobian(omega: np.ndarray) -> np.ndarray:
+def left_jacobian(omega: np.ndarray) -> np.ndarray:
+    """Left Jacobian of SO(3) at the rotation vector ``omega``:
+    ``exp(omega + d) ~ exp(left_jacobian(omega) d) exp(omega)``."""
     theta = float(np.linalg.norm(omega))
     k = skew(omega)
     if theta < 1e-5:
@@ -107,7 +109,7 @@ def exp_twist(xi) -> np.ndarray:
     xi = check_array(xi, (6,), "xi")
     out = np.eye(4)
     out[:3, :3] = exp_rotation(xi[3:])
-    out[:3, 3] = _left_jacobian(xi[3:]) @ xi[:3]
+    out[:3, 3] = left_jacobian(xi[3:]) @ xi[:3]
     return out
 
 
@@ -115,7 +117,7 @@ def log_transform(transform) -> np.ndarray:
     """Inverse of :func:`exp_twist`: 4x4 rigid motion -> twist (6,) with |omega| <= pi."""
     t = check_array(transform, (4, 4), "transform")
     omega = log_rotation(t[:3, :3])
-    v = np.linalg.solve(_left_jacobian(omega), t[:3, 3])
+    v = np.linalg.solve(left_jacobian(omega), t[:3, 3])
     return np.concatenate([v, omega])
 
 

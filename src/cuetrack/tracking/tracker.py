@@ -946,6 +946,7 @@ class Tracker:
         min_rounds = cfg.refinement_keep_best_min_rounds
         keep_best = bool(min_rounds) and occluded and frame_images is not None
         visited = []  # with keep_best: (pose, renders) each round started from
+        start_pose = pose  # anchor of the solver's priors (SolverConfig.*_prior_weight)
         for round_index in range(cfg.max_refinement_iter):
             if round_index > 0:
                 renders = self._render_all(pose)
@@ -967,7 +968,9 @@ class Tracker:
             fused = fuse(rounds.contour_corrs, flow_corrs, sift_corrs, cfg.fusion)
             if not fused:
                 break
-            result = self.solver.solve(self.model, self.cameras, fused, pose)
+            result = self.solver.solve(
+                self.model, self.cameras, fused, pose, prior_pose=start_pose
+            )
             rounds.num_rounds += 1
             if not result.pose_estimated:
                 rounds.solve = result
