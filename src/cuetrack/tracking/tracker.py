@@ -336,6 +336,19 @@ and 0.79 / 0.75 / 0.76 / 0.93 deg at 640x480: the lengths differ by a few hundre
 (interleaved, 640x480, all cues): full body in 4 views 1.30 -> 1.75 s at 120 fps and 1.45 ->
 2.50 s at 24 fps, upper body in 2 views 0.64 -> 1.24 s.
 
+Tried against drift under occlusion and noise, and not adopted (RBOT-style set, 100 frames,
+success at S = 1 / 2 / 3 / 4; the defaults gave 98.2 / 97.0 / 94.7 / 88.3 %). Where the
+RBOT-style teapot is partly hidden, its rotation drifts by about 0.4 deg per frame while the
+translation stays within 1 mm; the true occlusion masks in place of the detector's did not
+help (5 failures in 99 frames either way), so the cause is the silhouette, not the detector.
+(1) A Tikhonov prior of every refinement round toward the prediction
+(``SolverConfig.pose_prior_weight``): see its entry. (2) More keyframes for the SIFT anchors
+(a new one wherever the view has turned by 20 deg from each stored one, up to 24 per camera,
+the 2 nearest matched): 98.0 / 97.0 / 93.9 / 87.3 %, teapot turntable 1.41 -> 1.49 deg (the
+keyframes inherit the error of the pose they were taken at). (3) Steps after a frame's first
+reusing its densities instead of re-estimating them: region only 43 -> 38 ms per frame
+(stereo-noise), but 97.8 / 96.3 / 94.1 / 84.6 % (noisy at S = 4: 87.5 -> 77.1 %).
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
 cameras), when the refinement used every allowed round without settling
