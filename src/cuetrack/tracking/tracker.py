@@ -426,6 +426,7 @@ class _Rounds:
     exhausted: bool = False  # every allowed round ran without the pose settling
     solve: object = None  # the last kept round's SolverResult
     contour_corrs: list = field(default_factory=list)
+    renders: list | None = None  # renders of ``pose`` where the rounds made them, else None
 
 
 def segment_parents(tree) -> np.ndarray:
@@ -830,6 +831,7 @@ class Tracker:
         t0 = time.perf_counter()
         num_refinements = 0
         exhausted = False  # every allowed round ran without the pose settling
+        final_renders = None  # renders of the refined pose, where the refinement made them
         region_diag = {}
         last_solve = prediction
         contour_corrs: list[Correspondences] = []
@@ -881,7 +883,7 @@ class Tracker:
                     again.num_rounds += rounds.num_rounds
                     again.solve = again.solve or rounds.solve
                     rounds = again
-            pose, contour_corrs = rounds.pose, rounds.contour_corrs
+            pose, contour_corrs, final_renders = rounds.pose, rounds.contour_corrs, rounds.renders
             num_refinements, exhausted = rounds.num_rounds, rounds.exhausted
             if rounds.solve is not None:
                 last_solve = rounds.solve
@@ -892,7 +894,7 @@ class Tracker:
 
         # Step 6: renders at the final pose, occlusion detection and appearance update.
         t0 = time.perf_counter()
-        renders = self._render_all(pose)
+        renders = final_renders if final_renders is not None else self._render_all(pose)
         left_every_view = not any(r.mask.any() for r in renders) and any(r.mask.any() for r in self._renders)
         if left_every_view:
             # an object seen in the last frame cannot have left every view in one frame: the
@@ -1024,7 +1026,7 @@ class Tracker:
             scores = self._silhouette_scores([r for _, r in visited], *frame_images)
             if scores is not None:
                 best_round = int(np.argmax(scores))
-                pose = visited[best_round][0]
+                pose, rounds.renders = visited[best_round]
                 diagnostics["refinement_kept_round"] = best_round
         rounds.pose = pose
         return rounds
