@@ -132,6 +132,66 @@ def test_shifted_histogram_distance():
     assert shifted_histogram_distance(half, np.roll(half, 1, axis=1), 1)[0] == pytest.approx(0.5)
 
 
+def test_compiled_patch_distances_match_the_histogram_functions():
+    """The detector's compiled Eq. (9) (both histograms and their distance in one pass, the
+    largest over the channels) gives what the reference functions give channel by channel."""
+    from cuetrack.cues.occlusion import _patch_distances_kernel
+
+    rng = np.random.default_rng(3)
+    count, size, channels = 40, 25, 3
+    stored = rng.uniform(0, 255, (count, channels * size)).astype(np.float32)
+    current = np.clip(stored + rng.normal(0, 30, stored.shape), 0, 255).astype(np.float32)
+    current[:5] = rng.uniform(0, 255, (5, channels * size))  # unrelated patches
+    weights = (rng.uniform(size=stored.shape) > 0.3).astype(np.float32)
+    weights[6] = 0.0  # nothing of this patch left inside the silhouette
+    for shift in (0, 2):
+        for soft in (True, False):
+            distances, totals = np.zeros(count), np.zeros(count)
+            _patch_distances_kernel(current, stored, weights, channels, 16, soft, shift, distances, totals)
+            per_channel = []
+            for k in range(channels):
+                part = slice(k * size, (k + 1) * size)
+                hist_a, total = patch_histograms(stored[:, part], weights[:, part], 16, soft)
+                hist_b, _ = patch_histograms(current[:, part], weights[:, part], 16, soft)
+                per_channel.append(shifted_histogram_distance(hist_a, hist_b, shift))
+                if k == 0:
+                    np.testing.assert_allclose(totals, total)
+            np.testing.assert_allclose(distances, np.max(per_channel, axis=0), atol=1e-9)
+    assert distances[6] == 0.0 and distances[:5].min() > distances[10:].max() - 0.2
+
+
+def test_colour_finds_an_occluder_that_grey_values_miss():
+    """A green board in front of a red surface of the same grey value: found with
+    ``colour``, invisible in grey values."""
+    size = 64
+    yy, xx = np.mgrid[0:size, 0:size]
+    red, green = np.array([200.0, 40.0, 40.0]), np.array([30.0, 0.0, 30.0])
+    green[1] = (0.299 * (red[0] - 30.0) + 0.587 * red[1] + 0.114 * (red[2] - 30.0)) / 0.587  # same luma
+    texture = 20.0 * np.sin(xx / 3.0)[..., None]
+    surface = np.clip(red + texture, 0, 255)
+    occluded = surface.copy()
+    board = (xx >= 32)
+    occluded[board] = np.clip(green + texture, 0, 255)[board]
+    vertices = np.stack(np.meshgrid(np.arange(8, 57, 8.0), np.arange(8, 57, 8.0)), -1).reshape(-1, 2)
+    visible = np.ones(len(vertices), bool)
+    behind = vertices[:, 0] >= 36
+    np.testing.assert_allclose(to_grey(surface.astype(np.float32))[board],
+                               to_grey(occluded.astype(np.float32))[board], atol=1.0)
+    for colour, found in ((True, True), (False, False)):
+        model = AppearanceModel(len(vertices), 1, config=OcclusionConfig(colour=colour))
+        model.initialise(0, surface.astype(np.float32), vertices, visible)
+        assert model.num_channels == (3 if colour else 1)
+        hit, _ = model.detect(0, occluded.astype(np.float32), vertices, visible)
+        if found:
+            assert hit[behind].all() and not hit[vertices[:, 0] <= 24].any()
+        else:
+            assert not hit.any()
+    with pytest.raises(InputError, match="colour images"):
+        model = AppearanceModel(len(vertices), 1, config=OcclusionConfig(colour=True))
+        model.initialise(0, surface.astype(np.float32), vertices, visible)
+        model.detect(0, to_grey(occluded.astype(np.float32)), vertices, visible)
+
+
 def test_effective_threshold_rises_with_a_global_change():
     rng = np.random.default_rng(3)
     config = OcclusionConfig(threshold=0.5, outlier_mads=3.0, max_threshold=0.8)
@@ -403,3 +463,31 @@ def test_spread_vertices_keeps_an_even_subset():
     assert distance.max() < 0.02
     assert keep[:4000].sum() < 0.75 * keep.sum()  # not proportional to the vertex density (91 %)
     assert spread_vertices(vertices, 0).all() and spread_vertices(vertices[:200], 300).all()
+
+
+def test_detector_on_a_rendered_object_finds_the_occluder_and_stays_quiet_without_it(tmp_path):
+    """``benchmarks/bench_occlusion.py``'s measurement on a small RBOT-style set: the detector
+    run along the true poses flags mostly truly occluded pixels, finds a good part of them, and
+    flags almost nothing where no occluder is."""
+    import sys
+    from pathlib import Path
+
+    from cuetrack.io.sequence import open_sequence
+    from cuetrack.synth import write_preset
+    from cuetrack.tracking.run import build_config
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_occlusion import detector_counts
+
+    write_preset("rbot-style", tmp_path / "set", seed=1, frames=8, size="160x128", object_name="spot",
+                 progress=False)
+    config = build_config(None, [], None)
+    tp, fp, fn, silhouette = detector_counts(open_sequence(tmp_path / "set" / "d_occlusion"), config, 8)
+    # measured: 695 true, 0 false positives, 448 missed of 8938 silhouette pixels
+    assert tp + fn > 0.05 * silhouette  # the occluder does hide part of the object
+    assert tp / max(tp + fp, 1) > 0.8
+    assert tp / max(tp + fn, 1) > 0.4
+    _, fp_regular, _, silhouette_regular = detector_counts(
+        open_sequence(tmp_path / "set" / "a_regular"), config, 8
+    )
+    assert fp_regular < 0.01 * silhouette_regular

@@ -13,12 +13,14 @@ their appearance, ``f_t = (1 − a) f_{t−1} + a I`` (Eq. 10); occluded ones ke
 (each silhouette pixel takes the decision of its nearest projected visible vertex).
 
 The OCR of the paper lost the threshold and ``a``; the defaults of :class:`OcclusionConfig`
-come from the precision/recall experiment in ``benchmarks/bench_sift.py``.
+come from the precision/recall experiments of ``benchmarks/bench_sift.py`` (planar textures)
+and ``benchmarks/bench_occlusion.py`` (shaded 3D objects) and from tracking.
 
 Two additions keep the detector from taking the object's own change of appearance for an
 occluder (both switchable, see :class:`OcclusionConfig`): the threshold rises with the spread
 of the frame's distances (``outlier_mads``, ``max_threshold``), and a vertex occluded for more
-than ``max_occluded_frames`` updates takes the current view as its appearance.
+than ``max_occluded_frames`` updates takes the current view as its appearance. With
+``colour``, colour images are compared channel by channel (``d`` the largest of the three).
 """
 
 from __future__ import annotations
@@ -81,7 +83,8 @@ class OcclusionConfig:
         sweep of ``benchmarks/bench_sift.py``.
     update_rate : float
         ``a`` of Eq. (10), the weight of the current image in the appearance update (value
-        lost in the OCR). Default 0.2 (same experiment).
+        lost in the OCR). Default 0.35, chosen on shaded 3D objects and on tracking (see
+        Notes; 0.2 was best on the planar textures of ``bench_sift.py``).
     patch_size : int
         Side of the square grey-value patch around each projected vertex, odd. Default 9.
     num_bins : int
@@ -130,6 +133,12 @@ class OcclusionConfig:
         histogram by up to this many bins (:func:`shifted_histogram_distance`): a brightness
         change of the object's own surface then costs little. Default 0 (Eq. 9 as it is):
         measured, 2 bins also hide real occluders (see Notes).
+    colour : bool
+        Not in the paper (grey-value images). With colour images, Eq. (9) compares each of
+        the three channels' histograms, and ``d`` is the largest of the three distances: an
+        occluder as bright as the surface it hides but of another colour has the same grey
+        values. Grey images are tested as before. Default False: it finds more of the
+        occluders but also more noise (see Notes), at 1.5 times the detector's cost.
 
     Notes
     -----
@@ -151,10 +160,37 @@ class OcclusionConfig:
     70 % after fifteen (frozen appearances), and the contour and flow lost those pixels.
     ``shift_tolerance_bins = 2`` helped there as much but lowered the distances of real
     occluders (median 0.89 to 0.75 on the ``occluders`` preset) and lost them.
+
+    On shaded 3D objects the detector is much weaker than on those planar textures
+    (``benchmarks/bench_occlusion.py``: the four RBOT-style objects along their true poses, 59
+    frames, pooled pixels). With ``update_rate = 0.2``: precision 0.50, recall 0.40, F1 0.44,
+    and 4.4 % of an unoccluded silhouette flagged. The misses are mostly where the occluder
+    moves with the object: its vertices expire after ``max_occluded_frames`` and learn the
+    occluder. The false alarms are single vertices' cells on large untextured faces, whose
+    peaked histograms jump a bin as the shading changes while a slow update lags behind. With
+    0.35 (the default): precision 0.55, recall 0.42, F1 0.48, false alarms 2.6 %; with 0.5:
+    0.60, 0.40, 0.48, 1.5 %. Other settings give 0.38-0.49: ``max_occluded_frames = 0`` 0.46
+    (recall 0.65, false alarms 15 %), ``outlier_mads = 0`` or ``patch_size = 5`` 0.49.
+    ``colour`` (with 0.5) reaches 0.62 (precision 0.64, recall 0.61, false alarms 2.0 %).
+
+    On tracking, ``update_rate`` 0.2 / 0.35 / 0.5. RBOT-style set (``cuetrack bench --suite
+    rbot``, 4 objects x 4 variants, 100 frames), success at S = 1 / 2 / 3 / 4: occlusion 93.2 /
+    89.3 / 84.1 / 69.8 | 93.7 / 89.8 / 84.8 / 77.1 | 93.4 / 90.3 / 86.4 / 76.0 %, noisy 99.5 /
+    99.0 / 94.7 / 86.5 | 99.7 / 98.0 / 92.4 / 83.3 | 99.7 / 99.0 / 94.7 / 87.5, dynamic light at
+    S = 4 96.9 | 95.8 | 94.8, regular 99.0 | 100 | 100 at S = 4 (the four variants' mean 98.2 /
+    97.0 / 94.5 / 88.0 | 98.3 / 97.0 / 94.1 / 89.1 | 98.3 / 97.2 / 95.1 / 89.6). The same
+    occlusion scenes tracked without resets (``--suite bop``), ADD AUC of the four objects
+    33.2 | 52.8 | 44.7 %. Teapot turntable, mean rotation error clean 1.41 | 1.29 | 1.27 deg,
+    with 50 % uniform noise 2.73 | 2.81 | 3.12 deg (the faster update takes in more of what
+    the noise filter leaves); occluders preset 0.60 | 0.58 | 0.54 deg, 0.75 | 0.66 | 0.71 mm;
+    puncher-noise 1.49 | 1.49 | 1.56 deg. ``colour`` with 0.5 on the RBOT-style set: occlusion
+    93.9 / 92.9 / 87.9 / 78.1 %, but noisy 99.7 / 98.0 / 93.9 / 81.2 (a channel's noise is
+    larger than the grey value's, and the largest of three distances takes the worst) and
+    dynamic light 93.8 at S = 4.
     """
 
     threshold: float = 0.5
-    update_rate: float = 0.2
+    update_rate: float = 0.35
     patch_size: int = 9
     num_bins: int = 16
     soft_binning: bool = True
@@ -165,6 +201,7 @@ class OcclusionConfig:
     max_occluded_frames: int = 5
     max_vertices: int = 3000
     shift_tolerance_bins: int = 0
+    colour: bool = False
 
     def __post_init__(self):
         if not 0.0 <= self.threshold <= 1.0:
@@ -215,13 +252,15 @@ class OcclusionConfig:
 
 @njit(cache=True)
 def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, constant_border, out):
-    """Bilinear samples of ``image`` on a ``patch_size``² grid (1 px step) around each centre.
+    """Bilinear samples of each channel of ``image`` (H, W, K) on a ``patch_size``² grid (1 px
+    step) around each centre, into ``out[n, k·P² + j·P + i]``.
 
     Centres are shifted by ``-offset`` first (image is a crop starting there). Outside the
     image: nearest edge value, or 0 when ``constant_border``.
     """
-    height, width = image.shape
+    height, width, channels = image.shape
     half = patch_size // 2
+    size = patch_size * patch_size
     for n in range(centres.shape[0]):
         cx = centres[n, 0] - offset_x
         cy = centres[n, 1] - offset_y
@@ -232,7 +271,8 @@ def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, const
                 if constant_border and (
                     x < -0.5 or y < -0.5 or x > width - 0.5 or y > height - 0.5
                 ):
-                    out[n, j * patch_size + i] = 0.0
+                    for k in range(channels):
+                        out[n, k * size + j * patch_size + i] = 0.0
                     continue
                 xc = min(max(x, 0.0), width - 1.0)
                 yc = min(max(y, 0.0), height - 1.0)
@@ -242,9 +282,32 @@ def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, const
                 y1 = min(y0 + 1, height - 1)
                 fx = xc - x0
                 fy = yc - y0
-                top = (1.0 - fx) * image[y0, x0] + fx * image[y0, x1]
-                bottom = (1.0 - fx) * image[y1, x0] + fx * image[y1, x1]
-                out[n, j * patch_size + i] = (1.0 - fy) * top + fy * bottom
+                for k in range(channels):
+                    top = (1.0 - fx) * image[y0, x0, k] + fx * image[y0, x1, k]
+                    bottom = (1.0 - fx) * image[y1, x0, k] + fx * image[y1, x1, k]
+                    out[n, k * size + j * patch_size + i] = (1.0 - fy) * top + fy * bottom
+
+
+@njit(cache=True)
+def _add_to_histogram(hist, value, w, scale, num_bins, soft):
+    """One weighted sample (0–255) into ``hist``; with ``soft`` split between the two nearest
+    bin centres."""
+    if soft:
+        # bin b has its centre at (b + 0.5) / scale
+        v = value * scale - 0.5
+        b0 = int(np.floor(v))
+        if b0 < 0:
+            hist[0] += w
+        elif b0 >= num_bins - 1:
+            hist[num_bins - 1] += w
+        else:
+            f = v - b0
+            hist[b0] += w * (1.0 - f)
+            hist[b0 + 1] += w * f
+    else:
+        b = int(value * scale)
+        b = min(max(b, 0), num_bins - 1)
+        hist[b] += w
 
 
 @njit(cache=True)
@@ -258,26 +321,70 @@ def _histograms_kernel(values, weights, num_bins, soft, out, totals):
             if w <= 0.0:
                 continue
             total += w
-            if soft:
-                # bin b has its centre at (b + 0.5) / scale
-                v = values[n, k] * scale - 0.5
-                b0 = int(np.floor(v))
-                if b0 < 0:
-                    out[n, 0] += w
-                elif b0 >= num_bins - 1:
-                    out[n, num_bins - 1] += w
-                else:
-                    f = v - b0
-                    out[n, b0] += w * (1.0 - f)
-                    out[n, b0 + 1] += w * f
-            else:
-                b = int(values[n, k] * scale)
-                b = min(max(b, 0), num_bins - 1)
-                out[n, b] += w
+            _add_to_histogram(out[n], values[n, k], w, scale, num_bins, soft)
         totals[n] = total
         if total > 0.0:
             for b in range(num_bins):
                 out[n, b] /= total
+
+
+@njit(cache=True)
+def _patch_distances_kernel(current, stored, weights, channels, num_bins, soft, max_shift, distances, totals):
+    """Eq. (9) for each row: the histograms of the current and the stored patch under the
+    same pixel weights, channel by channel (rows hold K patches of P² values), compared as
+    :func:`shifted_histogram_distance` does; ``distances[n]`` the largest over the channels,
+    ``totals[n]`` the weight of one channel's patch."""
+    scale = num_bins / 256.0
+    size = current.shape[1] // channels
+    hist_a = np.zeros(num_bins)
+    hist_b = np.zeros(num_bins)
+    for n in range(current.shape[0]):
+        largest = 0.0
+        for k in range(channels):
+            hist_a[:] = 0.0
+            hist_b[:] = 0.0
+            total = 0.0
+            for j in range(k * size, (k + 1) * size):
+                w = weights[n, j]
+                if w <= 0.0:
+                    continue
+                total += w
+                _add_to_histogram(hist_a, stored[n, j], w, scale, num_bins, soft)
+                _add_to_histogram(hist_b, current[n, j], w, scale, num_bins, soft)
+            if k == 0:
+                totals[n] = total
+            if total <= 0.0:
+                best = 0.0
+            else:
+                hist_a /= total
+                hist_b /= total
+                best = 0.0
+                for b in range(num_bins):
+                    best += abs(hist_a[b] - hist_b[b])
+                best *= 0.5
+                for shift in range(1, min(max_shift, num_bins - 1) + 1):
+                    for direction in range(2):
+                        kept = 0.0
+                        lost = 2.0  # both histograms sum to 1; the kept mass is taken off below
+                        for b in range(num_bins - shift):
+                            a_value = hist_a[b + shift] if direction == 0 else hist_a[b]
+                            b_value = hist_b[b] if direction == 0 else hist_b[b + shift]
+                            kept += abs(a_value - b_value)
+                            lost -= a_value + b_value
+                        best = min(best, 0.5 * (kept + lost))
+            largest = max(largest, min(best, 1.0))
+        distances[n] = largest
+
+
+@njit(cache=True)
+def _blend_kernel(patches, patch_weights, index, values, weights, rate):
+    """Eq. (10) in place at rows ``index``: ``f = (1 − a) f + a I`` for patches and weights."""
+    keep = 1.0 - rate
+    for r in range(index.shape[0]):
+        i = index[r]
+        for j in range(patches.shape[1]):
+            patches[i, j] = keep * patches[i, j] + rate * values[r, j]
+            patch_weights[i, j] = keep * patch_weights[i, j] + rate * weights[r, j]
 
 
 # --------------------------------------------------------------------------------------------
@@ -287,12 +394,12 @@ def _histograms_kernel(values, weights, num_bins, soft, out, totals):
 def extract_patches(
     image, centres, patch_size: int, *, offset=(0, 0), constant_border: bool = False
 ) -> np.ndarray:
-    """Grey-value patches around sub-pixel centres, bilinear, vectorised.
+    """Patches around sub-pixel centres, bilinear, compiled.
 
     Parameters
     ----------
-    image : (H, W) array
-        Grey values (or a mask as floats).
+    image : (H, W) or (H, W, K) array
+        Grey values (or a mask as floats), or K channels.
     centres : (N, 2) float
         Patch centres ``(x, y)`` in the coordinates of the full image.
     patch_size : int
@@ -304,12 +411,15 @@ def extract_patches(
 
     Returns
     -------
-    (N, patch_size²) float32
-        Row-major patches.
+    (N, K·patch_size²) float32
+        Row-major patches, channel after channel (K = 1 for an (H, W) image).
     """
+    image = np.asarray(image)
+    if image.ndim == 2:
+        image = image[:, :, None]
     image = np.ascontiguousarray(image, dtype=np.float32)
     centres = np.ascontiguousarray(centres, dtype=np.float64)
-    out = np.empty((centres.shape[0], patch_size * patch_size), np.float32)
+    out = np.empty((centres.shape[0], image.shape[2] * patch_size * patch_size), np.float32)
     if centres.shape[0]:
         _sample_patches_kernel(
             image,
@@ -465,9 +575,12 @@ class AppearanceModel:
 
     Attributes
     ----------
-    patches : (C, V, P²) float32
-        Stored grey-value patches.
-    patch_weights : (C, V, P²) float32
+    num_channels : int
+        K, channels compared: 1 (grey values), or 3 once colour images arrive with
+        ``config.colour``.
+    patches : (C, V, K·P²) float32
+        Stored patches, channel after channel.
+    patch_weights : (C, V, K·P²) float32
         How much each stored pixel belonged to the object's silhouette (1 without masks).
     valid : (C, V) bool
         Whether a vertex has an appearance in a camera yet.
@@ -499,9 +612,7 @@ class AppearanceModel:
         self.config = config
         self.num_vertices = int(num_vertices)
         self.num_cameras = int(num_cameras)
-        size = config.patch_size * config.patch_size
-        self.patches = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
-        self.patch_weights = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
+        self._allocate(1)
         self.valid = np.zeros((self.num_cameras, self.num_vertices), bool)
         self.occluded_frames = np.zeros((self.num_cameras, self.num_vertices), np.int64)
         self.last_occluded = np.zeros((self.num_cameras, self.num_vertices), bool)
@@ -510,16 +621,43 @@ class AppearanceModel:
     def patch_size(self) -> int:
         return self.config.patch_size
 
+    def _allocate(self, num_channels: int) -> None:
+        self.num_channels = int(num_channels)
+        size = self.num_channels * self.config.patch_size * self.config.patch_size
+        self.patches = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
+        self.patch_weights = np.zeros((self.num_cameras, self.num_vertices, size), np.float32)
+
     # -- checks ------------------------------------------------------------------------------
+
+    def _compared_image(self, image) -> np.ndarray:
+        """The image as compared: (H, W) float32 grey values, or (H, W, 3) for a colour image
+        with ``config.colour``. The first image with no appearance stored fixes K; later colour
+        images are compared in grey values by a grey model, grey ones are refused by a colour one."""
+        array = np.asarray(image)
+        colour = (
+            self.config.colour and array.ndim == 3 and array.shape[2] in (3, 4)
+            and array.shape[0] > 0 and array.shape[1] > 0
+        )
+        if not self.valid.any():
+            if (3 if colour else 1) != self.num_channels:
+                self._allocate(3 if colour else 1)
+        elif self.num_channels == 1:
+            colour = False
+        elif not colour:
+            raise InputError(
+                f"expected colour images like the earlier ones for `image`, got shape {array.shape}"
+            )
+        if colour:
+            return array[..., :3]
+        grey = to_grey(array, "image")
+        return grey if grey.dtype == np.float32 else grey.astype(np.float32)
 
     def _inputs(self, camera_index, image, vertices_pixels, selection, selection_name):
         if not 0 <= int(camera_index) < self.num_cameras:
             raise InputError(
                 f"expected a camera index in [0, {self.num_cameras}) for `camera_index`, got {camera_index}"
             )
-        grey = to_grey(image, "image")
-        if grey.dtype != np.float32:
-            grey = grey.astype(np.float32)
+        grey = self._compared_image(image)
         pixels = check_array(
             vertices_pixels, (self.num_vertices, 2), "vertices_pixels", finite=False
         )
@@ -528,7 +666,7 @@ class AppearanceModel:
             raise ShapeError(
                 f"expected shape ({self.num_vertices},) for `{selection_name}`, got {selection.shape}"
             )
-        height, width = grey.shape
+        height, width = grey.shape[:2]
         inside = (
             np.all(np.isfinite(pixels), axis=1)
             & (pixels[:, 0] >= -0.5)
@@ -538,16 +676,31 @@ class AppearanceModel:
         )
         return int(camera_index), grey, pixels, np.flatnonzero(selection.astype(bool) & inside)
 
-    def _sample(self, grey, pixels, index, mask, roi):
+    def _sample(self, image, pixels, index, mask, roi):
+        """(N, K·P²) patches at ``pixels[index]`` and their silhouette weights."""
         size = self.config.patch_size
-        values = extract_patches(grey, pixels[index], size)
-        mask_image, offset = _mask_geometry(mask, roi, grey.shape[0], grey.shape[1], "mask")
+        centres = pixels[index]
+        if image.ndim == 2:
+            values = extract_patches(image, centres, size)
+        elif len(centres) == 0:
+            values = np.zeros((0, 3 * size * size), np.float32)
+        else:
+            # only the crop that holds every patch is converted (same samples as the whole
+            # image's, edges included)
+            height, width = image.shape[:2]
+            reach = size // 2 + 2
+            x0 = int(np.clip(np.floor(centres[:, 0].min()) - reach, 0, width - 1))
+            y0 = int(np.clip(np.floor(centres[:, 1].min()) - reach, 0, height - 1))
+            x1 = int(np.clip(np.ceil(centres[:, 0].max()) + reach + 1, x0 + 1, width))
+            y1 = int(np.clip(np.ceil(centres[:, 1].max()) + reach + 1, y0 + 1, height))
+            values = extract_patches(image[y0:y1, x0:x1], centres, size, offset=(x0, y0))
+        mask_image, offset = _mask_geometry(mask, roi, image.shape[0], image.shape[1], "mask")
         if mask_image is None:
             weights = np.ones_like(values)
         else:
-            weights = extract_patches(
-                mask_image, pixels[index], size, offset=offset, constant_border=True
-            )
+            weights = extract_patches(mask_image, centres, size, offset=offset, constant_border=True)
+            if self.num_channels > 1:
+                weights = np.tile(weights, (1, self.num_channels))
         return values, weights
 
     # -- Section III-C -----------------------------------------------------------------------
@@ -634,13 +787,19 @@ class AppearanceModel:
         distances = np.full(self.num_vertices, np.nan)
         occluded = np.zeros(self.num_vertices, bool)
         config = self.config
-        weights = weights * self.patch_weights[camera, index]
-        hist_b, totals = patch_histograms(values, weights, config.num_bins, config.soft_binning)
-        hist_a, _ = patch_histograms(
-            self.patches[camera, index], weights, config.num_bins, config.soft_binning
-        )
-        tested = totals >= config.min_patch_fraction * values.shape[1]
-        d = shifted_histogram_distance(hist_a, hist_b, config.shift_tolerance_bins)[tested]  # Eq. (9)
+        size = values.shape[1] // self.num_channels
+        d = np.zeros(len(index))
+        totals = np.zeros(len(index))
+        if len(index):
+            # Eq. (9) per channel (histograms under the same pixel weights), the largest of them
+            _patch_distances_kernel(
+                np.ascontiguousarray(values, dtype=np.float32), self.patches[camera, index],
+                np.ascontiguousarray(weights * self.patch_weights[camera, index], dtype=np.float32),
+                self.num_channels, int(config.num_bins), bool(config.soft_binning),
+                int(config.shift_tolerance_bins), d, totals,
+            )
+        tested = totals >= config.min_patch_fraction * size
+        d = d[tested]
         index = index[tested]
         distances[index] = d
         # the robust statistics of the object's own change come from the vertices that were
@@ -721,14 +880,15 @@ class AppearanceModel:
         """Eq. (10) at vertices ``index`` with their current patches."""
         if index.size == 0:
             return
-        a = self.config.update_rate
         old = self.valid[camera, index]
         blended = index[old]
         fresh = index[~old]
-        self.patches[camera, blended] = (1.0 - a) * self.patches[camera, blended] + a * values[old]
-        self.patch_weights[camera, blended] = (1.0 - a) * self.patch_weights[
-            camera, blended
-        ] + a * weights[old]
+        if blended.size:
+            _blend_kernel(
+                self.patches[camera], self.patch_weights[camera], np.ascontiguousarray(blended),
+                np.ascontiguousarray(values[old], dtype=np.float32),
+                np.ascontiguousarray(weights[old], dtype=np.float32), float(self.config.update_rate),
+            )
         self.patches[camera, fresh] = values[~old]
         self.patch_weights[camera, fresh] = weights[~old]
         self.valid[camera, index] = True

@@ -348,6 +348,19 @@ the 2 nearest matched): 98.0 / 97.0 / 93.9 / 87.3 %, teapot turntable 1.41 -> 1.
 keyframes inherit the error of the pose they were taken at). (3) Steps after a frame's first
 reusing its densities instead of re-estimating them: region only 43 -> 38 ms per frame
 (stereo-noise), but 97.8 / 96.3 / 94.1 / 84.6 % (noisy at S = 4: 87.5 -> 77.1 %).
+Tracked without resets, the drift is a rotation about an axis in the image plane, which the
+silhouette left visible barely constrains. The teapot, its spout hidden, turns about the
+camera's vertical axis at +2.5 deg per frame and is tracked at about +2.0. The toy car, its
+rear hidden, tips about the horizontal axis and drifts by 1 deg per frame from frame 10. So
+only the texture cues can hold those rotations, and on the teapot they cannot. Its interior is
+untextured and shaded, and there the optical flow overestimates the image motion by 10-20 %
+(OpenCV's DIS flow does the same, 0.8 px at 3-8 px of motion: brightness constancy leaves it
+ambiguous). SIFT keeps 7-12 matches. With true occlusion masks the teapot drifts the same way
+(7 deg by frame 12). A better detector (colour, see ``OcclusionConfig``), constant-velocity
+extrapolation (``motion_model`` 0.5 or 1) or the settings of the README's row changed the
+frames where the objects are first lost by at most 3 (teapot 16-19, car 15-23, spot 32-33, tea
+box 33-40). The faster appearance update (``occlusion.update_rate`` 0.2 -> 0.35) loses the tea
+box later (42) and finds the teapot again (frame 70 on, within 1.4 deg).
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
@@ -663,8 +676,9 @@ class Tracker:
         self._last_motion = None
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
+            compared = self._appearance_inputs(images, self._previous_grey)
             for c, render in enumerate(self._renders):
-                appearance.initialise(c, self._previous_grey[c], render.vertices_pixels,
+                appearance.initialise(c, compared[c], render.vertices_pixels,
                                       self._modelled_visible(render), mask=render.mask, roi=render.roi)
         return FrameResult(frame, pose, "initial", diagnostics, self._renders)
 
@@ -701,7 +715,7 @@ class Tracker:
         grey = [to_grey(im) for im in images]
         self._learn_region_densities(renders, images, grey)
         if "occlusion" in self._cues:
-            self._update_appearance(renders, grey)
+            self._update_appearance(renders, self._appearance_inputs(images, grey))
         self.frame = frame
         self.pose = pose
         self._renders = renders
@@ -722,14 +736,20 @@ class Tracker:
                 region.config = self._region_config(renders[c])
                 region.learn(c, region_images[c], renders[c])
 
-    def _update_appearance(self, renders: list[TrackingRender], grey) -> list[float]:
+    def _appearance_inputs(self, images, grey) -> list[np.ndarray]:
+        """The images the occlusion detector compares: the colour ones with
+        ``occlusion.colour``, else the grey values."""
+        return images if self.config.occlusion.colour else grey
+
+    def _update_appearance(self, renders: list[TrackingRender], images) -> list[float]:
         """Occlusion test at ``renders``' pose, appearance update where unoccluded (Eqs. 9-10)
-        and r(x) for the next frame; returns the occluded fraction of the visible vertices per camera."""
+        and r(x) for the next frame; returns the occluded fraction of the visible vertices per
+        camera. ``images``: per camera, what :meth:`_appearance_inputs` gives."""
         appearance = self._cues["occlusion"]
         fractions = []
         for c, render in enumerate(renders):
             tested = self._modelled_visible(render)
-            occluded, _ = appearance.detect_and_update(c, grey[c], render.vertices_pixels, tested,
+            occluded, _ = appearance.detect_and_update(c, images[c], render.vertices_pixels, tested,
                                                        mask=render.mask, roi=render.roi)
             fractions.append(float((occluded & tested).sum()) / max(int(tested.sum()), 1))
             # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
@@ -839,7 +859,7 @@ class Tracker:
             same = pose is previous_pose and self._renders is not None and len(self._renders) == len(self.cameras)
             renders = list(self._renders) if same else self._render_all(pose)
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
-            occluded_full = self._occluded_pixels(renders, grey)
+            occluded_full = self._occluded_pixels(renders, self._appearance_inputs(images, grey))
         timings["contour_occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Step 5: refinement with region cues.
@@ -918,7 +938,7 @@ class Tracker:
             diagnostics["pose_reverted"] = True
         occluded_fraction = []
         if "occlusion" in self._cues:
-            occluded_fraction = self._update_appearance(renders, grey)
+            occluded_fraction = self._update_appearance(renders, self._appearance_inputs(images, grey))
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Lost-track detector: agreement of the segmentation with the projected model.
@@ -1321,7 +1341,7 @@ class Tracker:
         """The region config for one render (window rho scaled to its silhouette)."""
         return self.config.region_for_silhouette(int(np.count_nonzero(render.mask)), self.model.is_articulated)
 
-    def _occluded_pixels(self, renders: list[TrackingRender], grey) -> list[np.ndarray | None]:
+    def _occluded_pixels(self, renders: list[TrackingRender], images) -> list[np.ndarray | None]:
         """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
         grown by a few pixels; None where nothing is occluded. The appearance model is not updated."""
         appearance = self._cues["occlusion"]
@@ -1330,7 +1350,7 @@ class Tracker:
             if not render.mask.any():
                 out.append(None)
                 continue
-            occluded, _ = appearance.detect(c, grey[c], render.vertices_pixels,
+            occluded, _ = appearance.detect(c, images[c], render.vertices_pixels,
                                             self._modelled_visible(render), mask=render.mask, roi=render.roi)
             if not occluded.any():
                 out.append(None)
