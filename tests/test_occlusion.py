@@ -483,7 +483,7 @@ def test_detector_on_a_rendered_object_finds_the_occluder_and_stays_quiet_withou
                  progress=False)
     config = build_config(None, [], None)
     tp, fp, fn, silhouette = detector_counts(open_sequence(tmp_path / "set" / "d_occlusion"), config, 8)
-    # measured: 695 true, 0 false positives, 448 missed of 8938 silhouette pixels
+    # measured: 612 true, 0 false positives, 531 missed of 8938 silhouette pixels
     assert tp + fn > 0.05 * silhouette  # the occluder does hide part of the object
     assert tp / max(tp + fp, 1) > 0.8
     assert tp / max(tp + fn, 1) > 0.4

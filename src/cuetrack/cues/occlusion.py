@@ -83,7 +83,7 @@ class OcclusionConfig:
         sweep of ``benchmarks/bench_sift.py``.
     update_rate : float
         ``a`` of Eq. (10), the weight of the current image in the appearance update (value
-        lost in the OCR). Default 0.35, chosen on shaded 3D objects and on tracking (see
+        lost in the OCR). Default 0.5, chosen on shaded 3D objects and on tracking (see
         Notes; 0.2 was best on the planar textures of ``bench_sift.py``).
     patch_size : int
         Side of the square grey-value patch around each projected vertex, odd. Default 9.
@@ -168,10 +168,10 @@ class OcclusionConfig:
     moves with the object: its vertices expire after ``max_occluded_frames`` and learn the
     occluder. The false alarms are single vertices' cells on large untextured faces, whose
     peaked histograms jump a bin as the shading changes while a slow update lags behind. With
-    0.35 (the default): precision 0.55, recall 0.42, F1 0.48, false alarms 2.6 %; with 0.5:
-    0.60, 0.40, 0.48, 1.5 %. Other settings give 0.38-0.49: ``max_occluded_frames = 0`` 0.46
+    0.5 (the default): precision 0.60, recall 0.40, F1 0.48, false alarms 1.5 %; with 0.35:
+    0.55, 0.42, 0.48, 2.6 %. Other settings give 0.38-0.49: ``max_occluded_frames = 0`` 0.46
     (recall 0.65, false alarms 15 %), ``outlier_mads = 0`` or ``patch_size = 5`` 0.49.
-    ``colour`` (with 0.5) reaches 0.62 (precision 0.64, recall 0.61, false alarms 2.0 %).
+    ``colour`` reaches 0.62 (precision 0.64, recall 0.61, false alarms 2.0 %).
 
     On tracking, ``update_rate`` 0.2 / 0.35 / 0.5. RBOT-style set (``cuetrack bench --suite
     rbot``, 4 objects x 4 variants, 100 frames), success at S = 1 / 2 / 3 / 4: occlusion 93.2 /
@@ -180,17 +180,19 @@ class OcclusionConfig:
     S = 4 96.9 | 95.8 | 94.8, regular 99.0 | 100 | 100 at S = 4 (the four variants' mean 98.2 /
     97.0 / 94.5 / 88.0 | 98.3 / 97.0 / 94.1 / 89.1 | 98.3 / 97.2 / 95.1 / 89.6). The same
     occlusion scenes tracked without resets (``--suite bop``), ADD AUC of the four objects
-    33.2 | 52.8 | 44.7 %. Teapot turntable, mean rotation error clean 1.41 | 1.29 | 1.27 deg,
-    with 50 % uniform noise 2.73 | 2.81 | 3.12 deg (the faster update takes in more of what
-    the noise filter leaves); occluders preset 0.60 | 0.58 | 0.54 deg, 0.75 | 0.66 | 0.71 mm;
-    puncher-noise 1.49 | 1.49 | 1.56 deg. ``colour`` with 0.5 on the RBOT-style set: occlusion
-    93.9 / 92.9 / 87.9 / 78.1 %, but noisy 99.7 / 98.0 / 93.9 / 81.2 (a channel's noise is
-    larger than the grey value's, and the largest of three distances takes the worst) and
-    dynamic light 93.8 at S = 4.
+    33.2 | 52.8 | 44.7 %. Paper suite, all cues: waving-2cam (320x240) knee and elbow error
+    3.85 | 7.67 (the right elbow lost for a while) | 2.68 deg; teapot turntable clean 1.25 |
+    1.29 | 1.25 deg, with 50 % uniform noise 2.73 | 2.81 | 2.81 deg; occluders preset 0.60 |
+    0.58 | 0.60 deg, 0.75 | 0.66 | 0.67 mm. Single runs of these chaotic trackings vary by a
+    few points or tenths of a degree between settings; what every setting above 0.2 shares is
+    the occlusion variant at S = 4 and the fewer false alarms. ``colour`` (with 0.5) on the
+    RBOT-style set: occlusion 93.9 / 92.9 / 87.9 / 78.1 %, but noisy 99.7 / 98.0 / 93.9 / 81.2
+    (a channel's noise is larger than the grey value's, and the largest of three distances
+    takes the worst) and dynamic light 93.8 at S = 4.
     """
 
     threshold: float = 0.5
-    update_rate: float = 0.35
+    update_rate: float = 0.5
     patch_size: int = 9
     num_bins: int = 16
     soft_binning: bool = True

@@ -359,8 +359,8 @@ ambiguous). SIFT keeps 7-12 matches. With true occlusion masks the teapot drifts
 (7 deg by frame 12). A better detector (colour, see ``OcclusionConfig``), constant-velocity
 extrapolation (``motion_model`` 0.5 or 1) or the settings of the README's row changed the
 frames where the objects are first lost by at most 3 (teapot 16-19, car 15-23, spot 32-33, tea
-box 33-40). The faster appearance update (``occlusion.update_rate`` 0.2 -> 0.35) loses the tea
-box later (42) and finds the teapot again (frame 70 on, within 1.4 deg).
+box 33-40). The faster appearance update (``occlusion.update_rate`` 0.2 -> 0.5) does not move
+them either, but finds the teapot again (from frame 70 on within 4.2 deg).
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
