@@ -240,6 +240,44 @@ def test_densities_are_read_on_any_region_of_interest(rng, factor):
     assert mean_in.shape == (118, 90, densities.num_channels)
 
 
+def test_densities_moved_with_the_object_fit_the_next_frame(rng):
+    # a grey ramp behind an object shaded the other way: the local densities of Eq. (12)
+    # describe each part of the object where it was; moved with it (20 px), they fit the next
+    # frame's object again (measured: 0.80 -> 0.92 of its pixels favour p1), and the
+    # background's densities stay where the background is
+    yy, xx = np.mgrid[:SIZE, :SIZE].astype(np.float32)
+
+    def frame(cx):
+        mask = _disc((cx, 80), 35)
+        image = np.where(mask, 200 - 4.0 * (xx - cx), 40 + xx) + rng.normal(0, 5, mask.shape)
+        return np.clip(image, 0, 255).astype(np.float32), mask
+
+    config = RegionConfig(window_sigma=6.0, texture=False)
+    roi = (0, 0, SIZE, SIZE)
+    (image_a, mask_a), (image_b, mask_b) = frame(60), frame(80)
+    densities = estimate_densities(image_features(image_a, roi, config), signed_distance(mask_a), config, roi=roi)
+    moved = densities.with_inside_moved(20.0, 0.0)
+    step = int(20 / densities.grid_spacing)
+    np.testing.assert_array_equal(moved.mean_inside[:, step:], densities.mean_inside[:, :-step])
+    np.testing.assert_array_equal(moved.variance_inside[:, step:], densities.variance_inside[:, :-step])
+    assert np.array_equal(moved.mean_outside, densities.mean_outside)
+    assert np.array_equal(moved.variance_outside, densities.variance_outside)
+    features_b = image_features(image_b, roi, config)
+    inside = {}
+    for name, value in (("previous", densities), ("moved", moved)):
+        inside[name] = np.mean(value.log_likelihood_ratio(features_b, roi)[mask_b] > 0)
+    assert inside["moved"] > 0.9 and inside["moved"] > inside["previous"] + 0.08
+    # RegionCue.new_frame moves a camera's stored densities by the given silhouette motion
+    cue = RegionCue(config)
+    assert cue.learn(0, image_a, _render(mask_a, roi))
+    learnt = cue.densities(0)
+    cue.new_frame({0: (20.0, 0.0)})
+    np.testing.assert_array_equal(cue.densities(0).mean_inside[:, step:], learnt.mean_inside[:, :-step])
+    assert np.array_equal(cue.densities(0).mean_outside, learnt.mean_outside)
+    with pytest.raises(ShapeError, match="finite displacement"):
+        densities.with_inside_moved(float("nan"), 0.0)
+
+
 # --------------------------------------------------------------------------- matching (Eqs. 14-15)
 
 

@@ -205,6 +205,7 @@ def test_config_rejects_wrong_types_and_ranges():
         ("occlusion_detection", "yes", "true or false for `occlusion_detection`"),
         ("region_window_range_px", (24.0, 4.0), "0 < low <= high"),
         ("region_window_range_px", (4.0,), "0 < low <= high"),
+        ("region_previous_densities", "never", "'always', 'unmoved' or 'moved'"),
     ):
         with pytest.raises(ConfigError, match=message):
             TrackerConfig(**{key: value})
@@ -451,6 +452,35 @@ def test_first_frame_starts_from_densities_learnt_at_the_initial_pose(teabox):
     tracker.reset(sequence.images(3), gt[3], 3)
     result = tracker.step(sequence.images(4))
     assert all(d["previous_frame_densities"] for d in result.diagnostics["region"].values())
+
+
+def test_predicted_frames_do_not_start_from_densities_left_behind_by_the_motion(teabox):
+    # The previous frame's local densities were learnt around its silhouette; after a large
+    # predicted motion their iterations pull the contour off the prediction. Moved with the
+    # silhouette ("moved") or left out ("unmoved"), the first round's segmentation agrees with
+    # the true silhouette better (measured mean IoU over frames 1-6 and both cameras: 0.936
+    # "always", 0.980 "moved", 0.984 "unmoved").
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    mean_iou = {}
+    for mode in ("always", "moved", "unmoved"):
+        config = dataclasses.replace(TrackerConfig(), region_previous_densities=mode, max_refinement_iter=1)
+        tracker = Tracker(sequence.model, list(sequence.cameras), config)
+        tracker.start(sequence.images(0), gt[0])
+        ious = []
+        for frame in range(1, 7):
+            result = tracker.step(sequence.images(frame))
+            assert "prediction_rejected" not in result.diagnostics
+            used = [d["previous_frame_densities"] for d in result.diagnostics["region"].values()]
+            assert all(used) if mode != "unmoved" else not any(used)
+            for c, cue in enumerate(tracker._cues["region"]):
+                phi, (x0, y0, x1, y1) = cue.segmentation(c)
+                inside, truth = phi > 0, sequence.mask(frame, c)[y0:y1, x0:x1] > 0
+                ious.append(np.count_nonzero(inside & truth) / np.count_nonzero(inside | truth))
+        mean_iou[mode] = np.mean(ious)
+    assert TrackerConfig().region_previous_densities == "moved"
+    for mode in ("moved", "unmoved"):
+        assert mean_iou[mode] > 0.97 and mean_iou[mode] > mean_iou["always"] + 0.02
 
 
 def test_motion_model_extrapolates_the_last_motion_and_forgets_it_on_reset(teabox):

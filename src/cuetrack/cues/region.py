@@ -9,7 +9,9 @@ distance of the projected model's silhouette and H a smoothed step.
   (normalised convolution): :func:`estimate_densities`, :class:`RegionDensities`.
 - Eq. (13): gradient descent Φ ← Φ + τ [H'(Φ)(log p1/p2 + ν div(∇Φ/|∇Φ|)) + 2λ(Φ0 − Φ)],
   Φ kept a signed distance by re-initialisation: :func:`evolve_level_set`. In a new frame a
-  few iterations run with the previous frame's densities before they are re-estimated.
+  few iterations run with the previous frame's densities before they are re-estimated; the
+  object's densities can be moved with its predicted motion first
+  (:meth:`RegionDensities.with_inside_moved`, :meth:`RegionCue.new_frame`; not in the paper).
 - The result is matched to the silhouette (Section IV-B, :mod:`cuetrack.cues.shape_match`),
   giving contour correspondences of weight 1 (Section V): :class:`RegionCue`.
 
@@ -472,6 +474,26 @@ class RegionDensities:
             np.float32((x0 - self.grid_origin[0]) / self.grid_spacing),
             np.float32((y0 - self.grid_origin[1]) / self.grid_spacing),
             np.float32(1.0 / self.grid_spacing),
+        )
+
+    def with_inside_moved(self, dx: float, dy: float) -> RegionDensities:
+        """The densities with the object's (p1) fields translated by ``(dx, dy)`` pixels and the
+        background's (p2) left in place: the previous frame's densities for a new frame where
+        the object's silhouette moved by that much in front of a still background."""
+        if not (math.isfinite(dx) and math.isfinite(dy)):
+            raise ShapeError(f"expected a finite displacement, got ({dx!r}, {dy!r})")
+        gh, gw, _ = self.mean_inside.shape
+        s = self.grid_spacing
+        map_x, map_y = np.meshgrid(
+            np.arange(gw, dtype=np.float32) - np.float32(dx / s),
+            np.arange(gh, dtype=np.float32) - np.float32(dy / s),
+        )
+        moved = []
+        for value in (self.mean_inside, self.variance_inside):
+            sampled = cv2.remap(value, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            moved.append(sampled.reshape(value.shape))
+        return RegionDensities(
+            self.grid_origin, s, moved[0], moved[1], self.mean_outside, self.variance_outside
         )
 
     def log_likelihood_ratio(self, features: np.ndarray, roi) -> np.ndarray:
@@ -1345,8 +1367,16 @@ class RegionCue:
         phi0 = np.ascontiguousarray(check_array(sdf, mask.shape, "sdf", np.float32))
         return features, phi0, roi
 
-    def new_frame(self) -> None:
-        """Mark the start of a new frame: the stored densities become the previous frame's."""
+    def new_frame(self, object_motion: dict | None = None) -> None:
+        """Mark the start of a new frame: the stored densities become the previous frame's.
+
+        ``object_motion`` maps a camera index to the ``(dx, dy)`` pixels by which the object's
+        silhouette is predicted to move in that camera; its stored densities are moved with
+        it (:meth:`RegionDensities.with_inside_moved`).
+        """
+        for c, (dx, dy) in (object_motion or {}).items():
+            if int(c) in self._densities and (dx or dy):
+                self._densities[int(c)] = self._densities[int(c)].with_inside_moved(float(dx), float(dy))
         self._from_previous_frame = set(self._densities)
 
     def segmentation(self, camera_index: int) -> tuple[np.ndarray, tuple] | None:
@@ -1489,7 +1519,9 @@ class RegionCue:
             "mean_length": float(np.mean(lengths)) if len(lengths) else 0.0,
             "agreement": float(iou),
             "mean_abs_log_ratio": mean_abs_ratio,
-            "previous_frame_densities": bool(from_previous_frame and previous is not None),
+            "previous_frame_densities": bool(
+                from_previous_frame and previous is not None and config.num_iter_previous > 0
+            ),
             "roi": [int(v) for v in roi],
             "timings": timings,
         }

@@ -261,6 +261,37 @@ class TrackerConfig:
         set, noisy variant (sigma 25 after a 1 px blur: estimate 23, 0.34 px), success at S = 1 /
         2 / 3 / 4: 99.7 / 98.0 / 93.2 / 84.4 -> 99.5 / 98.0 / 93.2 / 84.4 %; the clean variants
         are unchanged.
+    region_previous_densities : str
+        What the refinement's region steps do with the previous frame's densities, whose
+        ``region.num_iter_previous`` level-set iterations begin a new frame (Section IV-A: they
+        let the contour "capture the new position of the object boundary", assuming the
+        densities smooth enough to hold for the displaced regions). The densities of Eq. (12)
+        are local, and ours (window rho = ``region_window_relative``, 6.8 px on a 640x480 tea
+        box against the paper's 12) are learnt where the object was: after a large predicted
+        motion the object's densities sit beside the predicted silhouette, and the first
+        iterations pull the contour off a prediction that was already right.
+        ``"always"``: the previous frame's densities as they are (the paper).
+        ``"moved"`` (default; not in the paper): the object's densities (p1) are first moved by
+        the predicted motion of the silhouette's centroid in each camera, the background's
+        (p2) stay (:meth:`RegionDensities.with_inside_moved`); without a predicted motion this
+        is ``"always"``. ``"unmoved"``: the iterations are left out wherever the motion cues
+        moved the pose, the densities estimated at once at the predicted silhouette.
+        Measured against ``"always"`` (all cues, one run per sequence): the first round's
+        segmentation on teabox-fast (320x240, frames 1-6) IoU 0.936 -> 0.980 with the true
+        silhouette ("unmoved" 0.984); rounds per frame 2.9 -> 1.9 on teabox-fast (640x480, one
+        camera, 15 frames), 1.90 -> 1.39 on the Fig. 5 run (60 frames, 2 cameras, 0.31 -> 0.29
+        deg). ``cuetrack bench --suite paper`` (234 runs): stereo-noise sigma = 0 / 20 / 40 / 60
+        / 80 0.65 / 0.38 / 0.54 / 0.78 / 1.06 -> 0.50 / 0.36 / 0.51 / 0.72 / 1.10 deg (region +
+        SIFT at sigma 80: 1.52 -> 2.00); teapot turntable clean / 50 % noise 1.25 / 2.81 -> 1.23
+        / 2.59; occluders without occlusion detection 6.25 -> 1.12 deg; Table II (320x240)
+        knee and elbow 1.55 / 1.59 / 1.86 / 1.68 -> 1.32 / 1.56 / 1.79 / 1.70 deg at 120 / 40 /
+        30 / 24 fps; the car, puncher, occluders with detection and Fig. 6 unchanged (within 0.02 deg).
+        running-4cam (640x480) 0.85 / 0.72 / 0.78 / 0.88 -> 0.79 / 0.71 / 0.75 / 0.79 deg.
+        RBOT-style set (100 frames), mean success at S = 1 / 2 / 3 / 4: 98.3 / 97.2 / 95.1 /
+        89.6 -> 98.2 / 97.1 / 94.9 / 89.3 %, rounds 3.38 -> 3.31 (its objects turn more than
+        they move). ``"unmoved"`` there: 98.3 / 96.9 / 94.1 / 85.7 % (noisy variant at S = 4:
+        87.5 -> 79.2): where the prediction is off, the densities estimated at its silhouette
+        mix object and background, and the iterations that found the boundary are gone.
     region_window_relative : float
         The Gaussian window rho of the local densities (Eq. 12) as a fraction of the silhouette's
         size sqrt(area) in pixels; 0 keeps ``region.window_sigma`` fixed. Default 0.05 (rho = 6.8 px
@@ -499,6 +530,7 @@ class TrackerConfig:
     flow_translation_search: float = 1.5
     flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
+    region_previous_densities: str = "moved"
     region_window_relative: float = 0.05
     region_window_range_px: tuple = (4.0, 24.0)
     occlusion_masks_contour: bool = True
@@ -550,6 +582,11 @@ class TrackerConfig:
                 f"expected two non-negative numbers (factor, minimum) for `sift_search_motion`, got {self.sift_search_motion!r}"
             )
         object.__setattr__(self, "sift_search_motion", search)
+        if self.region_previous_densities not in ("always", "unmoved", "moved"):
+            raise ConfigError(
+                "expected 'always', 'unmoved' or 'moved' for `region_previous_densities`, got "
+                f"{self.region_previous_densities!r}"
+            )
         if self.sift_transfer not in ("pixels", "vertices"):
             raise ConfigError(f"expected 'pixels' or 'vertices' for `sift_transfer`, got {self.sift_transfer!r}")
         if self.initial_refinement and "region" not in cues:

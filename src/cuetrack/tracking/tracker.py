@@ -873,14 +873,20 @@ class Tracker:
         refinement_search_ms = 0.0  # the limb search after the refinement, timed apart
         if "region" in cfg.cues:
             regions = self._cues["region"]
-            for region in regions:
-                region.new_frame()
+            # the motion cues moved the pose: the previous frame's local densities, learnt
+            # around the old silhouette, no longer fit the new one (``region_previous_densities``)
+            moved = pose is not previous_pose
+            motion = None
+            if moved and cfg.region_previous_densities == "moved":
+                motion = {c: self._silhouette_shift(old, new) for c, (old, new) in enumerate(zip(self._renders, renders))}
+            for c, region in enumerate(regions):
+                region.new_frame(None if motion is None else {c: motion[c]})
             region_images = grey if cfg.region_grey else images
 
             def region_step(c, render):
                 if not render.mask.any():
                     return None
-                regions[c].config = self._region_config(render)
+                regions[c].config = self._region_config(render, moved)
                 hidden = None
                 if cfg.occlusion_masks_segmentation and occluded_full is not None and occluded_full[c] is not None:
                     x0, y0, x1, y1 = render.roi
@@ -1337,9 +1343,28 @@ class Tracker:
         occluded = np.zeros(len(xs), bool) if keep_map is None else keep_map[ys, xs] == 0
         return pixels, render.points_model[ys, xs].astype(np.float64), render.segment_ids[ys, xs], occluded
 
-    def _region_config(self, render: TrackingRender):
-        """The region config for one render (window rho scaled to its silhouette)."""
-        return self.config.region_for_silhouette(int(np.count_nonzero(render.mask)), self.model.is_articulated)
+    @staticmethod
+    def _silhouette_shift(old: TrackingRender, new: TrackingRender) -> tuple[float, float]:
+        """(dx, dy) from the centroid of ``old``'s silhouette to ``new``'s, pixels; zero where
+        either is empty."""
+        centroids = []
+        for render in (old, new):
+            ys, xs = np.nonzero(render.mask)
+            if not xs.size:
+                return 0.0, 0.0
+            centroids.append(np.array([xs.mean(), ys.mean()]) + render.offset)
+        dx, dy = centroids[1] - centroids[0]
+        return float(dx), float(dy)
+
+    def _region_config(self, render: TrackingRender, moved: bool = False):
+        """The region config for one render (window rho scaled to its silhouette); ``moved``:
+        the refinement starts at a pose the motion cues predicted, where
+        ``region_previous_densities="unmoved"`` leaves out the iterations with the previous
+        frame's densities."""
+        region = self.config.region_for_silhouette(int(np.count_nonzero(render.mask)), self.model.is_articulated)
+        if moved and self.config.region_previous_densities == "unmoved" and region.num_iter_previous:
+            region = replace(region, num_iter_previous=0)
+        return region
 
     def _occluded_pixels(self, renders: list[TrackingRender], images) -> list[np.ndarray | None]:
         """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
