@@ -190,8 +190,8 @@ class PredictionTracker(Tracker):
             raise ValueError(f"expected prediction_passes >= 1, got {prediction_passes}")
         self.prediction_passes = int(prediction_passes)
 
-    def _flow_correspondences(self, grey, guess=None):
-        corrs = super()._flow_correspondences(grey, guess)
+    def _flow_correspondences(self, grey, guess=None, images=None):
+        corrs = super()._flow_correspondences(grey, guess, images)
         start = guess if guess is not None else self.pose
         for _ in range(self.prediction_passes - 1):
             if not corrs:
@@ -200,7 +200,7 @@ class PredictionTracker(Tracker):
             if result is None or not result.pose_estimated:
                 break
             start = result.pose
-            corrs = super()._flow_correspondences(grey, start)
+            corrs = super()._flow_correspondences(grey, start, images)
         return corrs
 
 

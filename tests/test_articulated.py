@@ -404,9 +404,9 @@ def test_sift_pose_seeds_the_flow_of_a_body_only_when_asked(running_track, monke
     seeds = []
     flow_correspondences = Tracker._flow_correspondences
 
-    def recording(self, grey, guess=None):
+    def recording(self, grey, guess=None, images=None):
         seeds.append(guess)
-        return flow_correspondences(self, grey, guess)
+        return flow_correspondences(self, grey, guess, images)
 
     monkeypatch.setattr(Tracker, "_flow_correspondences", recording)
     for seeded in (False, True):
@@ -482,8 +482,8 @@ def _arm_flow_error(scene, config, step: int) -> tuple[float, float]:
     captured = []
     original = Tracker._flow_correspondences
 
-    def capture(self, grey, guess=None):
-        captured.append(original(self, grey, guess))
+    def capture(self, grey, guess=None, images=None):
+        captured.append(original(self, grey, guess, images))
         return captured[-1]
 
     model, cameras = scene.target.model, list(scene.cameras)[:2]

@@ -512,3 +512,16 @@ def test_default_workers_use_every_core_only_with_dask(monkeypatch):
     assert default_workers(None) == 1
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert default_workers(None) == 1
+
+
+def test_bench_objects_option_is_checked_before_anything_runs(tmp_path, capsys):
+    from cuetrack.cli import main
+
+    out = tmp_path / "bench"
+    assert main(["bench", "--suite", "paper", "--objects", "spot", "--out", str(out)]) == 2
+    assert "--objects with --suite rbot" in capsys.readouterr().err
+    assert main(["bench", "--suite", "rbot", "--objects", "spot,nope.obj", "--out", str(out)]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert main(["bench", "--suite", "rbot", "--objects", "banana", "--out", str(out)]) == 2
+    assert "expected an object name" in capsys.readouterr().err
+    assert not (out / "runs").exists()

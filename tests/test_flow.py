@@ -642,6 +642,33 @@ def test_translation_search_finds_large_object_motion(rng):
     assert translation_search(flat, flat, mask0[90:171, 50:131], roi, search_radius=60) is None
 
 
+def test_translation_search_in_colour_sees_what_grey_values_hide():
+    # a thin bar striped in two colours of the background's grey value: in grey the frames are
+    # flat, in colour the bar and its stripes are plain to see; it moves (25, 9) px
+    size = 200
+    ys, xs = np.mgrid[0:size, 0:size]
+    shift = np.array([25.0, 9.0])
+
+    def frame(x0, y0):
+        image = np.full((size, size, 3), 130.0)
+        inside = (xs >= x0) & (xs < x0 + 14) & (ys >= y0) & (ys < y0 + 90)
+        stripes = ((ys - y0) // 8) % 2 == 0
+        image[inside & stripes] = (200.0, 100.0, 100.0)  # luma 129.9
+        image[inside & ~stripes] = (100.0, 151.0, 100.0)  # luma 129.9
+        return image, inside
+
+    image0, mask0 = frame(60, 40)
+    image1, _ = frame(60 + shift[0], 40 + shift[1])
+    roi = (52, 32, 82, 138)
+    mask = mask0[32:138, 52:82]
+    found = translation_search(image0, image1, mask, roi, search_radius=50)
+    assert found is not None and np.hypot(found[0] - shift[0], found[1] - shift[1]) < 1.0
+    grey0, grey1 = (im @ np.array([0.299, 0.587, 0.114]) for im in (image0, image1))
+    assert translation_search(grey0, grey1, mask, roi, search_radius=50) is None
+    with pytest.raises(ConfigError, match="outline_px"):
+        translation_search(image0, image1, mask, roi, search_radius=50, outline_px=-1)
+
+
 def test_noise_adaptive_presmoothing(translation_pair):
     from cuetrack.cues.noise_level import estimate_noise_level
 

@@ -95,6 +95,43 @@ def test_tea_box_texture_has_sift_features_and_puncher_does_not():
 def test_make_object_rejects_unknown():
     with pytest.raises(InputError, match="expected an object name"):
         objs.make_object("banana")
+    with pytest.raises(InputError, match="no such file"):
+        objs.make_object("missing/banana.obj")
+
+
+def _coloured_box_file(path, extents=(0.3, 0.2, 0.1)):
+    import trimesh
+
+    box = trimesh.creation.box(extents=extents)
+    box.apply_translation((1.0, 2.0, 3.0))  # off centre
+    box.visual.vertex_colors = np.tile([200, 40, 40, 255], (len(box.vertices), 1))
+    box.export(path)
+    return path
+
+
+def test_a_mesh_file_of_ones_own_becomes_an_object(tmp_path):
+    model = objs.make_object(str(_coloured_box_file(tmp_path / "brick.ply")))
+    assert model.name == "brick"
+    np.testing.assert_allclose(np.ptp(model.vertices, axis=0), [0.15, 0.10, 0.05], atol=1e-6)
+    np.testing.assert_allclose(model.vertices.min(axis=0) + model.vertices.max(axis=0), 0.0, atol=1e-6)
+    assert model.vertex_colors is not None and tuple(model.vertex_colors[0]) == (200, 40, 40)
+    # glTF files are y up: their y axis becomes z
+    gltf = objs.make_object(str(_coloured_box_file(tmp_path / "brick.glb")))
+    np.testing.assert_allclose(np.ptp(gltf.vertices, axis=0), [0.15, 0.05, 0.10], atol=1e-6)
+
+
+def test_rbot_style_set_of_a_mesh_file(tmp_path):
+    mesh = _coloured_box_file(tmp_path / "brick.ply")
+    folder = write_preset(
+        "rbot-style", tmp_path / "set", seed=1, frames=2, size="128x102", object_name=str(mesh),
+        progress=False,
+    )
+    sequence = open_sequence(folder / "a_regular")
+    assert "brick" in json.loads((folder / "a_regular" / "sequence.json").read_text())["description"]
+    assert sequence.mask(1).sum() > 50  # the object is in view
+    np.testing.assert_allclose(np.ptp(sequence.model.vertices, axis=0), [0.15, 0.10, 0.05], atol=1e-6)
+    with pytest.raises(InputError, match="no such file"):
+        build_preset("rbot-style", object_name=str(tmp_path / "none.obj"))
 
 
 # -- trajectories and rigs ------------------------------------------------------------------------

@@ -113,6 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--blur", type=_number(0.0), default=None, metavar="SIGMA", help="Gaussian blur in pixels")
     synth.add_argument("--every", type=int, default=1, metavar="K", help="keep every K-th frame (frame-rate subsampling)")
     synth.add_argument("--size", type=_size, default=None, metavar="WxH", help="image size, e.g. 640x480")
+    synth.add_argument("--object", default=None, metavar="NAME|MESH",
+                       help="rbot-style only: the object, a shipped one (spot, tea_box, teapot, toy_car, puncher, "
+                       "teapot_plain) or a mesh file of your own (centred, longest side scaled to 15 cm)")
     synth.add_argument("--rbot", type=_folder, default=None, metavar="DIR", help="also write the sequence in RBOT's layout")
     synth.add_argument("--bop", type=_folder, default=None, metavar="DIR",
                        help="also write camera 0 of a rigid sequence as a BOP dataset (models/, test/000000/; "
@@ -167,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="worker processes, one run each (default: one per core when Dask is installed, else 1)",
     )
     bench.add_argument("--scheduler", default=None, metavar="ADDRESS", help="Dask scheduler address")
+    bench.add_argument("--objects", default=None, metavar="NAMES",
+                       help="rbot suite on the synthetic set: comma list of its objects, shipped names or mesh "
+                       "files of your own (default: spot, tea_box, teapot, toy_car)")
     bench.add_argument(
         "--set",
         action="append",
@@ -238,6 +244,7 @@ def _synth(args, parser) -> int:
     out = write_preset(
         args.preset, args.out, seed=args.seed, frames=args.frames, noise=args.noise,
         uniform_noise=args.uniform_noise, every=args.every, size=args.size, blur=args.blur,
+        object_name=args.object,
     )
     print(f"wrote {out}")
     if args.rbot is not None:

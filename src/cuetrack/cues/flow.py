@@ -957,23 +957,24 @@ def _compute_flow_shrunk(
 
 def translation_search(
     image0, image1, mask, roi, search_radius: float, max_template_px: int = 64,
-    min_score: float = 0.3,
+    min_score: float = 0.3, outline_px: int = 3,
 ):
     """The object's dominant image translation from frame t to t+1, by template matching.
 
     Not in the paper: a start value for the variational flow (``compute_flow(initial_flow=...)``)
     when motions exceed its coarse-to-fine reach and no SIFT pose is available (homogeneous
-    objects). The region of interest of frame t, masked by the object region grown by 3 px (its
-    outline carries the information on a homogeneous object), is matched by zero-mean normalised
-    cross-correlation (``cv2.matchTemplate``, ``TM_CCOEFF_NORMED`` with mask) within
+    objects). The region of interest of frame t, masked by the object region grown by
+    ``outline_px`` (its outline carries the information on a homogeneous object), is matched by
+    zero-mean normalised cross-correlation (``cv2.matchTemplate``, ``TM_CCOEFF_NORMED`` with
+    mask; colour frames channel by channel in one score, grey frames as they are) within
     ``search_radius`` pixels in frame t+1, on images downsampled so that the template is at most
     ``max_template_px`` wide; the peak is refined to sub-pixel by a parabola per axis (the
     variational flow removes the remaining error of up to about one downsampled pixel).
 
     Parameters
     ----------
-    image0, image1 : (H, W) or (H, W, C) array
-        Frames on the 0–255 scale.
+    image0, image1 : (H, W) or (H, W, 3|4) array
+        Frames on the 0–255 scale (both grey or both colour; a fourth channel is ignored).
     mask : (h, w) bool
         Object region in ``roi`` of frame t.
     roi : (x0, y0, x1, y1)
@@ -984,6 +985,11 @@ def translation_search(
         Longer side of the downsampled template.
     min_score : float
         Correlation peaks below this are rejected.
+    outline_px : int
+        Pixels of the surroundings kept around the object region in the template. Default 3.
+        With 1, on the RBOT-style sets at S = 4 (regular variant), the teapot's match went
+        wrong in two more frames (it is its outline that is matched), and the thin banana,
+        whose few pixels the static background around it outweighs, failed in one frame fewer.
 
     Returns
     -------
@@ -1010,10 +1016,19 @@ def translation_search(
         size = (max(1, image.shape[1] // factor), max(1, image.shape[0] // factor))
         return cv2.resize(np.asarray(image, np.float32), size, interpolation=cv2.INTER_AREA)
 
-    grown = cv2.dilate(mask.astype(np.uint8), np.ones((7, 7), np.uint8))
-    template = shrink(to_grey(image0[y0:y1, x0:x1], "image0"))
+    if int(outline_px) < 0:
+        raise ConfigError(f"expected outline_px >= 0 for `outline_px`, got {outline_px}")
+    grow = 2 * int(outline_px) + 1
+    grown = cv2.dilate(mask.astype(np.uint8), np.ones((grow, grow), np.uint8))
     template_mask = (shrink(grown) > 0.5).astype(np.float32)
-    search = shrink(to_grey(image1[sy0:sy1, sx0:sx1], "image1"))
+    if image0.ndim == 3 and image0.shape[2] >= 3 and image1.ndim == 3 and image1.shape[2] >= 3:
+        # chroma tells a yellow object from a brown background of the same grey value
+        template = shrink(image0[y0:y1, x0:x1, :3])
+        search = shrink(image1[sy0:sy1, sx0:sx1, :3])
+        template_mask = np.repeat(template_mask[..., None], 3, axis=2)
+    else:
+        template = shrink(to_grey(image0[y0:y1, x0:x1], "image0"))
+        search = shrink(to_grey(image1[sy0:sy1, sx0:sx1], "image1"))
     if (
         search.shape[0] < template.shape[0]
         or search.shape[1] < template.shape[1]

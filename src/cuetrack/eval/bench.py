@@ -46,6 +46,7 @@ from cuetrack.eval.experiments import (
     run_task,
 )
 from cuetrack.eval.html import Document
+from cuetrack.synth.objects import check_object_name
 
 #: Table I of the paper: frame where tracking failed (None: tracked to the end, 196 frames).
 PAPER_TABLE1 = {
@@ -467,7 +468,15 @@ def default_workers(workers, scheduler=None) -> int:
 
 def bench_command(args) -> int:
     """``cuetrack bench``: see ``cuetrack bench --help``."""
-    scale = "quick" if getattr(args, "quick", False) else "full"
+    scale = get_scale("quick" if getattr(args, "quick", False) else "full")
+    objects = getattr(args, "objects", None)
+    if objects:
+        if getattr(args, "suite", "paper") != "rbot" or getattr(args, "data", None) is not None:
+            raise ConfigError("expected --objects with --suite rbot on the synthetic set (no --data)")
+        names = tuple(name.strip() for name in objects.split(",") if name.strip())
+        for name in names:
+            check_object_name(name)
+        scale = replace(scale, rbot_objects=names)
     result = run_bench(
         getattr(args, "suite", "paper"),
         getattr(args, "out", Path("cuetrack-bench")),

@@ -850,7 +850,10 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                     )
         source = f"the RBOT dataset at {root}"
     else:
+        from cuetrack.synth.objects import object_label
+
         for name in scale.rbot_objects:
+            label = object_label(name)
             synth = _synth(
                 scale,
                 "rbot-style",
@@ -864,13 +867,13 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                     runs.append(
                         RunSpec(
                             "rbot",
-                            f"{name} {variant} S={step}",
+                            f"{label} {variant} S={step}",
                             preset="rbot-style",
                             synth=synth,
                             variant=variant,
                             reset_on_failure=True,
                             step=int(step),
-                            group={"object": name, "variant": variant, "step": int(step)},
+                            group={"object": label, "variant": variant, "step": int(step)},
                         )
                     )
         source = "the synthetic rbot-style set (cuetrack.synth preset)"

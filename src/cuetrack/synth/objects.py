@@ -8,6 +8,7 @@
   real toy car — no free textured car mesh small enough to ship was available).
 - :func:`spot_cow` — Keenan Crane's textured cow (public domain), moderately textured (Table I).
 - :func:`occluder_box` — plain or textured boxes used as moving occluders (Figs. 12–13).
+- :func:`mesh_object` — any mesh file, for sequences of the user's own objects.
 
 All models are in metres, z up, with the origin at the centre of the bounding box, and have
 faces counter-clockwise seen from outside. Randomness is drawn from a seeded generator only.
@@ -393,9 +394,53 @@ OBJECTS = {
 }
 
 
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+"""File endings :func:`make_object` reads as a mesh of the user's own object."""
+
+
+def mesh_object(path, *, size: float = 0.15) -> Model:
+    """An object from a mesh file (any format :func:`~cuetrack.model.mesh.load_mesh` reads, with
+    its texture or vertex colours): centred on its bounding box and scaled so that its longest
+    side is ``size`` metres, axes as in the file (glTF's y up turned to z up). For synthetic
+    sequences of objects other than the shipped ones."""
+    if not np.isfinite(size) or size <= 0:
+        raise InputError(f"expected a positive size in metres for `size`, got {size!r}")
+    path = Path(path)
+    model = load_mesh(path, name=path.stem)
+    vertices = model.vertices
+    if path.suffix.lower() in (".glb", ".gltf"):
+        vertices = vertices @ _Y_UP_TO_Z_UP.T  # glTF is y up
+    extent = float(np.ptp(vertices, axis=0).max())
+    if extent <= 0:
+        raise InputError(f"expected a mesh with a non-zero extent in {path}, got all vertices at one point")
+    vertices = _centered(vertices) * (size / extent)
+    return Model(
+        vertices, model.faces, uv=model.uv, texture=model.texture, vertex_colors=model.vertex_colors,
+        name=path.stem,
+    )
+
+
+def check_object_name(name) -> bool:
+    """Whether ``name`` is a mesh file (True) or a shipped object (False); raises
+    :class:`~cuetrack.errors.InputError` for neither."""
+    if str(name).lower().endswith(MESH_SUFFIXES):
+        if not Path(name).is_file():
+            raise InputError(f"expected a mesh file for the object, got `{name}` (no such file)")
+        return True
+    if name not in OBJECTS:
+        raise InputError(f"expected an object name in {sorted(OBJECTS)} or a mesh file, got `{name}`")
+    return False
+
+
+def object_label(name) -> str:
+    """How tables name an object: a mesh file by its file name without the ending."""
+    return Path(name).stem if str(name).lower().endswith(MESH_SUFFIXES) else str(name)
+
+
 def make_object(name: str, seed=0) -> Model:
     """One of :data:`OBJECTS` by name (``tea_box``, ``puncher``, ``teapot``, ``teapot_plain``,
-    ``toy_car``, ``spot``)."""
-    if name not in OBJECTS:
-        raise InputError(f"expected an object name in {sorted(OBJECTS)} for `name`, got `{name}`")
+    ``toy_car``, ``spot``), or a mesh file (a path ending in one of :data:`MESH_SUFFIXES`,
+    :func:`mesh_object`)."""
+    if check_object_name(name):
+        return mesh_object(name)
     return OBJECTS[name](seed=seed)

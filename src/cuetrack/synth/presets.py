@@ -592,6 +592,7 @@ def _rbot_style(options: PresetOptions, default_frames: int) -> dict:
     name = "rbot-style"
     object_name = options.object_name or "spot"
     model = objs.make_object(object_name, 0)
+    object_name = objs.object_label(object_name)
     k = RBOT_K.copy()
     eye = np.array([0.0, -0.5, 0.0])
     rig = CameraRig(
@@ -777,7 +778,8 @@ def build_preset(
 ):
     """The :class:`Scene` of a preset (a dict variant -> Scene for ``rbot-style``) without writing it.
 
-    ``object_name`` (``rbot-style`` only): one of :data:`cuetrack.synth.objects.OBJECTS`, default ``spot``.
+    ``object_name`` (``rbot-style`` only): one of :data:`cuetrack.synth.objects.OBJECTS`, default
+    ``spot``, or a mesh file (:func:`cuetrack.synth.objects.mesh_object`).
     """
     if name not in PRESETS:
         raise ConfigError(f"expected a preset name in {sorted(PRESETS)} for `name`, got `{name}`")
@@ -799,11 +801,7 @@ def build_preset(
                 f"expected no `object_name` for preset `{name}` (only rbot-style takes one), "
                 f"got {object_name!r}"
             )
-        if object_name not in objs.OBJECTS:
-            raise ConfigError(
-                f"expected an object name in {sorted(objs.OBJECTS)} for `object_name`, "
-                f"got {object_name!r}"
-            )
+        objs.check_object_name(object_name)
     default_size = RBOT_SIZE if name == "rbot-style" else DEFAULT_SIZE
     options = PresetOptions(
         seed=int(seed),

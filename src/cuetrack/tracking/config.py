@@ -233,6 +233,11 @@ class TrackerConfig:
         sqrt(silhouette area) pixels, seeds it instead (a constant initial flow, then
         ``flow_levels_with_guess`` levels). 0 switches it off. Not in the paper; it extends the
         flow's reach where SIFT finds nothing (homogeneous objects), see Notes of the tracker.
+    flow_translation_search_colour : bool
+        That template matching compares colour frames in colour (grey frames as they are),
+        where the object and what lies behind it can have the same grey values. Default True;
+        False matches the grey values. Measured in the tracker's Notes ("Translation search in
+        colour").
     flow_levels_with_guess : int
         Pyramid levels of the flow when it starts from the SIFT pose's projected motion (measured on
         teabox-fast 320x240: the full pyramid left 11.7 px median error from an exact start, 3 levels
@@ -528,6 +533,7 @@ class TrackerConfig:
     min_sift_for_flow_guess: int = 8
     articulated_sift_guess: bool = False
     flow_translation_search: float = 1.5
+    flow_translation_search_colour: bool = True
     flow_levels_with_guess: int = 3
     outlier_threshold_px: float = 3.0
     region_previous_densities: str = "moved"

@@ -50,6 +50,16 @@ rotation error 81.6 deg (lost at frame 1) -> 1.6 deg; puncher-noise 640x480, 40 
 up to 130 px, noise sigma 60), all cues: lost at frame 5 -> tracked, 7.3 deg / 6.1 mm mean; ~10 ms
 per camera where it runs. Sequences where SIFT seeds the flow are unchanged.
 
+Translation search in colour (``flow_translation_search_colour``). On objects never used while
+developing (``cuetrack bench --suite rbot --objects``: a rubber duck, a drink bottle, a banana and
+RBOT's squirrel) the grey-value match of the banana at S = 4, a thin yellow object whose grey
+values its brown surroundings share, went wrong by 25-75 px in 3 of 24 frames, and the flow started
+there ended 28-63 px (median) off the true motion; the prediction followed. Matching the colour
+frames instead, RBOT-style success at S = 1 / 2 / 3 / 4 on those four objects went from 95.6 / 92.2
+/ 85.4 / 74.2 to 95.8 / 93.1 / 86.6 / 79.2 % (the banana 63.5 -> 78.1 % at S = 4, regular variant
+83 -> 96 %), and on the four objects it was developed on from 98.2 / 97.1 / 94.9 / 89.3 to 98.2 /
+96.8 / 94.7 / 89.8 % (single runs; a failure is 1-4 points there).
+
 Articulated bodies (``sift_boundary_margin_px``, ``articulated_flow_smoothness``,
 ``articulated_sift_guess``, ``region.min_part_width_px``, ``motion_model``). Measured on
 running-4cam at 640x480, four cameras, all cues; "one step" tracks frame k once from the true pose
@@ -815,7 +825,7 @@ class Tracker:
         t0 = time.perf_counter()
         if "flow" in cfg.cues:
             seed = guess.pose if guess is not None else (None if extrapolated is previous_pose else extrapolated)
-            flow_corrs = self._flow_correspondences(grey, seed)
+            flow_corrs = self._flow_correspondences(grey, seed, images)
         timings["flow"] = 1e3 * (time.perf_counter() - t0)
 
         t0 = time.perf_counter()
@@ -1213,7 +1223,7 @@ class Tracker:
     def _vertex_arrays(self):
         return self.model.vertices, self.model.vertex_segments
 
-    def _flow_correspondences(self, grey, guess: Pose | None = None) -> list[Correspondences]:
+    def _flow_correspondences(self, grey, guess: Pose | None = None, images=None) -> list[Correspondences]:
         from cuetrack.cues.flow import compute_flow, flow_correspondences, translation_search
 
         cfg = self.config
@@ -1224,7 +1234,10 @@ class Tracker:
             initial_flow = None if guess is None else self._model_flow(render, guess)
             if initial_flow is None and cfg.flow_translation_search > 0 and not self.model.is_articulated:
                 radius = max(cfg.flow.search_margin, cfg.flow_translation_search * np.sqrt(render.mask.sum()))
-                shift = translation_search(self._previous_grey[c], grey[c], render.mask, render.roi, radius)
+                pair = (self._previous_grey[c], grey[c])
+                if cfg.flow_translation_search_colour and images is not None and images[c].ndim == 3:
+                    pair = (self._previous_images[c], images[c])
+                shift = translation_search(*pair, render.mask, render.roi, radius)
                 if shift is not None:
                     initial_flow = np.empty(render.mask.shape + (2,), np.float32)
                     initial_flow[...] = shift[:2]
