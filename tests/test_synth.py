@@ -120,6 +120,11 @@ def test_a_mesh_file_of_ones_own_becomes_an_object(tmp_path):
     np.testing.assert_allclose(np.ptp(gltf.vertices, axis=0), [0.15, 0.05, 0.10], atol=1e-6)
 
 
+def test_mesh_files_of_the_same_name_get_labels_apart():
+    names = ["spot", "ycb/011_banana/textured.obj", "ycb/035_drill/textured.obj", "duck.glb"]
+    assert objs.object_labels(names) == ["spot", "011_banana/textured", "035_drill/textured", "duck"]
+
+
 def test_rbot_style_set_of_a_mesh_file(tmp_path):
     mesh = _coloured_box_file(tmp_path / "brick.ply")
     folder = write_preset(

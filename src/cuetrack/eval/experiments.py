@@ -850,10 +850,9 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                     )
         source = f"the RBOT dataset at {root}"
     else:
-        from cuetrack.synth.objects import object_label
+        from cuetrack.synth.objects import object_labels
 
-        for name in scale.rbot_objects:
-            label = object_label(name)
+        for name, label in zip(scale.rbot_objects, object_labels(scale.rbot_objects)):
             synth = _synth(
                 scale,
                 "rbot-style",

@@ -437,6 +437,18 @@ def object_label(name) -> str:
     return Path(name).stem if str(name).lower().endswith(MESH_SUFFIXES) else str(name)
 
 
+def object_labels(names) -> list[str]:
+    """:func:`object_label` of each name, mesh files of the same name told apart by their
+    folder (``011_banana/textured``, ``035_drill/textured``)."""
+    plain = [object_label(name) for name in names]
+    return [
+        f"{Path(name).parent.name}/{label}"
+        if plain.count(label) > 1 and str(name).lower().endswith(MESH_SUFFIXES)
+        else label
+        for name, label in zip(names, plain)
+    ]
+
+
 def make_object(name: str, seed=0) -> Model:
     """One of :data:`OBJECTS` by name (``tea_box``, ``puncher``, ``teapot``, ``teapot_plain``,
     ``toy_car``, ``spot``), or a mesh file (a path ending in one of :data:`MESH_SUFFIXES`,
