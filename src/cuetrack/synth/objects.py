@@ -398,6 +398,10 @@ MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 """File endings :func:`make_object` reads as a mesh of the user's own object."""
 
 
+def _is_mesh_file_name(name) -> bool:
+    return str(name).lower().endswith(MESH_SUFFIXES)
+
+
 def mesh_object(path, *, size: float = 0.15) -> Model:
     """An object from a mesh file (any format :func:`~cuetrack.model.mesh.load_mesh` reads, with
     its texture or vertex colours): centred on its bounding box and scaled so that its longest
@@ -423,7 +427,7 @@ def mesh_object(path, *, size: float = 0.15) -> Model:
 def check_object_name(name) -> bool:
     """Whether ``name`` is a mesh file (True) or a shipped object (False); raises
     :class:`~cuetrack.errors.InputError` for neither."""
-    if str(name).lower().endswith(MESH_SUFFIXES):
+    if _is_mesh_file_name(name):
         if not Path(name).is_file():
             raise InputError(f"expected a mesh file for the object, got `{name}` (no such file)")
         return True
@@ -434,7 +438,7 @@ def check_object_name(name) -> bool:
 
 def object_label(name) -> str:
     """How tables name an object: a mesh file by its file name without the ending."""
-    return Path(name).stem if str(name).lower().endswith(MESH_SUFFIXES) else str(name)
+    return Path(name).stem if _is_mesh_file_name(name) else str(name)
 
 
 def object_labels(names) -> list[str]:
@@ -443,7 +447,7 @@ def object_labels(names) -> list[str]:
     plain = [object_label(name) for name in names]
     return [
         f"{Path(name).parent.name}/{label}"
-        if plain.count(label) > 1 and str(name).lower().endswith(MESH_SUFFIXES)
+        if plain.count(label) > 1 and _is_mesh_file_name(name)
         else label
         for name, label in zip(names, plain)
     ]
