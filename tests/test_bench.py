@@ -525,3 +525,30 @@ def test_bench_objects_option_is_checked_before_anything_runs(tmp_path, capsys):
     assert main(["bench", "--suite", "rbot", "--objects", "banana", "--out", str(out)]) == 2
     assert "expected an object name" in capsys.readouterr().err
     assert not (out / "runs").exists()
+
+
+def test_bench_degrade_option_writes_the_synthetic_set_degraded(tmp_path, capsys):
+    from cuetrack.cli import main
+    from cuetrack.eval.bench import parse_rbot_synth
+
+    options = parse_rbot_synth(["motion_blur=0.5", "jpeg-quality=30", "every=2"])
+    assert options == (("every", 2), ("jpeg_quality", 30), ("motion_blur", 0.5))
+    experiment = rbot_experiments(replace(TINY, rbot_synth=options))[0]
+    assert all(
+        r.synth["motion_blur"] == 0.5 and r.synth["jpeg_quality"] == 30 and r.synth["every"] == 2
+        for r in experiment.runs
+    )
+    assert "motion_blur = 0.5" in experiment.paper
+    # another set of options is another synthesised sequence
+    assert experiment.runs[0].sequence_key != rbot_experiments(TINY)[0].runs[0].sequence_key
+    out = tmp_path / "bench"
+    for bad, message in (
+        (["--degrade", "motion_blur=2"], "motion_blur in"),
+        (["--degrade", "jpeg_quality=high"], "expected int"),
+        (["--degrade", "sharpen=1"], "KEY one of"),
+        (["--degrade", "every=0"], "every >= 1"),
+        (["--degrade", "noise=5", "--data", str(tmp_path)], "--degrade with --suite rbot"),
+    ):
+        assert main(["bench", "--suite", "rbot", "--out", str(out), *bad]) == 2
+        assert message in capsys.readouterr().err
+    assert not (out / "runs").exists()

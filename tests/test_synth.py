@@ -18,13 +18,22 @@ from cuetrack.synth.degradations import (
     dynamic_light_directions,
     frame_rng,
     gaussian_noise,
+    jpeg_compress,
     occlusion_mask,
     subsample_sequence,
     uniform_noise_pixels,
 )
 from cuetrack.synth.presets import build_preset, list_presets, write_preset
 from cuetrack.synth.rigs import ring_rig, stereo_rig
-from cuetrack.synth.scenes import BackgroundPlane, Scene, SceneObject, write_scene
+from cuetrack.synth.scenes import (
+    BackgroundPlane,
+    Scene,
+    SceneObject,
+    _interpolated_transform,
+    _motion_blur_samples,
+    render_frame,
+    write_scene,
+)
 from cuetrack.synth.trajectories import (
     compose,
     linear_sweep,
@@ -222,6 +231,78 @@ def test_noise_statistics_and_determinism():
     assert 0 < blurred.max() < 255
     with pytest.raises(ConfigError, match="uniform_noise_fraction"):
         Degradations(uniform_noise_fraction=1.5)
+
+
+def test_jpeg_compression_loses_more_at_lower_quality():
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur(rng.integers(0, 256, (64, 80, 3), dtype=np.uint8), (0, 0), 1.5)
+    errors = []
+    for quality in (10, 50, 95):
+        out = jpeg_compress(image, quality)
+        assert out.shape == image.shape and out.dtype == np.uint8
+        errors.append(np.abs(out.astype(int) - image).mean())
+    assert errors[0] > errors[1] > errors[2] > 0
+    grey = Degradations(jpeg_quality=30).apply(image[..., 0], frame_rng(0, 0, 0))
+    assert grey.shape == image.shape[:2] and not np.array_equal(grey, image[..., 0])
+    with pytest.raises(InputError, match="quality"):
+        jpeg_compress(image, 0)
+    with pytest.raises(ConfigError, match="jpeg_quality"):
+        Degradations(jpeg_quality=101)
+
+
+def test_motion_blur_smears_along_the_motion_and_keeps_the_frames_masks():
+    # a box moving 8 px per frame along the image's x axis, shutter open the whole interval
+    camera = Camera("cam0", 96, 72, np.array([[100.0, 0, 48], [0, 100.0, 36], [0, 0, 1]]),
+                    np.zeros(0), look_at((0, -0.8, 0), (0, 0, 0)))
+    poses = [compose(np.eye(3), (0.064 * (f - 1), 0, 0)) for f in range(3)]
+    degradations = Degradations(motion_blur=1.0)  # sub-frames picked per frame
+    scene = Scene(
+        name="blur", description="test", target=SceneObject(objs.tea_box(0), poses, "target"),
+        cameras=[camera], background=(40, 40, 40), degradations=degradations,
+    )
+    sharp, blurred = render_frame(scene, 1, degrade=False), render_frame(scene, 1)
+    np.testing.assert_array_equal(sharp.masks[0], blurred.masks[0])
+    mask = sharp.masks[0]
+    ys, xs = np.nonzero(mask)
+    changed = np.abs(blurred.images[0].astype(int) - sharp.images[0]).max(axis=2) > 8
+    beside = changed.copy()
+    beside[:, xs.min() - 5 : xs.max() + 6] = False  # more than the 4 px half-smear away
+    rows = slice(ys.min() + 2, ys.max() - 1)
+    # the smear reaches past the silhouette's sides (within half the motion), not above or below
+    assert changed[rows, xs.min() - 4 : xs.min()].mean() > 0.5
+    assert changed[rows, xs.max() + 1 : xs.max() + 5].mean() > 0.5
+    assert not beside.any()
+    assert not changed[: ys.min() - 2].any() and not changed[ys.max() + 3 :].any()
+    # frame 0's exposure reaches before the first frame (the motion extrapolated)
+    first = render_frame(scene, 0)
+    left = render_frame(scene, 0, degrade=False).masks[0].nonzero()[1].min()
+    assert np.abs(first.images[0].astype(int) - 40).max(axis=2)[rows, left - 4 : left].mean() > 0.5
+    # 8 px of motion: 9 sub-frames keep each vertex within 1 px of the next (a box corner a little
+    # more, it moves in depth too)
+    assert _motion_blur_samples(scene, 1) in (9, 11)
+    assert degradations.motion_blur_offsets(9) == pytest.approx(np.linspace(-4, 4, 9) / 9)
+    with pytest.raises(ConfigError, match="motion_blur_samples"):
+        Degradations(motion_blur=0.5, motion_blur_samples=4)
+
+
+def test_sub_frame_transforms_are_interpolated_and_extrapolated():
+    from scipy.spatial.transform import Rotation
+
+    def turned(deg, x):
+        return compose(Rotation.from_euler("z", deg, degrees=True).as_matrix(), (x, 0, 0))
+
+    # two frames: the straight line through them, extrapolated beyond
+    cases = ((0, 0.5, 45, 0.5), (0, -0.5, -45, -0.5), (1, 0.25, 112.5, 1.25))
+    for frame, offset, angle, x in cases:
+        t = _interpolated_transform([turned(0, 0), turned(90, 1)], frame, offset)
+        np.testing.assert_allclose(t, turned(angle, x), atol=1e-12)
+    # more: the quadratic through the frame and its neighbours, so a uniformly accelerated
+    # motion (x = t^2) and a uniform turn are followed exactly between and beyond the frames
+    frames = [turned(10 * f, f * f) for f in range(4)]
+    for frame, offset in ((1, -0.3), (1, 0.4), (2, 0.5), (0, -0.5), (3, 0.25)):
+        time = frame + offset
+        t = _interpolated_transform(frames, frame, offset)
+        np.testing.assert_allclose(t, turned(10 * time, time * time), atol=1e-9)
 
 
 def test_occlusion_mask_and_dynamic_light():

@@ -111,6 +111,14 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--uniform-noise", type=_number(0.0, 1.0), default=None, metavar="FRACTION",
                        help="fraction of pixels replaced by uniform random values, e.g. 0.5")
     synth.add_argument("--blur", type=_number(0.0), default=None, metavar="SIGMA", help="Gaussian blur in pixels")
+    synth.add_argument("--motion-blur", type=_number(0.0, 1.0), default=0.0, metavar="SHUTTER",
+                       help="motion blur: the fraction of the frame interval the shutter is open, e.g. 0.5 "
+                       "(sub-frames rendered along the motion and averaged)")
+    synth.add_argument("--motion-blur-samples", type=_count(0), default=0, metavar="N",
+                       help="sub-frames per motion-blurred frame, odd (default 0: as many as keep the "
+                       "fastest vertex within 1 px from one to the next)")
+    synth.add_argument("--jpeg", type=_count(1), default=0, metavar="QUALITY",
+                       help="pass the images through JPEG compression at this quality (1-100)")
     synth.add_argument("--every", type=int, default=1, metavar="K", help="keep every K-th frame (frame-rate subsampling)")
     synth.add_argument("--size", type=_size, default=None, metavar="WxH", help="image size, e.g. 640x480")
     synth.add_argument("--object", default=None, metavar="NAME|MESH",
@@ -173,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--objects", default=None, metavar="NAMES",
                        help="rbot suite on the synthetic set: comma list of its objects, shipped names or mesh "
                        "files of your own (default: spot, tea_box, teapot, toy_car)")
+    bench.add_argument("--degrade", action="append", default=[], metavar="KEY=VALUE",
+                       help="rbot suite on the synthetic set: write it with this image degradation or "
+                       "option (repeatable): motion_blur (shutter fraction), motion_blur_samples, "
+                       "jpeg_quality, noise, uniform_noise, blur, every")
     bench.add_argument(
         "--set",
         action="append",
@@ -244,7 +256,8 @@ def _synth(args, parser) -> int:
     out = write_preset(
         args.preset, args.out, seed=args.seed, frames=args.frames, noise=args.noise,
         uniform_noise=args.uniform_noise, every=args.every, size=args.size, blur=args.blur,
-        object_name=args.object,
+        object_name=args.object, motion_blur=args.motion_blur,
+        motion_blur_samples=args.motion_blur_samples, jpeg_quality=args.jpeg,
     )
     print(f"wrote {out}")
     if args.rbot is not None:

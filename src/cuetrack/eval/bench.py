@@ -21,6 +21,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import math
 import os
 import platform
 import sys
@@ -466,17 +467,74 @@ def default_workers(workers, scheduler=None) -> int:
     return cores
 
 
+#: ``cuetrack bench --degrade`` options: write_preset keyword -> type.
+RBOT_SYNTH_OPTIONS = {
+    "motion_blur": float,
+    "motion_blur_samples": int,
+    "jpeg_quality": int,
+    "noise": float,
+    "uniform_noise": float,
+    "blur": float,
+    "every": int,
+}
+
+
+def parse_rbot_synth(items) -> tuple:
+    """``KEY=VALUE`` strings of ``--degrade`` -> ``(key, value)`` pairs, checked (ConfigError)."""
+    from cuetrack.synth.degradations import Degradations
+
+    options = {}
+    for item in items:
+        key, sep, text = str(item).partition("=")
+        key = key.strip().replace("-", "_")
+        if not sep or key not in RBOT_SYNTH_OPTIONS:
+            raise ConfigError(
+                f"expected --degrade KEY=VALUE with KEY one of {', '.join(RBOT_SYNTH_OPTIONS)}, "
+                f"got {item!r}"
+            )
+        kind = RBOT_SYNTH_OPTIONS[key]
+        try:
+            value = kind(text.strip())
+        except ValueError:
+            message = f"expected {kind.__name__} for --degrade {key}, got {text!r}"
+            raise ConfigError(message) from None
+        if not math.isfinite(value):
+            raise ConfigError(f"expected a finite value for --degrade {key}, got {text!r}")
+        options[key] = value
+    if options.get("every", 1) < 1:
+        raise ConfigError(f"expected every >= 1 for --degrade every, got {options['every']}")
+    Degradations(  # raises for values out of range
+        noise_sigma=options.get("noise", 0.0),
+        uniform_noise_fraction=options.get("uniform_noise", 0.0),
+        blur_sigma=options.get("blur", 0.0),
+        motion_blur=options.get("motion_blur", 0.0),
+        motion_blur_samples=options.get("motion_blur_samples", 0),
+        jpeg_quality=options.get("jpeg_quality", 0),
+    )
+    return tuple(sorted(options.items()))
+
+
 def bench_command(args) -> int:
     """``cuetrack bench``: see ``cuetrack bench --help``."""
     scale = get_scale("quick" if getattr(args, "quick", False) else "full")
+    synthetic_rbot = (
+        getattr(args, "suite", "paper") == "rbot" and getattr(args, "data", None) is None
+    )
     objects = getattr(args, "objects", None)
     if objects:
-        if getattr(args, "suite", "paper") != "rbot" or getattr(args, "data", None) is not None:
+        if not synthetic_rbot:
             raise ConfigError("expected --objects with --suite rbot on the synthetic set (no --data)")
         names = tuple(name.strip() for name in objects.split(",") if name.strip())
         for name in names:
             check_object_name(name)
         scale = replace(scale, rbot_objects=names)
+    degrade = getattr(args, "degrade", None)
+    if degrade:
+        if not synthetic_rbot:
+            raise ConfigError(
+                "expected --degrade with --suite rbot on the synthetic set (no --data)"
+            )
+        scale = replace(scale, rbot_synth=parse_rbot_synth(degrade))
     result = run_bench(
         getattr(args, "suite", "paper"),
         getattr(args, "out", Path("cuetrack-bench")),

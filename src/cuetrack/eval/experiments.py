@@ -283,6 +283,10 @@ class Scale:
     counts, target face counts (None: the model's own mesh) and joint sets of the sweeps, the
     image size of the body presets (``scaling_body_size``) and whether ``running-4cam`` is in it
     (``scaling_body``). ``subset`` does not thin this experiment (a sweep needs its points).
+
+    ``rbot_synth``: extra :func:`cuetrack.synth.write_preset` options of the synthetic
+    RBOT-style set, ``(name, value)`` pairs (``cuetrack bench --degrade``: motion blur, JPEG
+    compression, noise, frame-rate subsampling).
     """
 
     name: str
@@ -298,6 +302,7 @@ class Scale:
     rbot_real_objects: int | None = None
     rbot_steps: tuple = (1, 2, 3, 4)
     rbot_size: str | None = None
+    rbot_synth: tuple = ()
     subset: int | None = None
     articulated_every: tuple = (1, 3, 4, 5)
     articulated_size: str | None = None
@@ -860,6 +865,7 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                 frames=scale.rbot_frames,
                 size=scale.rbot_size,
                 object_name=name,
+                **dict(scale.rbot_synth),
             )
             for variant in RBOT_VARIANTS:
                 for step in scale.rbot_steps:
@@ -876,6 +882,8 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                         )
                     )
         source = "the synthetic rbot-style set (cuetrack.synth preset)"
+        if scale.rbot_synth:
+            source += ", written with " + ", ".join(f"{k} = {v}" for k, v in scale.rbot_synth)
     return [
         Experiment(
             "rbot",

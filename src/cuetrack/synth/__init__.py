@@ -3,7 +3,8 @@
 - :mod:`~cuetrack.synth.objects` — procedural and shipped object models;
 - :mod:`~cuetrack.synth.trajectories` — smooth seeded motions (object, turntable, camera);
 - :mod:`~cuetrack.synth.rigs` — stereo, single and ring camera rigs;
-- :mod:`~cuetrack.synth.degradations` — noise, blur, uniform-noise pixels, subsampling, dynamic light;
+- :mod:`~cuetrack.synth.degradations` — noise, blur, motion blur, JPEG, uniform-noise pixels,
+  subsampling, dynamic light;
 - :mod:`~cuetrack.synth.scenes` — scene recipes rendered into sequence folders;
 - :mod:`~cuetrack.synth.human` — articulated human-body scenes (running, waving; Section VI-B);
 - :mod:`~cuetrack.synth.presets` — the named presets (``list_presets``, ``write_preset``).

@@ -3,6 +3,10 @@
 - Gaussian noise of standard deviation σ on the 0–255 scale (Fig. 7: σ = 60; Table I: 0–80);
 - a fraction p of pixels replaced by uniform noise (Figs. 10–11: 50 %);
 - Gaussian blur;
+- motion blur: the frame averaged over sub-frames rendered along the motion while the shutter is
+  open (``Degradations.motion_blur``, rendered by :func:`cuetrack.synth.scenes.render_frame`);
+- JPEG compression at a given quality (the last step, as in a camera that writes JPEG or a
+  compressed video);
 - frame-rate subsampling: keep every k-th frame (Table II: 120 fps → 40/30/24 fps);
 - occlusion ground truth: the tracked object's silhouette minus its visible mask (Figs. 12–13);
 - dynamic light: a light direction varying smoothly over time (RBOT's "dynamic light").
@@ -54,6 +58,23 @@ def uniform_noise_pixels(
     return out
 
 
+def jpeg_compress(image: np.ndarray, quality: int) -> np.ndarray:
+    """``image`` (uint8, grey or RGB) encoded as JPEG at ``quality`` (1-100) and decoded again."""
+    quality = int(quality)
+    if not 1 <= quality <= 100:
+        raise InputError(f"expected a JPEG quality in [1, 100] for `quality`, got {quality}")
+    image = np.ascontiguousarray(image, dtype=np.uint8)
+    colour = image.ndim == 3
+    # OpenCV encodes BGR; the image is RGB
+    ok, encoded = cv2.imencode(
+        ".jpg", image[..., ::-1] if colour else image, [cv2.IMWRITE_JPEG_QUALITY, quality]
+    )
+    if not ok:
+        raise InputError(f"could not JPEG-encode an image of shape {image.shape}")
+    decoded = cv2.imdecode(encoded, cv2.IMREAD_COLOR if colour else cv2.IMREAD_GRAYSCALE)
+    return np.ascontiguousarray(decoded[..., ::-1]) if colour else decoded
+
+
 def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     """Gaussian blur with standard deviation ``sigma`` pixels (0: none)."""
     if sigma < 0:
@@ -63,9 +84,18 @@ def gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
     return cv2.GaussianBlur(image, (0, 0), sigmaX=float(sigma), borderType=cv2.BORDER_REFLECT)
 
 
+#: Most sub-frames of one motion-blurred frame (``Degradations.motion_blur_samples`` 0).
+MAX_MOTION_BLUR_SAMPLES = 151
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Degradations:
-    """Per-image degradations, applied in the order blur → Gaussian noise → uniform-noise pixels.
+    """Image degradations, applied in the order motion blur → blur → Gaussian noise →
+    uniform-noise pixels → JPEG (the optics, the sensor, then the encoder).
 
     Attributes
     ----------
@@ -76,11 +106,29 @@ class Degradations:
         Fraction of pixels replaced by uniform noise (paper: 0.5).
     blur_sigma : float
         Gaussian blur in pixels.
+    motion_blur : float
+        Fraction of the frame interval the shutter is open (0: none, 1: the whole interval).
+        The exposure is centred on the frame's time, so the ground-truth pose is the one in the
+        middle of the exposure; the poses in between follow the quadratic through the frame
+        and its neighbours (translations, rotations in the frame's tangent space, joint angles;
+        its velocity is continuous as a physical motion's, so the smear is centred on the
+        frame's pose up to the motion's acceleration). Applied by
+        :func:`cuetrack.synth.scenes.render_frame`, not by :meth:`apply`.
+    motion_blur_samples : int
+        Sub-frames averaged for the motion blur, odd so that the middle one is the frame's own
+        pose (which gives the written masks); 0 (the default) picks per frame as many as keep
+        the fastest projected vertex within 1 px from one sub-frame to the next (at most
+        :data:`MAX_MOTION_BLUR_SAMPLES`). Too few show as ghost images and stripes.
+    jpeg_quality : int
+        JPEG quality 1-100 of the written images (0: no compression).
     """
 
     noise_sigma: float = 0.0
     uniform_noise_fraction: float = 0.0
     blur_sigma: float = 0.0
+    motion_blur: float = 0.0
+    motion_blur_samples: int = 0
+    jpeg_quality: int = 0
 
     def __post_init__(self):
         if self.noise_sigma < 0:
@@ -91,10 +139,36 @@ class Degradations:
             )
         if self.blur_sigma < 0:
             raise ConfigError(f"expected blur_sigma >= 0, got {self.blur_sigma}")
+        if not 0 <= self.motion_blur <= 1:
+            raise ConfigError(f"expected motion_blur in [0, 1], got {self.motion_blur}")
+        samples, quality = self.motion_blur_samples, self.jpeg_quality
+        if not _is_int(samples) or (samples != 0 and (samples < 3 or samples % 2 == 0)):
+            raise ConfigError(
+                f"expected motion_blur_samples 0 (automatic) or odd and >= 3, got {samples!r}"
+            )
+        if not _is_int(quality) or not (quality == 0 or 1 <= quality <= 100):
+            raise ConfigError(f"expected jpeg_quality 0 (none) or in [1, 100], got {quality!r}")
 
     @property
     def active(self) -> bool:
-        return self.noise_sigma > 0 or self.uniform_noise_fraction > 0 or self.blur_sigma > 0
+        """Whether :meth:`apply` changes an image (motion blur is the renderer's)."""
+        return (
+            self.noise_sigma > 0
+            or self.uniform_noise_fraction > 0
+            or self.blur_sigma > 0
+            or self.jpeg_quality > 0
+        )
+
+    def motion_blur_offsets(self, samples: int | None = None) -> np.ndarray:
+        """Sub-frame times of the exposure relative to the frame's, in frame intervals (empty
+        without motion blur); the middle one is 0. ``samples`` (odd) overrides
+        ``motion_blur_samples``, which must then not be 0."""
+        if self.motion_blur <= 0:
+            return np.zeros(0)
+        n = int(self.motion_blur_samples if samples is None else samples)
+        if n < 3 or n % 2 == 0:
+            raise ConfigError(f"expected an odd number of sub-frames >= 3, got {n}")
+        return self.motion_blur * ((np.arange(n) + 0.5) / n - 0.5)
 
     def apply(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         out = gaussian_blur(image, self.blur_sigma) if self.blur_sigma > 0 else image
@@ -102,6 +176,8 @@ class Degradations:
             out = gaussian_noise(out, self.noise_sigma, rng)
         if self.uniform_noise_fraction > 0:
             out = uniform_noise_pixels(out, self.uniform_noise_fraction, rng)
+        if self.jpeg_quality > 0:
+            out = jpeg_compress(out, self.jpeg_quality)
         return out if out is not image else image.copy()
 
     def to_dict(self) -> dict:

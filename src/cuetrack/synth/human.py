@@ -69,7 +69,7 @@ WAVING_FPS = 30.0
 @dataclass(frozen=True, kw_only=True)
 class GreyDegradations(Degradations):
     """Grey-scale camera: convert the rendered RGB image to grey (ITU-R 601 weights), then apply
-    the usual degradations (blur, Gaussian noise, uniform-noise pixels) to the grey image.
+    the usual degradations (blur, Gaussian noise, uniform-noise pixels, JPEG) to the grey image.
 
     ``apply`` returns an (H, W) uint8 image; noise is therefore independent per pixel, not per
     channel. Always active (the grey conversion is a degradation of its own).
@@ -350,11 +350,7 @@ def running_scene(options, default_frames: int, *, dark: bool = False, plain: bo
         start_azimuth_deg=-65.0,
     )
     base = _degradations(options)
-    degradations = GreyDegradations(
-        noise_sigma=base.noise_sigma,
-        uniform_noise_fraction=base.uniform_noise_fraction,
-        blur_sigma=base.blur_sigma,
-    )
+    degradations = GreyDegradations(**base.to_dict())
     scene = Scene(
         name=name,
         description=(

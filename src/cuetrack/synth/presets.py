@@ -32,7 +32,10 @@ Options of :func:`write_preset`: ``frames`` (number of source frames; default pe
 ``every`` (keep every k-th source frame: frames renumbered, fps divided by k, gt subsampled,
 the noise of a kept frame unchanged), ``size`` (``(width, height)`` or ``"WxH"``; the cameras
 keep their field of view), ``noise`` (Gaussian σ, 0–255), ``uniform_noise`` (fraction of
-pixels), ``blur`` (σ in pixels).
+pixels), ``blur`` (σ in pixels), ``motion_blur`` (fraction of the frame interval the shutter
+is open; sub-frames rendered along the motion and averaged), ``motion_blur_samples`` (how many,
+odd; 0: as many as keep 1 px between them) and ``jpeg_quality`` (1-100: the images pass through
+JPEG compression; 0: none). No preset has motion blur or compression of its own.
 """
 
 from __future__ import annotations
@@ -80,6 +83,9 @@ class PresetOptions:
     uniform_noise: float | None
     blur: float | None
     object_name: str | None = None
+    motion_blur: float = 0.0
+    motion_blur_samples: int = 0
+    jpeg_quality: int = 0
 
 
 @dataclass(frozen=True)
@@ -239,6 +245,9 @@ def _degradations(options: PresetOptions, *, noise=0.0, uniform=0.0, blur=0.0) -
             uniform if options.uniform_noise is None else options.uniform_noise
         ),
         blur_sigma=float(blur if options.blur is None else options.blur),
+        motion_blur=float(options.motion_blur),
+        motion_blur_samples=int(options.motion_blur_samples),
+        jpeg_quality=int(options.jpeg_quality),
     )
 
 
@@ -775,6 +784,9 @@ def build_preset(
     size=None,
     blur: float | None = None,
     object_name: str | None = None,
+    motion_blur: float = 0.0,
+    motion_blur_samples: int = 0,
+    jpeg_quality: int = 0,
 ):
     """The :class:`Scene` of a preset (a dict variant -> Scene for ``rbot-style``) without writing it.
 
@@ -812,6 +824,15 @@ def build_preset(
         uniform_noise=uniform_noise,
         blur=blur,
         object_name=object_name,
+        motion_blur=float(motion_blur),
+        motion_blur_samples=int(motion_blur_samples),
+        jpeg_quality=int(jpeg_quality),
+    )
+    # the image options are checked before anything is built
+    Degradations(
+        motion_blur=options.motion_blur,
+        motion_blur_samples=options.motion_blur_samples,
+        jpeg_quality=options.jpeg_quality,
     )
     return preset.build(options, preset.default_frames)
 
@@ -829,6 +850,9 @@ def write_preset(
     blur: float | None = None,
     progress: bool = True,
     object_name: str | None = None,
+    motion_blur: float = 0.0,
+    motion_blur_samples: int = 0,
+    jpeg_quality: int = 0,
 ) -> Path:
     """Render a preset and write its sequence folder (DESIGN §9), frame by frame.
 
@@ -852,6 +876,10 @@ def write_preset(
     progress : bool
     object_name : str or None
         ``rbot-style`` only: the object (:data:`cuetrack.synth.objects.OBJECTS`), default ``spot``.
+    motion_blur, motion_blur_samples, jpeg_quality
+        Motion blur (fraction of the frame interval the shutter is open) rendered from that many
+        sub-frames, and JPEG compression at that quality (0: none); see
+        :class:`cuetrack.synth.degradations.Degradations`.
 
     Returns
     -------
@@ -867,6 +895,9 @@ def write_preset(
         size=size,
         blur=blur,
         object_name=object_name,
+        motion_blur=motion_blur,
+        motion_blur_samples=motion_blur_samples,
+        jpeg_quality=jpeg_quality,
     )
     out_dir = Path(out_dir)
     extra = {
@@ -880,6 +911,9 @@ def write_preset(
             "uniform_noise": uniform_noise,
             "blur": blur,
             "object_name": object_name,
+            "motion_blur": motion_blur,
+            "motion_blur_samples": motion_blur_samples,
+            "jpeg_quality": jpeg_quality,
         },
     }
     if isinstance(built, dict):

@@ -6,7 +6,8 @@ moving along a path), a background (a photo on a plane in the world, a fixed ima
 colour), the light per frame and image degradations. :func:`write_scene` renders it frame by
 frame with :func:`cuetrack.render.shaded.render_shaded` and writes
 
-- ``images/<camera>/NNNNNN.png`` (degraded renders),
+- ``images/<camera>/NNNNNN.png`` (degraded renders; with motion blur, the average of renders
+  along the motion while the shutter is open, :class:`~cuetrack.synth.degradations.Degradations`),
 - ``gt/poses.jsonl`` (``T_world_object`` per frame, joints for articulated models),
 - ``gt/masks/<camera>/…`` — the tracked object's *visible* pixels (pixel-centre sampling, the
   same rule as the tracking renderer, so masks agree with ``render_tracking`` at the gt pose),
@@ -33,7 +34,7 @@ import numpy as np
 from cuetrack.camera import Camera, CameraRig, save_cameras
 from cuetrack.errors import InputError
 from cuetrack.geometry.chain import Pose
-from cuetrack.geometry.twist import invert_transform
+from cuetrack.geometry.twist import exp_rotation, invert_transform, log_rotation
 from cuetrack.io.sequence import (
     PoseWriter,
     frame_name,
@@ -43,7 +44,12 @@ from cuetrack.io.sequence import (
     write_sequence_json,
 )
 from cuetrack.model.mesh import Model, save_model
-from cuetrack.synth.degradations import Degradations, frame_rng, occlusion_mask
+from cuetrack.synth.degradations import (
+    MAX_MOTION_BLUR_SAMPLES,
+    Degradations,
+    frame_rng,
+    occlusion_mask,
+)
 
 
 @dataclass
@@ -184,11 +190,12 @@ class Scene:
     def has_occluders(self) -> bool:
         return any(o.role == "occluder" for o in self.others)
 
-    def cameras_at(self, frame: int) -> list[Camera]:
-        """The cameras with their true extrinsics at ``frame``."""
+    def cameras_at(self, frame: int, offset: float = 0.0) -> list[Camera]:
+        """The cameras with their true extrinsics at ``frame`` (``+ offset`` frame intervals:
+        the path interpolated, :func:`_interpolated_transform`)."""
         if self.camera_path is None:
             return list(self.cameras)
-        world2camera0 = invert_transform(self.camera_path[frame])
+        world2camera0 = invert_transform(_interpolated_transform(self.camera_path, frame, offset))
         base0 = self.cameras[0].world2camera
         out = []
         for camera in self.cameras:
@@ -244,8 +251,83 @@ class FrameRender:
     occlusions: list
 
 
+def _sub_frame_weights(count: int, frame: int, offset: float) -> tuple[tuple, tuple]:
+    """Frames and weights whose combination is the motion at time ``frame + offset`` (frame
+    intervals): the quadratic through the frame and its two neighbours (the nearest three at
+    the ends, extrapolated), whose velocity is continuous at the frames as a physical motion's
+    is; the straight line through both frames of a two-frame sequence."""
+    if count == 2:
+        tau = frame + offset
+        return (0, 1), (1.0 - tau, tau)
+    c = min(max(frame, 1), count - 2)
+    tau = frame + offset - c
+    return (c - 1, c, c + 1), (0.5 * tau * (tau - 1.0), 1.0 - tau * tau, 0.5 * tau * (tau + 1.0))
+
+
+def _interpolated_transform(transforms, frame: int, offset: float) -> np.ndarray:
+    """The 4x4 transform at time ``frame + offset`` along ``transforms``
+    (:func:`_sub_frame_weights`; rotations combined in the tangent space of the frame's)."""
+    if offset == 0 or len(transforms) == 1:
+        return np.asarray(transforms[frame], dtype=np.float64)
+    indices, weights = _sub_frame_weights(len(transforms), frame, offset)
+    base = np.asarray(transforms[frame], dtype=np.float64)[:3, :3]
+    omega, translation = np.zeros(3), np.zeros(3)
+    for i, w in zip(indices, weights):
+        t = np.asarray(transforms[i], dtype=np.float64)
+        omega += w * log_rotation(base.T @ t[:3, :3])
+        translation += w * t[:3, 3]
+    out = np.eye(4)
+    out[:3, :3] = base @ exp_rotation(omega)
+    out[:3, 3] = translation
+    return out
+
+
+def _interpolated_pose(poses, frame: int, offset: float) -> Pose:
+    """:func:`_interpolated_transform` of a pose list, joint angles by the same weights."""
+    if offset == 0 or len(poses) == 1:
+        return poses[frame]
+    indices, weights = _sub_frame_weights(len(poses), frame, offset)
+    angles = sum(
+        w * np.asarray(poses[i].joint_angles, dtype=np.float64) for i, w in zip(indices, weights)
+    )
+    return Pose(_interpolated_transform([p.object2world for p in poses], frame, offset), angles)
+
+
+def _motion_blur_samples(scene: Scene, frame: int, spacing_px: float = 1.0) -> int:
+    """Odd number of sub-frames that keeps every projected vertex of every object within
+    ``spacing_px`` from one sub-frame to the next over ``frame``'s exposure."""
+    times = scene.degradations.motion_blur * np.linspace(-0.5, 0.5, 9)  # enough to bend
+    objects = [scene.target] + list(scene.others)
+    vertices = [
+        np.concatenate(
+            [o.model.posed_vertices(_interpolated_pose(o.poses, frame, t)) for o in objects]
+        )
+        for t in times
+    ]
+    rigs = [scene.cameras_at(frame, t) for t in times]
+    longest = 0.0
+    for index in range(len(scene.cameras)):
+        points = [rig[index].world_to_camera(v) for rig, v in zip(rigs, vertices)]
+        in_front = np.logical_and.reduce([p[:, 2] > 1e-3 for p in points])
+        if not in_front.any():
+            continue
+        paths = np.stack(
+            [rig[index].project_camera_points(p[in_front]) for rig, p in zip(rigs, points)]
+        )
+        lengths = np.linalg.norm(np.diff(paths, axis=0), axis=2).sum(axis=0)  # per vertex
+        longest = max(longest, float(lengths.max()))
+    n = int(np.ceil(longest / spacing_px)) + 1
+    n += 1 - n % 2
+    return int(min(max(n, 3), MAX_MOTION_BLUR_SAMPLES))
+
+
 def render_frame(scene: Scene, frame: int, *, degrade: bool = True) -> FrameRender:
-    """Render ``frame`` of ``scene`` in every camera (see the module docstring)."""
+    """Render ``frame`` of ``scene`` in every camera (see the module docstring).
+
+    With ``scene.degradations.motion_blur`` (and ``degrade``) each image is the mean of the
+    renders at the sub-frame times of the exposure; the masks are those of the middle one (the
+    frame's own poses).
+    """
     from cuetrack.render.shaded import Lighting, render_shaded
     from cuetrack.render.tracking import render_tracking
 
@@ -258,20 +340,38 @@ def render_frame(scene: Scene, frame: int, *, degrade: bool = True) -> FrameRend
         options["direction_world"] = tuple(float(x) for x in scene.light_directions[frame])
     lighting = Lighting(**options)
     target_pose = scene.target.poses[frame]
-    objects = [(scene.target.model, target_pose)] + [
-        (o.model, o.poses[frame]) for o in scene.others
-    ]
+    offsets = np.zeros(1)
+    if degrade and scene.degradations.motion_blur > 0:
+        samples = scene.degradations.motion_blur_samples or _motion_blur_samples(scene, frame)
+        offsets = scene.degradations.motion_blur_offsets(samples)
+
+    def objects_at(offset):
+        return [(scene.target.model, _interpolated_pose(scene.target.poses, frame, offset))] + [
+            (o.model, _interpolated_pose(o.poses, frame, offset)) for o in scene.others
+        ]
+
+    sub_frames = [(objects_at(o), scene.cameras_at(frame, o)) for o in offsets]
+    middle = len(offsets) // 2
     images, masks, occlusions = [], [], []
     for index, camera in enumerate(scene.cameras_at(frame)):
-        shaded = render_shaded(
-            objects,
-            camera,
-            background=scene.background_image(camera),
-            lighting=lighting,
-            supersample=scene.supersample,
-        )
-        visible = shaded.object_ids == 0
+        background = scene.background_image(camera)
+        total, visible = None, None
+        for k, (objects, cameras) in enumerate(sub_frames):
+            if scene.camera_path is not None and len(sub_frames) > 1:
+                background = scene.background_image(cameras[index])  # the moving camera's view
+            shaded = render_shaded(
+                objects,
+                cameras[index],
+                background=background,
+                lighting=lighting,
+                supersample=scene.supersample,
+            )
+            if k == middle:
+                visible = shaded.object_ids == 0
+            total = shaded.image.astype(np.float32) + (0 if total is None else total)
         image = shaded.image
+        if len(sub_frames) > 1:
+            image = np.clip(np.rint(total / len(sub_frames)), 0, 255).astype(np.uint8)
         if degrade and scene.degradations.active:
             noise_frame = frame if scene.noise_frames is None else scene.noise_frames[frame]
             image = scene.degradations.apply(image, frame_rng(scene.seed, noise_frame, index))
