@@ -60,29 +60,29 @@ frames instead, RBOT-style success at S = 1 / 2 / 3 / 4 on those four objects we
 83 -> 96 %), and on the four objects it was developed on from 98.2 / 97.1 / 94.9 / 89.3 to 98.2 /
 96.8 / 94.7 / 89.8 % (single runs; a failure is 1-4 points there).
 
-Motion blur (``cuetrack synth --motion-blur``, ``cuetrack bench --degrade``; not handled). On
-the RBOT-style development set at the motion of S = 4 (``--degrade every=4``, tracked at S = 1,
-24 frames per run), success in the regular / dynamic light / noisy / occlusion variants is 100 /
-99.0 / 84.4 / 76.0 % on sharp frames, 80.2 / 82.3 / 63.5 / 49.0 % with the shutter open half the
-frame interval and 50.0 / 54.2 / 32.3 / 32.3 % with it open the whole interval. One step from the
-true pose of the frame before (the tea box, regular variant, shutter 0.5): SIFT yields a pose in
-7 of 24 frames (24 sharp), the flow ends 2.6 px (median endpoint error) off the true motion
-against 0.15 px, short of it by 1.2 px along the motion (a synthetic stretched and blurred texture
-gives no such lag; it comes with the turning object), and the prediction is 5.0 deg off on
-average. The refinement does not repair that: started 4 deg from the truth about a fixed axis it
-ends 1.5 deg off (0.5 deg on the sharp frames), its segmentation's IoU with the true silhouette
-0.97-0.98 against 0.995, with no cue switched off making a difference (flow and SIFT weights 0,
-``region.shape_weight`` 0.01, ``region.num_iter`` 30, closest-point matching, a wider density
-window, a lower ``refinement_tol``); started at the truth it stays there. The level set settles
-anywhere within the smear, where object and background colours mix. Seeding the flow a second time
-from the prediction's motion where the translation search had seeded it (a second flow per such
-frame) took the shutter-0.5 regular variant from 83.3 to 86.5 % (an earlier rendering of the
-blur) and the development set at S = 1 / 2 / 3 / 4 from 98.2 / 96.8 / 94.7 / 89.8 to 98.2 /
-97.2 / 94.9 / 90.6 %, but the held-out objects from 95.8 / 93.1 / 86.6 / 79.2 to 95.6 / 92.7 /
-87.3 / 78.4 %: not kept. Compression
-costs less: with ``--degrade jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from
-98.2 / 96.8 / 94.7 / 89.8 to 97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 /
-99.2 / 96.9 %, the teapot's drift at frames 62-66 over the limits).
+Motion blur (``cuetrack synth --motion-blur``, ``cuetrack bench --degrade``; not handled). On the
+RBOT-style development set at the motion of S = 4 (``--degrade every=4``, tracked at S = 1, 24
+frames per run), success in the regular / dynamic light / noisy / occlusion variants is 100 / 99.0
+/ 84.4 / 76.0 % on sharp frames, 80.2 / 82.3 / 63.5 / 49.0 % with the shutter open half the frame
+interval and 50.0 / 54.2 / 32.3 / 32.3 % with it open the whole interval (at the set's own motion,
+about 8 px per frame, shutter 0.5: 97.7 / 95.8 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4 against 98.2 /
+96.8 / 94.7 / 89.8 %). One step from the true pose of the frame before (the tea box, regular
+variant, shutter 0.5): SIFT yields a pose in 7 of 24 frames (24 sharp), the flow ends 2.6 px
+(median endpoint error) off the true motion against 0.15 px, short of it by 1.2 px along the motion
+(a synthetic stretched and blurred texture gives no such lag; it comes with the turning object),
+and the prediction is 5.0 deg off on average. The refinement does not repair that: started 4 deg
+from the truth about a fixed axis it ends 1.5 deg off (0.5 deg on the sharp frames), its
+segmentation's IoU with the true silhouette 0.97-0.98 against 0.995, and none of these changed it:
+flow and SIFT weights 0, ``region.shape_weight`` 0.01, ``region.num_iter`` 30, closest-point
+matching, a wider density window, a lower ``refinement_tol``; started at the truth it stays there. The level set settles anywhere within the smear, where object and background
+colours mix. Seeding the flow a second time from the prediction's motion where the translation
+search had seeded it (a second flow per such frame) took the shutter-0.5 regular variant from 83.3
+to 86.5 % (an earlier rendering of the blur) and the development set at S = 1 / 2 / 3 / 4 from 98.2
+/ 96.8 / 94.7 / 89.8 to 98.2 / 97.2 / 94.9 / 90.6 %, but the held-out objects from 95.8 / 93.1 /
+86.6 / 79.2 to 95.6 / 92.7 / 87.3 / 78.4 %: not kept. Compression costs less: with ``--degrade
+jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7 / 89.8 to
+97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 / 99.2 / 96.9 %, the teapot's drift
+at frames 62-66 over the limits).
 
 Articulated bodies (``sift_boundary_margin_px``, ``articulated_flow_smoothness``,
 ``articulated_sift_guess``, ``region.min_part_width_px``, ``motion_model``). Measured on
