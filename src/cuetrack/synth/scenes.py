@@ -368,9 +368,10 @@ def render_frame(scene: Scene, frame: int, *, degrade: bool = True) -> FrameRend
             )
             if k == middle:
                 visible = shaded.object_ids == 0
-            total = shaded.image.astype(np.float32) + (0 if total is None else total)
+            if len(sub_frames) > 1:
+                total = shaded.image.astype(np.float32) + (0 if total is None else total)
         image = shaded.image
-        if len(sub_frames) > 1:
+        if total is not None:
             image = np.clip(np.rint(total / len(sub_frames)), 0, 255).astype(np.uint8)
         if degrade and scene.degradations.active:
             noise_frame = frame if scene.noise_frames is None else scene.noise_frames[frame]
