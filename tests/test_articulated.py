@@ -538,8 +538,16 @@ def test_articulated_defaults_apply_to_bodies_only(running_track):
     assert not rigid._region_config(render).prior_relative_curvature
     assert body._region_config(render).min_part_width_px == config.articulated_min_part_width_px > 0
     assert rigid._region_config(render).min_part_width_px == config.region.min_part_width_px == 0
+    # bodies keep the level set whatever region.method says, unless asked
+    lines = dataclasses.replace(config, region=dataclasses.replace(config.region, method="lines"))
+    assert TrackerConfig().region_for_silhouette(900, True).method == "level_set"
+    assert lines.region_for_silhouette(900, True).method == "level_set"
+    assert lines.region_for_silhouette(900, False).method == "lines"
+    assert dataclasses.replace(lines, articulated_region_method="").region_for_silhouette(900, True).method == "lines"
     body.close()
     rigid.close()
+    with pytest.raises(ConfigError, match="articulated_region_method"):
+        TrackerConfig(articulated_region_method="snake")
     with pytest.raises(ConfigError, match="articulated_motion_model"):
         TrackerConfig(articulated_motion_model=1.5)
     with pytest.raises(ConfigError, match="articulated_min_part_width_px"):

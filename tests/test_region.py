@@ -681,3 +681,111 @@ def test_denoised_features_of_a_region_are_those_of_a_larger_region(rng):
     np.testing.assert_allclose(inner, reference, rtol=0, atol=1e-3)
     with pytest.raises(ConfigError, match="denoise_per_grey_level"):
         RegionConfig(denoise_per_grey_level=-0.1)
+
+
+# --------------------------------------------------------------------------- contour lines
+
+
+def _normal_shifts(correspondences):
+    shift = correspondences.pixels - correspondences.info["source_pixels"]
+    normals = correspondences.info["normals"]
+    return np.einsum("ni,ni->n", shift, normals), normals
+
+
+def test_lines_find_a_shifted_silhouette_along_their_normals(rng):
+    """method="lines": a render 4 px right of the object moves the side lines' contour pixels
+    4 px left (along their normals) and leaves the top and bottom where they are; at the true
+    silhouette the lines stay put."""
+    true = _square((80, 80), 35)
+    image = _textured_scene(rng, true)
+    roi = (10, 10, 150, 150)
+    config = RegionConfig(method="lines")
+    cue = RegionCue(config)
+    assert cue.learn(0, image, _render(true, roi))
+    cue.new_frame()
+    at_truth, diagnostics = cue.step(0, image, _render(true, roi))
+    shift, _ = _normal_shifts(at_truth)
+    assert len(at_truth) > 200 and np.median(np.abs(shift)) < 0.3
+    assert diagnostics["agreement"] > 0.97
+    assert set(diagnostics["timings"]) == {"features", "densities", "matching"}
+    json.dumps(diagnostics)
+    moved, diagnostics = cue.step(0, image, dataclasses.replace(_render(np.roll(true, 4, axis=1), roi), sdf=None))
+    shift, normals = _normal_shifts(moved)
+    sides, ends = np.abs(normals[:, 0]) > 0.9, np.abs(normals[:, 1]) > 0.9
+    displacement = moved.pixels - moved.info["source_pixels"]
+    assert sides.sum() > 50 and ends.sum() > 50
+    assert abs(np.median(displacement[sides, 0]) + 4.0) < 0.5
+    assert np.median(np.abs(shift[ends])) < 0.5
+    assert diagnostics["agreement"] < 0.97
+    # every line carries its silhouette pixel's model point
+    source = moved.info["source_pixels"]
+    assert np.allclose(moved.points_model[:, :2], source)
+    # no line starts where an occluder hides the contour
+    render = _render(np.roll(true, 4, axis=1), roi)
+    hidden = np.zeros(render.mask.shape, bool)
+    hidden[:, :70] = True  # full-image x < 80
+    visible, _ = cue.step(0, image, render, hidden)
+    assert 0 < len(visible) < len(moved) and visible.info["source_pixels"][:, 0].min() >= 80
+
+
+def test_lines_shrink_to_nothing_where_the_image_has_no_contour(rng):
+    """Object and background alike: the lines' posteriors are flat and the correspondences
+    hold the silhouette (Section V's ambiguity behaviour)."""
+    true = _disc((80, 80), 40)
+    image = np.clip(120 + rng.normal(0, 10, (SIZE, SIZE, 3)), 0, 255).astype(np.float32)
+    cue = RegionCue(RegionConfig(method="lines"))
+    cue.learn(0, image, _render(true, (10, 10, 150, 150)))
+    correspondences, _ = cue.step(0, image, _render(np.roll(true, 5, axis=0), (10, 10, 150, 150)))
+    assert np.median(correspondences.info["lengths"]) < 1.0
+    assert np.median(correspondences.info["variances"]) > 20
+
+
+def test_lines_keep_the_frames_densities_and_learn_the_last_silhouette_for_the_next(rng):
+    true = _square((80, 80), 35)
+    image = _textured_scene(rng, true)
+    config = RegionConfig(method="lines", lines_count=64, lines_density_margin_px=0)
+    cue = RegionCue(config)
+    first, diagnostics = cue.step(0, image, _render(np.roll(true, 2, axis=0), (10, 10, 150, 150)))
+    assert not diagnostics["previous_frame_densities"]  # none yet: the render's silhouette
+    assert 60 <= len(first) <= 64
+    stored = cue._densities[0]
+    _, diagnostics = cue.step(0, image, _render(true, (12, 10, 150, 148)))
+    assert cue._densities[0] is stored  # rounds of one frame read the same densities
+    cue.new_frame()  # ... and the next frame those of the last round's silhouette
+    learnt = cue.densities(0)
+    assert learnt is not stored
+    expected = estimate_densities(
+        image_features(image, (12, 10, 150, 148), config),
+        np.where(_render(true, (12, 10, 150, 148)).mask, 1.0, -1.0).astype(np.float32),
+        config,
+        (12, 10, 150, 148),
+    )
+    assert np.allclose(learnt.mean_inside, expected.mean_inside, atol=1e-3)
+    _, diagnostics = cue.step(0, image, _render(true, (12, 10, 150, 148)))
+    assert diagnostics["previous_frame_densities"]
+    with pytest.raises(ConfigError, match="method"):
+        RegionConfig(method="snake")
+    with pytest.raises(ConfigError, match="lines_half_length_px"):
+        RegionConfig(method="lines", lines_half_length_px=0)
+
+
+def test_lines_learn_the_next_frames_densities_away_from_the_contour():
+    """A silhouette 2 px too large (a pose a little off) puts background pixels into the
+    object's statistics; leaving out a band of 3 px around the contour keeps them out."""
+    true = _disc((80, 80), 40)
+    image = np.where(true[..., None], [200.0, 60.0, 60.0], [40.0, 60.0, 200.0]).astype(np.float32)
+    grown = _disc((80, 80), 42)
+    means = {}
+    for margin in (0.0, 3.0):
+        config = RegionConfig(method="lines", lines_density_margin_px=margin, texture=False)
+        cue = RegionCue(config)
+        cue.step(0, image, _render(grown, (10, 10, 150, 150)))
+        cue.new_frame()
+        densities = cue.densities(0)
+        # the object's red channel at the rim (grid cell next to the contour, at the right)
+        gx = int(round((118 - densities.grid_origin[0]) / densities.grid_spacing))
+        gy = int(round((80 - densities.grid_origin[1]) / densities.grid_spacing))
+        means[margin] = float(densities.mean_inside[gy, gx, 0])
+    assert means[3.0] > 195 and means[0.0] < means[3.0] - 10
+    with pytest.raises(ConfigError, match="lines_density_margin_px"):
+        RegionConfig(lines_density_margin_px=-1)

@@ -801,3 +801,83 @@ def test_stacked_lines_are_the_cameras_back_projections_across_repeated_solves(r
     moved = pixels + 5.0
     fresh = stack_correspondences(cameras, [Correspondences(0, moved, corr.points_model, 0, 1.0)])
     np.testing.assert_array_equal(fresh["lines"], cameras[0].backproject_lines(moved))
+
+
+def test_normal_only_correspondences_leave_the_tangent_free():
+    """Matches that carry ``info["normals"]`` constrain only the normal component: targets slid
+    along their tangents by pixels still give the true pose, as point targets do not; the
+    cost is the squared normal distance alone."""
+    rng = np.random.default_rng(31)
+    tree = rigid_tree()
+    points, segments = scatter_points(rng, tree, 120)
+    cameras = ring_cameras(2)
+    truth = random_pose(rng, tree)
+    slid = []
+    for corr in observe(tree, cameras, truth, points, segments):
+        angle = rng.uniform(0, 2 * np.pi, len(corr))
+        normals = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        tangents = np.stack([-normals[:, 1], normals[:, 0]], axis=1)
+        pixels = corr.pixels + rng.uniform(-4, 4, (len(corr), 1)) * tangents
+        slid.append(
+            Correspondences(corr.camera_index, pixels, points, segments, corr.weights, "contour",
+                            info={"normals": normals})
+        )
+    start = perturb(rng, truth, translation=0.03, rotation=0.08)
+    result = GaussNewtonSolver().solve(tree, cameras, slid, start)
+    assert result.converged and not result.degenerate
+    translation, rotation, _ = pose_error(truth, result.pose)
+    assert translation < 1e-6 and rotation < 1e-6
+    assert result.rms_residual < 1e-8
+    # the same targets as points pull the pose off
+    as_points = [
+        Correspondences(c.camera_index, c.pixels, c.points_model, c.segment_ids, c.weights, "contour")
+        for c in slid
+    ]
+    off = GaussNewtonSolver().solve(tree, cameras, as_points, start)
+    assert max(pose_error(truth, off.pose)[:2]) > 1e-4
+    # stacked tangents: unit, perpendicular to the rays; zeros for point matches
+    stacked = stack_correspondences(cameras, slid + as_points[:1], tree.num_segments)
+    tangent = stacked["tangents"]
+    n = len(points)
+    assert np.allclose(np.linalg.norm(tangent[: 2 * n], axis=1), 1.0)
+    assert np.allclose(np.einsum("ni,ni->n", tangent[: 2 * n], stacked["lines"][: 2 * n, :3]), 0.0)
+    assert np.all(tangent[2 * n :] == 0)
+    bad = Correspondences(0, slid[0].pixels, points, segments, slid[0].weights, "contour",
+                          info={"normals": np.zeros((n, 2))})
+    with pytest.raises(InputError, match="normals"):
+        stack_correspondences(cameras, [bad])
+
+
+def test_outlier_lines_are_dropped_and_the_pose_solved_again():
+    """Contour lines confidently wrong over one stretch (12 % of them 6 px out along their
+    normals) pull a plain solve off; re-solving without the lines the pose leaves far off
+    recovers the truth."""
+    from types import SimpleNamespace
+
+    from cuetrack.cues.contour_lines import outlier_lines, solve_without_outlier_lines
+
+    rng = np.random.default_rng(5)
+    tree = rigid_tree()
+    model = SimpleNamespace(tree=tree)  # what the functions use of a Model
+    points, segments = scatter_points(rng, tree, 200)
+    cameras = ring_cameras(1)
+    truth = random_pose(rng, tree)
+    (corr,) = observe(tree, cameras, truth, points, segments, noise_px=0.02, rng=rng)
+    angle = rng.uniform(0, 2 * np.pi, len(corr))
+    normals = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    wrong = np.arange(len(corr)) < 24
+    pixels = corr.pixels + 6.0 * wrong[:, None] * normals
+    lines = Correspondences(0, pixels, points, segments, corr.weights, "contour",
+                            info={"normals": normals, "row": np.arange(len(corr))})
+    solver = GaussNewtonSolver()
+    plain = solver.solve(tree, cameras, [lines], truth)
+    robust = solve_without_outlier_lines(solver, model, cameras, [lines], plain)
+    plain_error, robust_error = pose_error(truth, plain.pose), pose_error(truth, robust.pose)
+    # measured: 177 mm / 0.41 deg plain, 0.10 mm / 0.024 deg without the outliers
+    assert plain_error[0] > 0.05 and robust_error[0] < 1e-3 and robust_error[1] < 0.1 * plain_error[1]
+    (kept,), dropped = outlier_lines(model, cameras, [lines], robust.pose)
+    assert dropped and set(np.flatnonzero(wrong)) <= set(np.setdiff1d(np.arange(len(lines)), kept.info["row"]))
+    assert len(kept) >= len(lines) - 40
+    # correspondences without normals are left alone
+    (same,), dropped = outlier_lines(model, cameras, [corr], robust.pose)
+    assert same is corr and dropped == ()

@@ -655,3 +655,36 @@ def test_bop_scene_tracks_like_the_sequence_it_was_written_from(teabox, tmp_path
     assert "not one" in capsys.readouterr().err
     assert main(["track", str(scene), "--out", str(tmp_path / "x"), "--model-scale", "0.01"]) == 2
     assert "--model-scale without --model" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def stereo_noise_small(tmp_path_factory):
+    """stereo-noise at 320x240, 4 frames (the spot cow moves 2.2-2.4 % of its diameter per frame)."""
+    path = tmp_path_factory.mktemp("seq") / "stereo-noise"
+    write_preset("stereo-noise", path, seed=0, frames=4, size=(320, 240), progress=False)
+    return open_sequence(path)
+
+
+@pytest.mark.parametrize("cameras", [1, 2])
+def test_region_only_tracking_with_contour_lines(stereo_noise_small, cameras):
+    """``region.method="lines"`` (normal-only contour lines, outlier lines dropped) tracks
+    region-only within 1.5 % of the diameter (mean vertex error) over 3 frames."""
+    sequence = stereo_noise_small
+    model, truth = sequence.model, sequence.gt_poses
+    config = build_config(None, ["region.method=lines"], "region")
+    tracker = Tracker(model, sequence.cameras[:cameras], config)
+    tracker.start(sequence.images(0)[:cameras], truth[0])
+    errors = []
+    for frame in range(1, 4):
+        result = tracker.step(sequence.images(frame)[:cameras])
+        moved = model.tree.posed_points(result.pose, model.vertices, model.vertex_segments)
+        true = model.tree.posed_points(truth[frame], model.vertices, model.vertex_segments)
+        errors.append(100 * np.linalg.norm(moved - true, axis=1).mean() / model.diameter)
+        region = result.diagnostics["region"]["0"]
+        # measured 0.89-0.95 (a small silhouette: each line's sub-pixel jitter counts)
+        assert region["num_contour"] > 100 and region["agreement"] > 0.85
+        assert set(region["timings"]) == {"features", "densities", "matching"}
+    tracker.close()
+    # measured 0.72 / 0.67 / 1.20 % (one camera; the level set: 2.07 / 3.18 / 3.22 %) and
+    # 0.17 / 0.32 / 0.75 % (two cameras; the level set: 0.42 / 0.67 / 0.50 %)
+    assert max(errors) < 1.5

@@ -20,6 +20,13 @@ over chi = (xi, theta) by linearising exp(theta xi^) ~ I + theta xi^ (Eq. 5) and
 * the increment is applied on the manifold: ``object2world <- exp(delta_xi^) object2world``,
   ``theta <- clip(theta + delta_theta, lower, upper)``.
 
+Normal-only correspondences (not in the paper): a correspondence with ``info["normals"]`` (unit
+image directions, e.g. contour lines, :mod:`cuetrack.cues.contour_lines`) is held only along its
+normal. Its residual loses the component along the world direction T, perpendicular to the
+line, in which the pixel moves along the image tangent: ``E^T (I - n n^T - T T^T) E`` in the
+normal equations (:func:`_normal_only_tangents`, :func:`_accumulate`). ``linearise`` and
+``normal_equations`` describe the point-to-line case.
+
 Joint limits are handled by a projected active set (angles clipped into their limits; a joint
 at a bound whose step points outward is frozen for that iteration). Joints with no weight
 behind them are held fixed and reported. Numerical trouble (degenerate point sets, an
@@ -285,7 +292,9 @@ def stack_correspondences(cameras, correspondences, num_segments: int | None = N
     -------
     dict
         ``lines`` (N, 6) Plücker lines in the world frame (Eq. 3), ``points_model`` (N, 3),
-        ``segment_ids`` (N,), ``weights`` (N,), ``camera_ids`` (N,).
+        ``segment_ids`` (N,), ``weights`` (N,), ``camera_ids`` (N,), ``tangents`` (N, 3): the
+        free direction of normal-only correspondences, zeros for the others
+        (:func:`_normal_only_tangents`).
     """
     if isinstance(correspondences, Correspondences):
         correspondences = [correspondences]
@@ -297,7 +306,7 @@ def stack_correspondences(cameras, correspondences, num_segments: int | None = N
             f"got {type(correspondences).__name__}"
         ) from None
     num_cameras = len(cameras)
-    lines, points, segments, weights, camera_ids = [], [], [], [], []
+    lines, points, segments, weights, camera_ids, tangents = [], [], [], [], [], []
     for index, item in enumerate(correspondences):
         if not isinstance(item, Correspondences):
             raise InputError(
@@ -328,6 +337,7 @@ def stack_correspondences(cameras, correspondences, num_segments: int | None = N
                 f"got NaN or inf lines"
             )
         lines.append(item_lines)
+        tangents.append(_normal_only_tangents(cameras[item.camera_index], item, item_lines))
         points.append(item.points_model)
         segments.append(item.segment_ids)
         weights.append(item.weights)
@@ -339,6 +349,7 @@ def stack_correspondences(cameras, correspondences, num_segments: int | None = N
             "segment_ids": np.zeros(0, np.int64),
             "weights": np.zeros(0),
             "camera_ids": np.zeros(0, np.int64),
+            "tangents": np.zeros((0, 3)),
         }
     return {
         "lines": np.concatenate(lines),
@@ -346,7 +357,28 @@ def stack_correspondences(cameras, correspondences, num_segments: int | None = N
         "segment_ids": np.concatenate(segments),
         "weights": np.concatenate(weights),
         "camera_ids": np.concatenate(camera_ids),
+        "tangents": np.concatenate(tangents),
     }
+
+
+def _normal_only_tangents(camera, item: Correspondences, item_lines: np.ndarray) -> np.ndarray:
+    """(N, 3) world directions T that a correspondence's residual leaves free: zeros, except
+    for correspondences with ``info["normals"]`` (N, 2) unit image directions (normal-only
+    matches, e.g. :mod:`cuetrack.cues.contour_lines`). For those T is the world direction,
+    perpendicular to the pixel's ray, in which the pixel moves along the image tangent
+    (-n_y, n_x): the match then constrains only where along the normal the point projects."""
+    normals = item.info.get("normals")
+    if normals is None:
+        return np.zeros((len(item), 3))
+    normals = check_array(normals, (len(item), 2), "info['normals']")
+    tangent_pixels = item.pixels + np.stack([-normals[:, 1], normals[:, 0]], axis=1)
+    moved = camera.rays_world(tangent_pixels)
+    direction = item_lines[:, :3]
+    moved = moved - np.einsum("ni,ni->n", moved, direction)[:, None] * direction
+    norm = np.linalg.norm(moved, axis=1, keepdims=True)
+    if not np.all(norm > 0):
+        raise InputError("expected non-zero `info['normals']` rows, got a zero one")
+    return moved / norm
 
 
 def parameter_names(tree: KinematicTree) -> list[str]:
@@ -433,12 +465,18 @@ def _fast_pose(object2world: np.ndarray, joint_angles: np.ndarray) -> Pose:
 
 
 @njit(cache=True, nogil=True)
-def _accumulate(points_model, directions, moments, weights, starts, stops, transforms, center):
+def _accumulate(
+    points_model, directions, moments, tangents, weights, starts, stops, transforms, center
+):
     """One pass over the points: per-segment blocks of the normal equations of Eq. (5).
 
     For every point: X' = R_s X + t_s (Eq. 2), x = X' - c, r = x x n - (m - c x n) (Eq. 3),
     d = n x r, q = (n, x x n). Per segment: blocks sum w (E^T E - q q^T) (6, 6) with
     E = [I, -[x]x], gradients sum w E^T d = sum w (d, x x d) (6,); and the cost sum w |r|^2.
+
+    A point with a non-zero unit ``tangents`` row T (perpendicular to n) is held to the plane
+    through its line spanned by n and T instead (a normal-only correspondence): the component
+    T (T . d) of d leaves the residual, i.e. E^T (I - n n^T - T T^T) E and E^T (d - T (T . d)).
     """
     num_segments = starts.shape[0]
     blocks = np.zeros((num_segments, 6, 6))
@@ -471,6 +509,21 @@ def _accumulate(points_model, directions, moments, weights, starts, stops, trans
             d1 = n2 * r0 - n0 * r2
             d2 = n0 * r1 - n1 * r0
             cost += w * (r0 * r0 + r1 * r1 + r2 * r2)
+            a0, a1, a2 = tangents[i, 0], tangents[i, 1], tangents[i, 2]
+            if a0 != 0.0 or a1 != 0.0 or a2 != 0.0:
+                along = a0 * d0 + a1 * d1 + a2 * d2
+                cost -= w * along * along
+                d0 -= a0 * along
+                d1 -= a1 * along
+                d2 -= a2 * along
+                q[0], q[1], q[2] = a0, a1, a2
+                q[3] = x1 * a2 - x2 * a1
+                q[4] = x2 * a0 - x0 * a2
+                q[5] = x0 * a1 - x1 * a0
+                for a in range(6):
+                    wa = w * q[a]
+                    for b in range(a, 6):
+                        qq[a, b] += wa * q[b]
             weight += w
             s1[0] += w * x0
             s1[1] += w * x1
@@ -530,10 +583,11 @@ class _Problem:
     6-vector per segment (:func:`_accumulate`); the joint columns enter per segment only.
     """
 
-    def __init__(self, tree: KinematicTree, lines, points_model, segment_ids, weights):
+    def __init__(self, tree: KinematicTree, lines, points_model, segment_ids, weights, tangents=None):
         self.tree = tree
         lines = check_array(lines, (None, 6), "lines")
         n = lines.shape[0]
+        tangents = np.zeros((n, 3)) if tangents is None else check_array(tangents, (n, 3), "tangents")
         points_model = check_array(points_model, (n, 3), "points_model")
         segment_ids = check_array(segment_ids, (n,), "segment_ids", dtype=np.int64)
         weights = check_array(weights, (n,), "weights")
@@ -549,6 +603,7 @@ class _Problem:
         self.index = np.flatnonzero(keep)[order]
         self.directions = np.ascontiguousarray(lines[self.index, :3])
         self.moments = np.ascontiguousarray(lines[self.index, 3:])
+        self.tangents = np.ascontiguousarray(tangents[self.index])
         self.points_model = np.ascontiguousarray(points_model[self.index])
         self.weights = weights[self.index]
         segments = segment_ids[self.index]
@@ -587,7 +642,10 @@ class _Problem:
     def cost(self, pose: Pose) -> float:
         """Eq. (4) at ``pose``."""
         residuals = _cross(self.posed_points(pose), self.directions) - self.moments
-        return float(self.weights @ np.einsum("ni,ni->n", residuals, residuals))
+        squares = np.einsum("ni,ni->n", residuals, residuals)
+        # normal-only rows: less the squared tangential component of d = n x r
+        along = np.einsum("ni,ni->n", _cross(self.directions, residuals), self.tangents)
+        return float(self.weights @ (squares - along * along))
 
     def normal_equations(self, pose: Pose, center=None):
         """Normal equations of Eq. (5) about ``center`` (default: the points' weighted centroid).
@@ -609,6 +667,7 @@ class _Problem:
             self.points_model,
             self.directions,
             self.moments,
+            self.tangents,
             self.weights,
             self.starts,
             self.stops,
@@ -783,7 +842,8 @@ class GaussNewtonSolver:
         if self.config.error_metric == "reprojection" and weights.size:
             weights = weights * _reprojection_scale(tree, cameras, stacked, pose)
         problem = _Problem(
-            tree, stacked["lines"], stacked["points_model"], stacked["segment_ids"], weights
+            tree, stacked["lines"], stacked["points_model"], stacked["segment_ids"], weights,
+            stacked["tangents"],
         )
         # RMS normaliser: the weights before any rescaling (so "reprojection" reports pixels).
         problem.reference_weight = total_weight

@@ -54,6 +54,7 @@ __all__ = [
 
 _COLOR_SPACES = ("rgb", "lab", "grey")
 _MATCHINGS = ("closest", "regularised")
+_METHODS = ("level_set", "lines")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -149,6 +150,32 @@ class RegionConfig:
         Numerics of the regularised matching, see
         :func:`~cuetrack.cues.shape_match.regularised_displacement_field`; defaults 8, 2
         (quarter resolution), 2, 10.
+    method : {"level_set", "lines"}
+        How the image's contour is found. ``"level_set"`` (default): the paper's segmentation
+        (Eqs. 11, 13) and shape matching (``matching``). ``"lines"`` (not in the paper): the
+        same densities (Eq. 12) read along short lines normal to the projected silhouette
+        (:mod:`cuetrack.cues.contour_lines`), with the previous frame's densities throughout a
+        frame; no level set, signed distance or displacement field. Measured (the tracker's
+        Notes): better on the RBOT-style protocol (all cues, success at S = 4 89.8 -> 90.6 %,
+        refinement 71 -> 50 ms per frame) and region only on stereo-noise (1.51 -> 0.29 deg),
+        worse under heavy noise (Table I at sigma = 60: 0.72 -> 1.95 deg) and on the occluders
+        preset.
+    lines_count : int
+        With ``method="lines"``: about this many lines, evenly along the silhouette's contour
+        pixels; 0 starts one at every contour pixel. Default 0.
+    lines_half_length_px : float
+        With ``method="lines"``: each line reaches this many pixels inside and outside the
+        silhouette (less where it would cross the silhouette): the largest contour motion one
+        round can see. Default 16.
+    lines_density_margin_px : float
+        With ``method="lines"``: the densities learnt at the end of a frame from the render's
+        silhouette leave out the pixels within this many pixels of its contour (inside at most
+        half the silhouette's depth). A pose a little off puts a strip of object pixels into
+        the background's statistics (or the reverse), which pulls the next frame's contour the
+        same way: on the teapot turntable with 50 % uniform noise (all cues) the object then
+        moved away frame after frame, 4 -> 27 mm off by frame 8, lost at frame 5; with 3 px
+        it tracks to frame 83 (2.58 deg mean; the level set: 2.72 deg, to the end), and the
+        demo and stereo-noise do not change. Default 3; 0 uses every pixel.
 
     Notes
     -----
@@ -198,6 +225,10 @@ class RegionConfig:
     matching_finest_level: int = 2
     matching_warps: int = 2
     matching_sor_iter: int = 10
+    method: str = "level_set"
+    lines_count: int = 0
+    lines_half_length_px: float = 16.0
+    lines_density_margin_px: float = 3.0
 
     def __post_init__(self):
         positive = (
@@ -210,6 +241,7 @@ class RegionConfig:
             "max_match_distance",
             "matching_smoothness",
             "matching_epsilon",
+            "lines_half_length_px",
         )
         for name in positive:
             value = getattr(self, name)
@@ -217,6 +249,7 @@ class RegionConfig:
                 raise ConfigError(f"expected a finite number > 0 for `{name}`, got {value!r}")
         for name in (
             "shape_weight", "curvature_weight", "density_prior_weight", "initial_density_margin",
+            "lines_density_margin_px",
             "min_part_width_px", "denoise_per_grey_level", "max_denoise_sigma",
         ):
             value = getattr(self, name)
@@ -231,6 +264,7 @@ class RegionConfig:
             ("matching_finest_level", 0),
             ("matching_warps", 1),
             ("matching_sor_iter", 1),
+            ("lines_count", 0),
         ):
             value = getattr(self, name)
             if not (
@@ -250,6 +284,8 @@ class RegionConfig:
             )
         if self.matching not in _MATCHINGS:
             raise ConfigError(f"expected one of {_MATCHINGS} for `matching`, got {self.matching!r}")
+        if self.method not in _METHODS:
+            raise ConfigError(f"expected one of {_METHODS} for `method`, got {self.method!r}")
 
 
 # --------------------------------------------------------------------------- helpers
@@ -565,6 +601,21 @@ def _check_features(features, num_channels, roi) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
+def _grid_cell(y, x, gh, gw, gy0, gx0, inv_spacing):
+    """Bilinear interpolation on a (gh, gw) grid at pixel (y, x): the cell's corners
+    (iy, ix, jy, jx) and weights (w00, w01, w10, w11); clamped at the grid's border."""
+    gx = min(max(gx0 + x * inv_spacing, 0.0), gw - 1.0)
+    gy = min(max(gy0 + y * inv_spacing, 0.0), gh - 1.0)
+    ix = min(int(gx), gw - 1)
+    iy = min(int(gy), gh - 1)
+    jx = min(ix + 1, gw - 1)
+    jy = min(iy + 1, gh - 1)
+    ax = gx - ix
+    ay = gy - iy
+    return iy, ix, jy, jx, (1.0 - ax) * (1.0 - ay), ax * (1.0 - ay), (1.0 - ax) * ay, ax * ay
+
+
+@njit(cache=True, inline="always")
 def _pixel_log_ratio(features, y, x, fields, gx0, gy0, inv_spacing):
     """Eq. (12): Σ_channels log N(s; μ1, σ1) − log N(s; μ2, σ2) at one pixel.
 
@@ -573,20 +624,7 @@ def _pixel_log_ratio(features, y, x, fields, gx0, gy0, inv_spacing):
     """
     gh, gw, c5 = fields.shape
     c = c5 // 5
-    gx = gx0 + x * inv_spacing
-    gy = gy0 + y * inv_spacing
-    gx = min(max(gx, 0.0), gw - 1.0)
-    gy = min(max(gy, 0.0), gh - 1.0)
-    ix = min(int(gx), gw - 1)
-    iy = min(int(gy), gh - 1)
-    jx = min(ix + 1, gw - 1)
-    jy = min(iy + 1, gh - 1)
-    ax = gx - ix
-    ay = gy - iy
-    w00 = (1.0 - ax) * (1.0 - ay)
-    w01 = ax * (1.0 - ay)
-    w10 = (1.0 - ax) * ay
-    w11 = ax * ay
+    iy, ix, jy, jx, w00, w01, w10, w11 = _grid_cell(y, x, gh, gw, gy0, gx0, inv_spacing)
     total = np.float32(0.0)
     for k in range(c):
         m1 = (
@@ -1256,6 +1294,11 @@ class RegionCue:
     camera (:meth:`segmentation`) and the features of the last image per camera, reused
     while later calls pass the same image pixels (the refinement rounds of one frame).
 
+    With ``config.method == "lines"`` a call reads the stored densities along lines normal to
+    the render's silhouette (:mod:`cuetrack.cues.contour_lines`) and keeps them for the whole
+    frame; :meth:`new_frame` replaces them by those of the last call's silhouette. There is no
+    segmentation (:meth:`segmentation` gives None).
+
     Parameters
     ----------
     config : RegionConfig, optional
@@ -1271,6 +1314,9 @@ class RegionCue:
         self._from_previous_frame: set[int] = set()
         self._segmentations: dict[int, tuple[np.ndarray, tuple[int, int, int, int]]] = {}
         self._features: dict[int, _FeatureCache] = {}
+        # method "lines": per camera, the last step's (features, partition, roi, config), whose
+        # densities become the stored ones when the next frame starts
+        self._pending: dict[int, tuple] = {}
 
     def reset(self, camera_index: int | None = None) -> None:
         """Forget the stored densities and segmentations (all cameras, or one)."""
@@ -1279,11 +1325,29 @@ class RegionCue:
             self._segmentations.clear()
             self._from_previous_frame.clear()
             self._features.clear()
+            self._pending.clear()
         else:
             self._densities.pop(int(camera_index), None)
             self._segmentations.pop(int(camera_index), None)
             self._from_previous_frame.discard(int(camera_index))
             self._features.pop(int(camera_index), None)
+            self._pending.pop(int(camera_index), None)
+
+    def _flush_pending(self, camera_index: int | None = None) -> None:
+        """Method "lines": estimate the densities of the last step's silhouette (all cameras,
+        or one) and store them."""
+        indices = list(self._pending) if camera_index is None else [int(camera_index)]
+        for c in indices:
+            pending = self._pending.pop(c, None)
+            if pending is not None:
+                features, partition, roi, config = pending
+                margin = config.lines_density_margin_px
+                if margin > 0:
+                    phi = signed_distance(partition > 0)
+                    phi[partition < -1.5] = -1e3  # hidden pixels count as outside
+                    self._densities[c] = _estimate_densities_apart(features, phi, config, roi, margin)
+                else:
+                    self._densities[c] = _estimate_densities(features, partition, config, roi)
 
     def _image_features(self, camera_index: int, image: np.ndarray, roi) -> np.ndarray:
         """:func:`image_features`, reused across calls on the same image.
@@ -1347,6 +1411,7 @@ class RegionCue:
         camera_index = int(camera_index)
         mask, sdf, _, _, roi = _unpack_render(render)
         mask = np.asarray(mask, dtype=bool)
+        self._pending.pop(camera_index, None)
         if mask.size == 0 or not mask.any():
             return False
         features, phi, roi = self._features_and_phi0(camera_index, image, mask, sdf, roi)
@@ -1372,8 +1437,10 @@ class RegionCue:
 
         ``object_motion`` maps a camera index to the ``(dx, dy)`` pixels by which the object's
         silhouette is predicted to move in that camera; its stored densities are moved with
-        it (:meth:`RegionDensities.with_inside_moved`).
+        it (:meth:`RegionDensities.with_inside_moved`). With ``method="lines"`` the stored
+        densities are first estimated from the last step's silhouette.
         """
+        self._flush_pending()
         for c, (dx, dy) in (object_motion or {}).items():
             if int(c) in self._densities and (dx or dy):
                 self._densities[int(c)] = self._densities[int(c)].with_inside_moved(float(dx), float(dy))
@@ -1385,6 +1452,7 @@ class RegionCue:
 
     def densities(self, camera_index: int) -> RegionDensities | None:
         """The densities stored for a camera, or None."""
+        self._flush_pending(camera_index)
         return self._densities.get(int(camera_index))
 
     def step(
@@ -1423,6 +1491,8 @@ class RegionCue:
         """
         config = self.config
         camera_index = int(camera_index)
+        if config.method == "lines":
+            return self._step_lines(camera_index, image, render, occluded)
         mask, sdf, points_model, segment_ids, roi = _unpack_render(render)
         timings = {}
         mask = np.asarray(mask, dtype=bool)
@@ -1442,15 +1512,7 @@ class RegionCue:
         start = time.perf_counter()
         features, phi0, roi = self._features_and_phi0(camera_index, image, mask, sdf, roi)
         timings["features"] = time.perf_counter() - start
-        hidden = None
-        if occluded is not None:
-            hidden = np.asarray(occluded, dtype=bool)
-            if hidden.shape != mask.shape:
-                raise ShapeError(
-                    f"expected shape {mask.shape} for `occluded` (the roi), got {hidden.shape}"
-                )
-            if not hidden.any():
-                hidden = None
+        hidden = _hidden_pixels(occluded, mask.shape)
 
         def known_ratio():
             # the log-ratio arrays of one evolution: zero and known where the object is hidden
@@ -1527,6 +1589,70 @@ class RegionCue:
         }
         return correspondences, diagnostics
 
+    def _step_lines(self, camera_index: int, image, render, occluded):
+        """:meth:`step` with ``method="lines"`` (:mod:`cuetrack.cues.contour_lines`)."""
+        from cuetrack.cues.contour_lines import line_correspondences
+
+        config = self.config
+        mask, _, points_model, segment_ids, roi = _unpack_render(render, with_sdf=False)
+        mask = np.asarray(mask, dtype=bool)
+        timings = {}
+        diagnostics = {
+            "num_contour": 0, "mean_length": 0.0, "agreement": None, "mean_abs_log_ratio": 0.0,
+            "previous_frame_densities": False, "roi": [int(v) for v in roi], "timings": timings,
+        }
+        if mask.size == 0 or not mask.any():
+            self._segmentations.pop(camera_index, None)
+            return Correspondences.empty(camera_index, cue="contour"), diagnostics
+        start = time.perf_counter()
+        roi = _check_roi(roi, np.shape(image))
+        features = self._image_features(camera_index, image, roi)
+        if mask.shape != features.shape[:2]:
+            raise ShapeError(
+                f"expected shape {features.shape[:2]} for `mask` (the roi), got {mask.shape}"
+            )
+        points_model = np.asarray(points_model)
+        segment_ids = np.asarray(segment_ids)
+        if points_model.shape != mask.shape + (3,) or segment_ids.shape != mask.shape:
+            raise ShapeError(
+                f"expected `points_model` {mask.shape + (3,)} and `segment_ids` {mask.shape}, "
+                f"got {points_model.shape} and {segment_ids.shape}"
+            )
+        if segment_ids.dtype.kind not in "iu":
+            segment_ids = check_array(segment_ids, mask.shape, "segment_ids", np.int64)
+        hidden = _hidden_pixels(occluded, mask.shape)
+        partition = np.where(mask, np.float32(1.0), np.float32(-1.0))
+        if hidden is not None:
+            partition[hidden] = -2.0  # outside, and not part of the silhouette's contour band
+        timings["features"] = time.perf_counter() - start
+        start = time.perf_counter()
+        self._pending.pop(camera_index, None)
+        densities = self._densities.get(camera_index)
+        from_previous_frame = camera_index in self._from_previous_frame
+        if densities is None or densities.num_channels != features.shape[2]:
+            # no earlier frame: the render's silhouette is the best partition there is
+            densities = _estimate_densities(features, partition, config, roi)
+            self._densities[camera_index] = densities
+            from_previous_frame = False
+        timings["densities"] = time.perf_counter() - start
+        start = time.perf_counter()
+        correspondences, stats = line_correspondences(
+            mask, points_model, segment_ids, features, densities, camera_index, roi, config,
+            hidden,
+        )
+        timings["matching"] = time.perf_counter() - start
+        self._pending[camera_index] = (features, partition, roi, config)
+        self._segmentations.pop(camera_index, None)
+        lengths = correspondences.info.get("lengths", np.zeros(0))
+        diagnostics.update(
+            num_contour=len(correspondences),
+            mean_length=float(np.mean(lengths)) if len(lengths) else 0.0,
+            agreement=stats["agreement"],
+            mean_abs_log_ratio=stats["mean_abs_log_ratio"],
+            previous_frame_densities=bool(from_previous_frame),
+        )
+        return correspondences, diagnostics
+
 
 #: Pixels by which the cached feature region extends the requested one on every side.
 _FEATURE_CACHE_GROWTH = 16
@@ -1572,13 +1698,27 @@ def _check_finite_features(features: np.ndarray) -> None:
         raise InputError("expected finite values for `features`, got NaN or inf")
 
 
-def _unpack_render(render):
+def _hidden_pixels(occluded, shape) -> np.ndarray | None:
+    """``occluded`` as a bool array of the roi's ``shape``, or None when nothing is hidden."""
+    if occluded is None:
+        return None
+    hidden = np.asarray(occluded, dtype=bool)
+    if hidden.shape != shape:
+        raise ShapeError(f"expected shape {shape} for `occluded` (the roi), got {hidden.shape}")
+    return hidden if hidden.any() else None
+
+
+def _unpack_render(render, with_sdf: bool = True):
+    """``(mask, sdf, points_model, segment_ids, roi)`` of a render; ``sdf`` None without
+    ``with_sdf`` (a lazily computed one is then not computed)."""
     names = ("mask", "sdf", "points_model", "segment_ids", "roi")
     try:
         if isinstance(render, dict):
-            values = tuple(render[name] for name in names)
+            values = tuple(render[name] if with_sdf or name != "sdf" else None for name in names)
         else:
-            values = tuple(getattr(render, name) for name in names)
+            values = tuple(
+                getattr(render, name) if with_sdf or name != "sdf" else None for name in names
+            )
     except (KeyError, AttributeError) as exc:
         raise InputError(
             f"expected `render` with fields {', '.join(names)}, got {type(render).__name__} "

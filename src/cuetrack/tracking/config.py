@@ -414,6 +414,15 @@ class TrackerConfig:
         error at 40 / 30 / 24 fps 1.67 / 2.46 / 2.26 -> 1.82 / 1.93 / 2.02 -> 1.78 / 1.84 /
         lost at 40 (120 fps: an elbow lost at frame 90 with each); 8 frames at 200x150 in two
         views (the test suite's sequence), elbows 12.8 -> 3.0 deg.
+    articulated_region_method : str
+        ``RegionConfig.method`` for articulated models: ``"level_set"`` (default) or
+        ``"lines"``; ``""`` takes ``region.method``. Rigid models use ``region.method``. The
+        contour lines were measured on bodies only briefly (running-4cam, two cameras,
+        320x240, all cues): at 40 fps (12 frames) knee / elbow / joint position error 1.09 deg /
+        2.62 deg / 5.1 mm with the level set against 0.53 deg / 3.00 deg / 4.5 mm; at 24 fps (14
+        frames) 0.76 / 7.96 / 6.6 against 0.63 / 7.01 / 8.4. The Table II analogue and the
+        limb-specific settings (``articulated_*``) were measured with the level set, which
+        bodies keep.
     articulated_stop_when_motion_grows : bool
         Articulated models: from the third refinement round of a frame on, a round that moves
         some segment more than the round before (``largest_segment_motion``) is discarded and
@@ -549,6 +558,7 @@ class TrackerConfig:
     articulated_chain_search: bool = True
     articulated_prior_relative_curvature: bool = True
     articulated_min_part_width_px: float = 3.0
+    articulated_region_method: str = "level_set"
     articulated_stop_when_motion_grows: bool = True
     arbitrate_predictions: bool = True
     num_threads: int = 0
@@ -592,6 +602,11 @@ class TrackerConfig:
             raise ConfigError(
                 "expected 'always', 'unmoved' or 'moved' for `region_previous_densities`, got "
                 f"{self.region_previous_densities!r}"
+            )
+        if self.articulated_region_method not in ("", "level_set", "lines"):
+            raise ConfigError(
+                "expected '', 'level_set' or 'lines' for `articulated_region_method`, got "
+                f"{self.articulated_region_method!r}"
             )
         if self.sift_transfer not in ("pixels", "vertices"):
             raise ConfigError(f"expected 'pixels' or 'vertices' for `sift_transfer`, got {self.sift_transfer!r}")
@@ -674,8 +689,11 @@ class TrackerConfig:
         """``region`` with the density window rho scaled to a silhouette of this many pixels
         (``region_window_relative``, clipped to ``region_window_range_px``), so the region cue
         behaves the same at any resolution; for an articulated model also
-        ``articulated_prior_relative_curvature`` and ``articulated_min_part_width_px``."""
+        ``articulated_region_method``, ``articulated_prior_relative_curvature`` and
+        ``articulated_min_part_width_px``."""
         region = self.region
+        if articulated and self.articulated_region_method and self.articulated_region_method != region.method:
+            region = replace(region, method=self.articulated_region_method)
         if articulated and self.articulated_prior_relative_curvature:
             region = replace(region, prior_relative_curvature=True)
         if articulated and self.articulated_min_part_width_px > region.min_part_width_px:

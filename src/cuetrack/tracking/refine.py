@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from cuetrack.camera import Camera
+from cuetrack.cues.contour_lines import solve_without_outlier_lines
 from cuetrack.cues.region import RegionCue
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
@@ -264,6 +265,9 @@ def refine_pose(
                 result.stop_reason = "no contour correspondences"
                 break
             solved = solver.solve(model, views, fused, result.pose)
+            if solved.pose_estimated:
+                # contour lines (region.method="lines"): re-solved without the outlier lines
+                solved = solve_without_outlier_lines(solver, model, views, fused, solved)
             if not solved.pose_estimated:
                 result.stop_reason = "degenerate solve"
                 break

@@ -29,7 +29,9 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    (Eq. 13) that starts with the densities of frame t (learnt at the given pose for the first
    frame and after a reset), contour matching (IV-B), solve with contour + flow + SIFT
    (Section V); repeat until the pose stops changing. Contour pixels the occlusion detector
-   finds hidden at the predicted pose are left out.
+   finds hidden at the predicted pose are left out. With ``region.method="lines"`` (not in the
+   paper) the contour correspondences come from lines normal to the silhouette instead
+   (:mod:`cuetrack.cues.contour_lines`, see Notes).
 5. Occlusion detection and appearance update at the final pose (Eqs. 9-10); r(x) for the
    next frame.
 
@@ -83,6 +85,48 @@ to 86.5 % (an earlier rendering of the blur) and the development set at S = 1 / 
 jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7 / 89.8 to
 97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 / 99.2 / 96.9 %, the teapot's drift
 at frames 62-66 over the limits).
+
+Contour lines (``region.method="lines"``, :mod:`cuetrack.cues.contour_lines`; not in the paper,
+off by default). The paper's densities (Eq. 12) read along short lines normal to the projected
+silhouette instead of a level set, each line giving a normal-only correspondence; outlier lines
+are dropped and the pose solved again. Region only on stereo-noise (one camera, 640x480, 30
+frames): mean rotation error 1.51 deg with the level set, 0.29 deg with the lines; mean vertex
+error 1.73 against 0.70 mm. Four steps made the lines that accurate, each measured on that
+sequence or the one named: (1) holding each match only along its normal (the solver's
+``info["normals"]``) instead of as a point: the lines know nothing about the tangent, and point
+targets there hold the pose back (lost at frame 14 with 5.3 rounds per frame; normal-only alone:
+lost at frame 15; with all steps 3.1 rounds per frame); (2) dropping the lines the solved pose
+leaves far off, up to three times per round (a white strap beside the white cow drew 40 lines 10
+px out at frame 20: with one pass the track went 11 deg off at frames 19-23 and came back, with
+three it stayed under 0.7 deg); (3) the sub-pixel edge from the object's share of the pixels
+instead of the likelihood ratio alone, which put mixed pixels on the side with the larger
+variance: the silhouette came out 0.13 px too small on average and the cow 2.2 mm too far (0.6
+mm now); (4) ``region.lines_density_margin_px`` (the teapot turntable with 50 % uniform noise
+drifted away and was lost at frame 5 without it, see there).
+
+Measured with the final code: RBOT-style set, all cues (100 frames, success at S = 1 / 2 / 3 / 4,
+single runs; a failure is 1-4 points): 98.2 / 96.8 / 94.7 / 89.8 % -> 98.7 / 97.5 / 96.4 / 90.6
+% (noisy variant 99.7 / 98.0 / 93.9 / 84.4 -> 99.7 / 99.5 / 95.5 / 91.7 %, occlusion 93.2 / 89.3
+/ 85.6 / 76.0 -> 94.9 / 90.3 / 90.2 / 72.9 %), the refinement stage 71.0 -> 49.7 ms per frame
+(195.9 -> 150.1 ms per frame in all; runs 80 minutes apart); the demo sequence (teabox-fast, 60
+frames, stereo): 0.29 -> 0.19 deg but 0.62 -> 0.78 mm mean vertex error (0.74 mm too far on
+average: a depth bias of the kind of step 3, smaller); occluders with occlusion detection: 0.65
+deg / 0.5 mm -> 0.81 deg / 1.6 mm (mean translation error), tracked to the end, but the
+lost-track flag fires on 44 of its
+119 frames (lines beside the bars the occlusion map misses find the bars' edges); region only on
+stereo-noise it is not faster: 44-46 -> 53-56 ms per frame (3.1 rounds instead of 2.6, and the
+outlier passes are whole solves; two alternated runs). Measured before steps (4) and the occlusion
+map's lines left out: held-out objects (duck, fuze bottle, YCB banana, RBOT squirrel) 95.8 / 93.1 /
+86.6 / 79.2 -> 96.4 / 92.9 / 86.2 / 78.4 %; at the motion of S = 4 with the shutter open half the
+frame interval 68.8 -> 75.0 % (the unmixing finds the middle of the blur ramp); the paper suite's
+Table I (stereo-noise, 196 frames, all cues) at sigma = 0 / 20 / 40 / 60 / 80: 0.50 / 0.36 / 0.51 /
+0.72 / 1.10 -> 0.47 / 0.57 / 0.98 / 1.95 / 1.92 deg, all tracked to the end (region alone fails at
+- / 190 / 188 / 145 / 145 -> 173 / - / - / - / 175): under noise nothing ties a line to its
+neighbours; the car turntable 0.26 -> 0.14 deg, the teapot 1.24 -> 1.38 deg, with 50 % uniform
+noise 2.72 deg -> lost at frame 5 (with step 4: 2.58 deg, over the limits from frame 83);
+puncher-noise (Fig. 7) 1.51 -> 1.00 deg. Bodies keep the level set (``articulated_region_method``).
+So the lines are no default: better on the RBOT-style protocol and under motion blur, worse under
+heavy noise and on the occluders preset, and not the region-only speed-up that issue 4 asks for.
 
 Articulated bodies (``sift_boundary_margin_px``, ``articulated_flow_smoothness``,
 ``articulated_sift_guess``, ``region.min_part_width_px``, ``motion_model``). Measured on
@@ -420,6 +464,7 @@ import numpy as np
 
 from cuetrack.camera import Camera
 from cuetrack.correspondences import Correspondences
+from cuetrack.cues.contour_lines import line_agreement, solve_without_outlier_lines
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
@@ -1051,6 +1096,9 @@ class Tracker:
                         hidden = occluded_full[c][source[:, 1], source[:, 0]]
                         out[1]["num_occluded_contour"] = int(hidden.sum())
                         corr = corr.subset(~hidden)
+                        if hidden.any() and line_agreement(corr) is not None:
+                            # contour lines: the agreement of the lines the occluder leaves
+                            out[1]["agreement"] = line_agreement(corr)
                     rounds.contour_corrs.append(corr)
                     # the frame's first round is the one that starts at frame t's densities
                     first = region_diag.get(c, out[1])["previous_frame_densities"]
@@ -1061,6 +1109,11 @@ class Tracker:
             result = self.solver.solve(
                 self.model, self.cameras, fused, pose, prior_pose=start_pose
             )
+            if result.pose_estimated:
+                # contour lines (region.method="lines"): re-solved without the outlier lines
+                result = solve_without_outlier_lines(
+                    self.solver, self.model, self.cameras, fused, result, start_pose
+                )
             rounds.num_rounds += 1
             if not result.pose_estimated:
                 rounds.solve = result
