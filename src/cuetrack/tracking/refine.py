@@ -260,6 +260,9 @@ def refine_pose(
                 contour.append(correspondences)
                 if diagnostics["agreement"] is not None:
                     agreement.append(diagnostics["agreement"])
+            # contour lines read stored densities: learn them anew from this round's silhouettes
+            # (the level set re-estimates them in every step)
+            cue.new_frame()
             fused = fuse(contour, [], [], config.fusion)
             if not fused:
                 result.stop_reason = "no contour correspondences"

@@ -124,7 +124,13 @@ Table I (stereo-noise, 196 frames, all cues) at sigma = 0 / 20 / 40 / 60 / 80: 0
 - / 190 / 188 / 145 / 145 -> 173 / - / - / - / 175): under noise nothing ties a line to its
 neighbours; the car turntable 0.26 -> 0.14 deg, the teapot 1.24 -> 1.38 deg, with 50 % uniform
 noise 2.72 deg -> lost at frame 5 (with step 4: 2.58 deg, over the limits from frame 83);
-puncher-noise (Fig. 7) 1.51 -> 1.00 deg. Bodies keep the level set (``articulated_region_method``).
+puncher-noise (Fig. 7) 1.51 -> 1.00 deg. Fig. 6 (``bench_fig6.py --quick``, after the refinement
+of one frame learnt the lines' densities anew from every round's silhouette; before, it kept those
+of the perturbed start and the coarse-to-fine tea box reached only theta = 2): within 1 % of the
+diameter at one scale for theta = 1 on the tea box and 1, 5 on the puncher (level set: the same),
+coarse to fine theta = 1, 5 on the tea box (theta = 20: 31 %; level set: 1, 5, 20) and 1, 5, 20 on
+the puncher at 0.07-0.32 % (level set 0.77-0.84 %); 2.3-2.7 ms per region step against 7.5-9.8
+ms. Bodies keep the level set (``articulated_region_method``).
 So the lines are no default: better on the RBOT-style protocol and under motion blur, worse under
 heavy noise and on the occluders preset, and not the region-only speed-up that issue 4 asks for.
 
