@@ -81,6 +81,16 @@ def test_coarse_to_fine_refinement_recovers_a_pose_one_scale_does_not(teabox):
     assert _error_percent(teabox, one_scale.pose) > 5
 
 
+def test_coarse_to_fine_refinement_with_contour_lines(teabox):
+    """``region.method="lines"``: the rounds learn the lines' densities anew from their own
+    silhouettes, so a start 12 % of the diameter off still comes in (measured 2.2 %, the level
+    set 1.5 %; one scale 8.4 %)."""
+    start = perturbed_pose(teabox.gt_poses[0], 8, teabox.model)
+    config = build_config(None, ["region.method=lines"], "region")
+    refined = refine_initial_pose(teabox.model, teabox.cameras, teabox.images(0), start, config)
+    assert _error_percent(teabox, refined.pose) < 3.0
+
+
 def test_search_turns_and_shifts_the_start_along_the_camera_axes_and_keeps_the_best_agreement(teabox):
     pose, camera = teabox.gt_poses[0], teabox.cameras[0]
     starts = search_starts(teabox.model, pose, camera, 10.0, 0.15)
