@@ -114,8 +114,8 @@ average: a depth bias of the kind of step 3, smaller); occluders with occlusion 
 deg / 0.5 mm -> 0.81 deg / 1.6 mm (mean translation error), tracked to the end, but the
 lost-track flag fires on 44 of its
 119 frames (lines beside the bars the occlusion map misses find the bars' edges); region only on
-stereo-noise it is not faster: 44-46 -> 53-56 ms per frame (3.1 rounds instead of 2.6, and the
-outlier passes are whole solves; two alternated runs). Measured before steps (4) and the occlusion
+stereo-noise it is not faster: 41-46 -> 50-56 ms per frame (3.1 rounds instead of 2.6, and the
+outlier passes are whole solves; three alternated runs). Measured before steps (4) and the occlusion
 map's lines left out: held-out objects (duck, fuze bottle, YCB banana, RBOT squirrel) 95.8 / 93.1 /
 86.6 / 79.2 -> 96.4 / 92.9 / 86.2 / 78.4 %; at the motion of S = 4 with the shutter open half the
 frame interval 68.8 -> 75.0 % (the unmixing finds the middle of the blur ramp); the paper suite's
