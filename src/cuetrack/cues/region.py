@@ -1314,7 +1314,7 @@ class RegionCue:
         self._from_previous_frame: set[int] = set()
         self._segmentations: dict[int, tuple[np.ndarray, tuple[int, int, int, int]]] = {}
         self._features: dict[int, _FeatureCache] = {}
-        # method "lines": per camera, the last step's (features, partition, roi, config), whose
+        # method "lines": per camera, the last step's (features, mask, hidden, roi, config), whose
         # densities become the stored ones when the next frame starts
         self._pending: dict[int, tuple] = {}
 
@@ -1340,14 +1340,17 @@ class RegionCue:
         for c in indices:
             pending = self._pending.pop(c, None)
             if pending is not None:
-                features, partition, roi, config = pending
+                features, mask, hidden, roi, config = pending
                 margin = config.lines_density_margin_px
                 if margin > 0:
-                    phi = signed_distance(partition > 0)
-                    phi[partition < -1.5] = -1e3  # hidden pixels count as outside
+                    phi = signed_distance(mask)
+                    if hidden is not None:
+                        phi[hidden] = -1e3  # hidden pixels count as outside
                     self._densities[c] = _estimate_densities_apart(features, phi, config, roi, margin)
                 else:
-                    self._densities[c] = _estimate_densities(features, partition, config, roi)
+                    self._densities[c] = _estimate_densities(
+                        features, _silhouette_partition(mask, hidden), config, roi
+                    )
 
     def _image_features(self, camera_index: int, image: np.ndarray, roi) -> np.ndarray:
         """:func:`image_features`, reused across calls on the same image.
@@ -1621,9 +1624,6 @@ class RegionCue:
         if segment_ids.dtype.kind not in "iu":
             segment_ids = check_array(segment_ids, mask.shape, "segment_ids", np.int64)
         hidden = _hidden_pixels(occluded, mask.shape)
-        partition = np.where(mask, np.float32(1.0), np.float32(-1.0))
-        if hidden is not None:
-            partition[hidden] = -2.0  # outside, and not part of the silhouette's contour band
         timings["features"] = time.perf_counter() - start
         start = time.perf_counter()
         self._pending.pop(camera_index, None)
@@ -1631,6 +1631,7 @@ class RegionCue:
         from_previous_frame = camera_index in self._from_previous_frame
         if densities is None or densities.num_channels != features.shape[2]:
             # no earlier frame: the render's silhouette is the best partition there is
+            partition = _silhouette_partition(mask, hidden)
             densities = _estimate_densities(features, partition, config, roi)
             self._densities[camera_index] = densities
             from_previous_frame = False
@@ -1641,7 +1642,7 @@ class RegionCue:
             hidden,
         )
         timings["matching"] = time.perf_counter() - start
-        self._pending[camera_index] = (features, partition, roi, config)
+        self._pending[camera_index] = (features, mask, hidden, roi, config)
         self._segmentations.pop(camera_index, None)
         lengths = correspondences.info.get("lengths", np.zeros(0))
         diagnostics.update(
@@ -1696,6 +1697,14 @@ class _FeatureCache:
 def _check_finite_features(features: np.ndarray) -> None:
     if not np.all(np.isfinite(features)):
         raise InputError("expected finite values for `features`, got NaN or inf")
+
+
+def _silhouette_partition(mask: np.ndarray, hidden: np.ndarray | None) -> np.ndarray:
+    """Φ-like float32 partition of a render's silhouette: 1 inside, -1 outside and hidden."""
+    partition = np.where(mask, np.float32(1.0), np.float32(-1.0))
+    if hidden is not None:
+        partition[hidden] = -1.0
+    return partition
 
 
 def _hidden_pixels(occluded, shape) -> np.ndarray | None:

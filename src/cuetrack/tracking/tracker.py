@@ -1102,9 +1102,10 @@ class Tracker:
                         hidden = occluded_full[c][source[:, 1], source[:, 0]]
                         out[1]["num_occluded_contour"] = int(hidden.sum())
                         corr = corr.subset(~hidden)
-                        if hidden.any() and line_agreement(corr) is not None:
+                        agreement = line_agreement(corr) if hidden.any() else None
+                        if agreement is not None:
                             # contour lines: the agreement of the lines the occluder leaves
-                            out[1]["agreement"] = line_agreement(corr)
+                            out[1]["agreement"] = agreement
                     rounds.contour_corrs.append(corr)
                     # the frame's first round is the one that starts at frame t's densities
                     first = region_diag.get(c, out[1])["previous_frame_densities"]
