@@ -881,3 +881,28 @@ def test_outlier_lines_are_dropped_and_the_pose_solved_again():
     # correspondences without normals are left alone
     (same,), dropped = outlier_lines(model, cameras, [corr], robust.pose)
     assert same is corr and dropped == ()
+    # solving the stacked set with the dropped rows' weights at 0 is solving the kept rows
+    stacked = stack_correspondences(cameras, [lines], tree.num_segments)
+    weights = np.where(np.isin(np.arange(len(lines)), kept.info["row"]), stacked["weights"], 0.0)
+    zeroed = solver.solve_stacked(tree, cameras, stacked | {"weights": weights}, plain.pose)
+    subset = solver.solve(tree, cameras, [kept], plain.pose)
+    np.testing.assert_allclose(zeroed.pose.object2world, subset.pose.object2world, atol=1e-12)
+    assert zeroed.num_points == len(kept) and zeroed.final_cost == pytest.approx(subset.final_cost)
+    # a pass that says the pose has settled is the last one: with a second stretch 2.5 px out,
+    # found only once the first has gone, the passes go on
+    second = (np.arange(len(corr)) >= 24) & (np.arange(len(corr)) < 48)
+    lines = Correspondences(0, pixels + 2.5 * second[:, None] * normals, points, segments,
+                            corr.weights, "contour", info={"normals": normals})
+    plain = solver.solve(tree, cameras, [lines], truth)
+    calls = []
+
+    class Counting(GaussNewtonSolver):
+        def solve_stacked(self, *args, **kwargs):
+            calls.append(1)
+            return super().solve_stacked(*args, **kwargs)
+
+    solve_without_outlier_lines(Counting(), model, cameras, [lines], plain)
+    passes = len(calls)
+    calls.clear()
+    solve_without_outlier_lines(Counting(), model, cameras, [lines], plain, settled=lambda a, b: True)
+    assert passes > 1 and len(calls) == 1

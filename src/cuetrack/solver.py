@@ -830,13 +830,23 @@ class GaussNewtonSolver:
         SolverResult
         """
         tree = _tree_of(model_or_tree)
-        if not isinstance(initial_pose, Pose):
-            raise InputError(
-                f"expected a Pose for `initial_pose`, got {type(initial_pose).__name__}"
-            )
+        _check_pose(initial_pose)
+        stacked = stack_correspondences(cameras, correspondences, tree.num_segments)
+        return self.solve_stacked(tree, cameras, stacked, initial_pose, prior_pose)
+
+    def solve_stacked(
+        self, model_or_tree, cameras, stacked: dict, initial_pose: Pose, prior_pose=None
+    ) -> SolverResult:
+        """:meth:`solve` of correspondences already stacked by :func:`stack_correspondences`.
+
+        Solving one set again with some rows' ``weights`` set to 0 gives the result of
+        solving it without those rows, and skips their back-projection
+        (:func:`cuetrack.cues.contour_lines.solve_without_outlier_lines`).
+        """
+        tree = _tree_of(model_or_tree)
+        _check_pose(initial_pose)
         angles = tree.clip_to_limits(initial_pose.joint_angles)
         pose = Pose(initial_pose.object2world, angles)
-        stacked = stack_correspondences(cameras, correspondences, tree.num_segments)
         weights = stacked["weights"]
         total_weight = float(weights.sum())
         if self.config.error_metric == "reprojection" and weights.size:
@@ -1187,6 +1197,11 @@ def _reprojection_scale(tree: KinematicTree, cameras, stacked: dict, pose: Pose)
         focal = np.sqrt(camera.K[0, 0] * camera.K[1, 1])
         scale[rows] = (focal / np.maximum(depth, 1e-9)) ** 2
     return scale
+
+
+def _check_pose(initial_pose) -> None:
+    if not isinstance(initial_pose, Pose):
+        raise InputError(f"expected a Pose for `initial_pose`, got {type(initial_pose).__name__}")
 
 
 def solve_pose(

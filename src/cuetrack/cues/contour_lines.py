@@ -33,7 +33,9 @@ after the correspondence lines of RBOT and SRT3D (Tjaden et al. 2018, Stoiber et
   contour its point belongs;
 - after each solve, the lines the solved pose leaves more than max(``OUTLIER_MIN_PX``, median
   + 3 robust sigmas) off are dropped and the pose solved again, up to ``OUTLIER_PASSES``
-  times (:func:`solve_without_outlier_lines`). A line sees its stretch of contour alone; where
+  times, the tracker stopping once a pass moves the model by less than its refinement
+  tolerance (:func:`solve_without_outlier_lines`; the lines are stacked once, a pass sets the
+  outliers' weights to 0). A line sees its stretch of contour alone; where
   the image is ambiguous there (a strap of the object's colour beside it, a thin dark horn
   before a dark background) it can be confidently wrong, and nothing like the level set's
   curvature and shape terms ties it to its neighbours.
@@ -386,6 +388,24 @@ def line_agreement(correspondences: Correspondences) -> float | None:
     return _agreement(info["shifts"], info["spacing"], float(info["silhouette_pixels"]))
 
 
+def _line_keep_masks(model, cameras, correspondences, pose) -> list:
+    """Per correspondence set, None (no lines, or fewer than 10) or the (N,) bool mask of the
+    lines :func:`outlier_lines` keeps at ``pose``."""
+    out = []
+    for corr in correspondences:
+        normals = corr.info.get("normals")
+        if normals is None or len(corr) < 10:
+            out.append(None)
+            continue
+        points = model.tree.posed_points(pose, corr.points_model, corr.segment_ids)
+        pixels = cameras[corr.camera_index].project(points)
+        residual = np.abs(np.einsum("ni,ni->n", pixels - corr.pixels, normals))
+        median = float(np.median(residual))
+        sigma = 1.4826 * float(np.median(np.abs(residual - median)))
+        out.append(residual <= max(OUTLIER_MIN_PX, median + 3.0 * sigma))
+    return out
+
+
 def outlier_lines(model, cameras, correspondences, pose) -> tuple[list, tuple]:
     """The correspondences without the contour lines that ``pose`` explains badly.
 
@@ -394,43 +414,62 @@ def outlier_lines(model, cameras, correspondences, pose) -> tuple[list, tuple]:
     lines of its camera and cue. Returns ``(kept, dropped)``: the list with those rows removed
     (other correspondences unchanged) and, comparable between calls, which rows went.
     """
-    kept, dropped = [], []
-    for index, corr in enumerate(correspondences):
-        normals = corr.info.get("normals")
-        if normals is None or len(corr) < 10:
-            kept.append(corr)
-            continue
-        points = model.tree.posed_points(pose, corr.points_model, corr.segment_ids)
-        pixels = cameras[corr.camera_index].project(points)
-        residual = np.abs(np.einsum("ni,ni->n", pixels - corr.pixels, normals))
-        median = float(np.median(residual))
-        sigma = 1.4826 * float(np.median(np.abs(residual - median)))
-        keep = residual <= max(OUTLIER_MIN_PX, median + 3.0 * sigma)
-        if keep.all():
-            kept.append(corr)
-        else:
-            dropped.append((index, np.flatnonzero(~keep).tobytes()))
-            kept.append(corr.subset(keep))
-    return kept, tuple(dropped)
+    masks = _line_keep_masks(model, cameras, correspondences, pose)
+    kept = [
+        corr if keep is None or keep.all() else corr.subset(keep)
+        for corr, keep in zip(correspondences, masks)
+    ]
+    return kept, _dropped_rows(masks)
 
 
-def solve_without_outlier_lines(solver, model, cameras, correspondences, result, prior_pose=None):
+def _dropped_rows(masks) -> tuple:
+    """(set index, dropped rows as bytes) per set that loses lines: comparable between calls."""
+    return tuple(
+        (index, np.flatnonzero(~keep).tobytes())
+        for index, keep in enumerate(masks)
+        if keep is not None and not keep.all()
+    )
+
+
+def solve_without_outlier_lines(
+    solver, model, cameras, correspondences, result, prior_pose=None, settled=None
+):
     """Re-solve without the outlier lines (:func:`outlier_lines`) until the set of outliers
-    stops changing, at most ``OUTLIER_PASSES`` times.
+    stops changing, ``settled(pose_before, pose_after)`` says a pass hardly moved the pose,
+    or ``OUTLIER_PASSES`` passes ran.
 
     ``result`` is the solve of all of ``correspondences`` (a :class:`cuetrack.solver.SolverResult`
     with a pose); each pass starts from the last pose, judges every line anew at it and keeps
-    the new solve only when it estimated a pose. Without lines, ``result`` comes back as it
+    the new solve only when it estimated a pose. The correspondences are stacked once; a pass
+    solves them with the outliers' weights set to 0. Without lines, ``result`` comes back as it
     is.
     """
+    from cuetrack.solver import stack_correspondences
+
+    if not any(c.info.get("normals") is not None and len(c) >= 10 for c in correspondences):
+        return result
+    stacked = None
     previous = ()
     for _ in range(OUTLIER_PASSES):
-        kept, dropped = outlier_lines(model, cameras, correspondences, result.pose)
+        masks = _line_keep_masks(model, cameras, correspondences, result.pose)
+        dropped = _dropped_rows(masks)
         if not dropped or dropped == previous:
             break
         previous = dropped
-        again = solver.solve(model, cameras, kept, result.pose, prior_pose=prior_pose)
+        if stacked is None:
+            stacked = stack_correspondences(cameras, correspondences, model.tree.num_segments)
+            # rows in list order; empty sets add none
+            starts = np.cumsum([0] + [len(c) for c in correspondences])
+        weights = stacked["weights"].copy()
+        for index, keep in enumerate(masks):
+            if keep is not None:
+                weights[starts[index] : starts[index + 1]][~keep] = 0.0
+        again = solver.solve_stacked(
+            model, cameras, stacked | {"weights": weights}, result.pose, prior_pose=prior_pose
+        )
         if not again.pose_estimated:
             break
-        result = again
+        result, before = again, result
+        if settled is not None and settled(before.pose, result.pose):
+            break
     return result

@@ -270,7 +270,10 @@ def refine_pose(
             solved = solver.solve(model, views, fused, result.pose)
             if solved.pose_estimated:
                 # contour lines (region.method="lines"): re-solved without the outlier lines
-                solved = solve_without_outlier_lines(solver, model, views, fused, solved)
+                solved = solve_without_outlier_lines(
+                    solver, model, views, fused, solved,
+                    settled=lambda a, b: mean_vertex_motion(model, a, b) < tolerance / scale,
+                )
             if not solved.pose_estimated:
                 result.stop_reason = "degenerate solve"
                 break

@@ -114,8 +114,14 @@ average: a depth bias of the kind of step 3, smaller); occluders with occlusion 
 deg / 0.5 mm -> 0.81 deg / 1.6 mm (mean translation error), tracked to the end, but the
 lost-track flag fires on 44 of its
 119 frames (lines beside the bars the occlusion map misses find the bars' edges); region only on
-stereo-noise it is not faster: 41-46 -> 50-56 ms per frame (3.1 rounds instead of 2.6, and the
-outlier passes are whole solves; three alternated runs). Measured before steps (4) and the occlusion
+stereo-noise it was not faster: 41-46 -> 50-56 ms per frame (3.1 rounds instead of 2.6, and the
+outlier passes were whole solves; three alternated runs). The passes now solve the once-stacked
+lines with the outliers' weights at 0 (:meth:`cuetrack.solver.GaussNewtonSolver.solve_stacked`,
+the same poses) and stop once a pass moves the model by less than ``refinement_tol``: 11.8 -> 10.0
+solves per frame, 47-55 -> 44 ms per frame against the level set's 41-42 (three alternated runs),
+the same 0.29 deg / 0.70 mm; on the RBOT-style set 98.7 / 97.5 / 96.4 / 90.6 -> 98.6 / 97.0 /
+96.0 / 92.5 % and the refinement stage 35.6 ms per frame against the level set's 57.5 (runs 30
+minutes apart). Measured before steps (4) and the occlusion
 map's lines left out: held-out objects (duck, fuze bottle, YCB banana, RBOT squirrel) 95.8 / 93.1 /
 86.6 / 79.2 -> 96.4 / 92.9 / 86.2 / 78.4 %; at the motion of S = 4 with the shutter open half the
 frame interval 68.8 -> 75.0 % (the unmixing finds the middle of the blur ramp); the paper suite's
@@ -1119,7 +1125,8 @@ class Tracker:
             if result.pose_estimated:
                 # contour lines (region.method="lines"): re-solved without the outlier lines
                 result = solve_without_outlier_lines(
-                    self.solver, self.model, self.cameras, fused, result, start_pose
+                    self.solver, self.model, self.cameras, fused, result, start_pose,
+                    settled=lambda a, b: largest_segment_motion(self.model, a, b) < tol,
                 )
             rounds.num_rounds += 1
             if not result.pose_estimated:
