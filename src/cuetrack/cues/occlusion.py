@@ -258,32 +258,48 @@ def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, const
     step) around each centre, into ``out[n, k·P² + j·P + i]``.
 
     Centres are shifted by ``-offset`` first (image is a crop starting there). Outside the
-    image: nearest edge value, or 0 when ``constant_border``.
+    image: nearest edge value, or 0 when ``constant_border``. A sample's column depends on i
+    alone and its row on j alone, so both are worked out once per patch.
     """
     height, width, channels = image.shape
     half = patch_size // 2
     size = patch_size * patch_size
+    col0 = np.empty(patch_size, np.int64)
+    col1 = np.empty(patch_size, np.int64)
+    col_f = np.empty(patch_size, np.float64)
+    col_out = np.empty(patch_size, np.bool_)
+    row0 = np.empty(patch_size, np.int64)
+    row1 = np.empty(patch_size, np.int64)
+    row_f = np.empty(patch_size, np.float64)
+    row_out = np.empty(patch_size, np.bool_)
     for n in range(centres.shape[0]):
         cx = centres[n, 0] - offset_x
         cy = centres[n, 1] - offset_y
+        for i in range(patch_size):
+            x = cx + (i - half)
+            col_out[i] = constant_border and (x < -0.5 or x > width - 0.5)
+            xc = min(max(x, 0.0), width - 1.0)
+            col0[i] = int(np.floor(xc))
+            col1[i] = min(col0[i] + 1, width - 1)
+            col_f[i] = xc - col0[i]
+            y = cy + (i - half)
+            row_out[i] = constant_border and (y < -0.5 or y > height - 0.5)
+            yc = min(max(y, 0.0), height - 1.0)
+            row0[i] = int(np.floor(yc))
+            row1[i] = min(row0[i] + 1, height - 1)
+            row_f[i] = yc - row0[i]
         for j in range(patch_size):
-            y = cy + (j - half)
+            y0 = row0[j]
+            y1 = row1[j]
+            fy = row_f[j]
             for i in range(patch_size):
-                x = cx + (i - half)
-                if constant_border and (
-                    x < -0.5 or y < -0.5 or x > width - 0.5 or y > height - 0.5
-                ):
+                if row_out[j] or col_out[i]:
                     for k in range(channels):
                         out[n, k * size + j * patch_size + i] = 0.0
                     continue
-                xc = min(max(x, 0.0), width - 1.0)
-                yc = min(max(y, 0.0), height - 1.0)
-                x0 = int(np.floor(xc))
-                y0 = int(np.floor(yc))
-                x1 = min(x0 + 1, width - 1)
-                y1 = min(y0 + 1, height - 1)
-                fx = xc - x0
-                fy = yc - y0
+                x0 = col0[i]
+                x1 = col1[i]
+                fx = col_f[i]
                 for k in range(channels):
                     top = (1.0 - fx) * image[y0, x0, k] + fx * image[y0, x1, k]
                     bottom = (1.0 - fx) * image[y1, x0, k] + fx * image[y1, x1, k]
