@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cuetrack.camera import Camera, look_at, save_cameras
-from cuetrack.errors import InputError
+from cuetrack.errors import FileFormatError, InputError
 from cuetrack.eval import (
     auc_percent,
     evaluate,
@@ -14,6 +14,7 @@ from cuetrack.eval import (
     failure_frame,
     pose_errors,
     rbot_success,
+    refinement_start_poses,
     write_report,
 )
 from cuetrack.geometry.chain import Joint, KinematicTree, Pose
@@ -22,6 +23,7 @@ from cuetrack.io.sequence import (
     PoseWriter,
     frame_name,
     pose_record,
+    read_poses_jsonl,
     write_image,
     write_sequence_json,
 )
@@ -270,3 +272,51 @@ def test_evaluate_run_and_report(tmp_path, box, camera, rng):
         writer.write(13, gt[1])
     with pytest.raises(InputError, match=r"frames 12-13 \(a run of another sequence\?\)"):
         evaluate_run(run, tmp_path / "seq")
+
+
+def test_where_the_results_come_from(tmp_path, box, camera, rng):
+    """The poses the refinement started from (``refinement_start`` in the diagnostics) sort
+    the frames into kept, rescued, lost by the refinement and not rescued."""
+    gt = _trajectory(9, rng)
+    _write_sequence(tmp_path / "seq", box, camera, gt)
+    run = tmp_path / "run"
+    # frame: (start rotation deg, start shift m, final rotation deg); frame 8 has no start
+    plan = {1: (1, 0, 1), 2: (1, 0, 2), 3: (2, 0, 1), 4: (8, 0, 1), 5: (1, 0, 8),
+            6: (8, 0, 7), 7: (0, 0.06, 6), 8: (None, 0, 1)}
+    records = [{"frame": 0, "status": "initial"}]
+    with PoseWriter(run / "poses.jsonl") as writer:
+        writer.write(0, gt[0])
+        for frame, (start, shift, final) in plan.items():
+            writer.write(frame, _perturb(gt[frame], final, (0, 0, 0)))
+            record = {"frame": frame, "status": "ok"}
+            if start is not None:
+                line = pose_record(frame, _perturb(gt[frame], start, (shift, 0, 0))).to_json()
+                record["refinement_start"] = {"T_world_object": line["T_world_object"]}
+            records.append(record)
+    (run / "diagnostics.jsonl").write_text("\n".join(json.dumps(r) for r in records) + "\n")
+    starts = refinement_start_poses(run / "diagnostics.jsonl")
+    assert sorted(starts) == [1, 2, 3, 4, 5, 6, 7]
+    evaluation = evaluate_run(run, tmp_path / "seq")
+    start = evaluation.summary["refinement_start"]
+    assert {k: start[k] for k in ("frames", "kept", "rescued", "lost_by_refinement", "not_rescued")} == {
+        "frames": 7, "kept": 3, "rescued": 1, "lost_by_refinement": 1, "not_rescued": 2,
+    }
+    assert start["rotation_deg"]["median"] == pytest.approx(1.0, abs=1e-6)
+    assert start["translation_mm"]["max"] == pytest.approx(60.0, abs=1e-6)
+    errors = evaluation.errors
+    assert errors.start_rotation_deg[4] == pytest.approx(8.0, abs=1e-6)
+    assert np.isnan(errors.start_rotation_deg[[0, 8]]).all()
+    paths = write_report(evaluation, run)
+    text = paths["markdown"].read_text()
+    assert "| start within the limits | 3 kept | 1 lost by the refinement |" in text
+    assert "| start outside | 1 rescued by the refinement | 2 not rescued |" in text
+    header, *rows = paths["csv"].read_text().splitlines()
+    assert header.startswith("frame,rotation_deg,translation_mm,vertex_mm,start_rotation_deg,start_translation_mm")
+    assert rows[4].split(",")[4] == "8"
+    # without any recorded start the report has no such table
+    plain = evaluate(read_poses_jsonl(run / "poses.jsonl"), gt, box)
+    assert "refinement_start" not in plain.summary and plain.errors.start_rotation_deg is None
+    records[3]["refinement_start"] = {"T_world_object": [[1, 0], [0, 1]]}
+    (run / "diagnostics.jsonl").write_text("\n".join(json.dumps(r) for r in records) + "\n")
+    with pytest.raises(FileFormatError, match="4x4 T_world_object in refinement_start of frame 3"):
+        refinement_start_poses(run / "diagnostics.jsonl")

@@ -9,6 +9,7 @@ import pytest
 
 from cuetrack.cli import main
 from cuetrack.errors import ConfigError, InputError
+from cuetrack.eval import evaluate_run
 from cuetrack.geometry.chain import Pose
 from cuetrack.io.sequence import open_sequence
 from cuetrack.model.mesh import Model
@@ -56,6 +57,14 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     assert not (_statuses(tmp_path / "all") == "lost").any()
     lost_frames = trans_region > 21.0  # 10 % of the box's diameter
     assert (_statuses(tmp_path / "region")[lost_frames] == "lost").any()
+    # Each frame records the pose its refinement started from: region alone, the last pose;
+    # the evaluation sorts the frames by it (all cues: every final pose is within the limits)
+    rows = _tracked_rows(tmp_path / "region")
+    poses = [json.loads(line) for line in (tmp_path / "region" / "poses.jsonl").read_text().splitlines()]
+    for row, last in zip(rows, poses):
+        np.testing.assert_allclose(row["refinement_start"]["T_world_object"], last["T_world_object"])
+    start = evaluate_run(tmp_path / "all", teabox, compute_iou=False).summary["refinement_start"]
+    assert start["frames"] == 6 and start["kept"] + start["rescued"] == 6
 
 
 def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):

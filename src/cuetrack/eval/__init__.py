@@ -9,7 +9,9 @@ from cuetrack.eval.metrics import (
     failure_frame,
     pose_errors,
     rbot_success,
+    refinement_start_poses,
     silhouette_iou,
+    start_attribution,
 )
 from cuetrack.eval.report import markdown_summary, plot_errors, write_report
 
@@ -24,6 +26,8 @@ __all__ = [
     "plot_errors",
     "pose_errors",
     "rbot_success",
+    "refinement_start_poses",
     "silhouette_iou",
+    "start_attribution",
     "write_report",
 ]

@@ -1021,6 +1021,7 @@ def _section_rbot(doc, result, experiment):
         ],
         resets,
     )
+    _rbot_attribution(doc, rows, variants, steps)
 
     def draw(figure):
         axis = figure.subplots(1, 1)
@@ -1041,6 +1042,44 @@ def _section_rbot(doc, result, experiment):
         _plot_png(draw),
         "rbot.png",
         "RBOT protocol: average success rate against the frame step",
+    )
+
+
+def _rbot_attribution(doc, rows, variants, steps) -> None:
+    """Frames by where their result comes from (:func:`cuetrack.eval.metrics.start_attribution`),
+    summed over the objects, per variant and frame step."""
+    keys = ("kept", "rescued", "lost_by_refinement", "not_rescued")
+    table = []
+    for variant in variants:
+        for step in steps:
+            totals = dict.fromkeys(keys, 0)
+            starts = []
+            for spec, r, _ in rows:
+                start = (r or {}).get("refinement_start")
+                if spec.group["variant"] != variant or spec.group["step"] != step or not start:
+                    continue
+                for key in keys:
+                    totals[key] += int(start[key])
+                starts.append(start["rotation_deg"]["median"])
+            if not starts:
+                continue
+            failed = totals["lost_by_refinement"] + totals["not_rescued"]
+            table.append(
+                [variant, step, failed, totals["not_rescued"], totals["lost_by_refinement"],
+                 totals["rescued"], _fmt(float(np.median([v for v in starts if v is not None])))]
+            )
+    if not table:
+        return
+    doc.paragraph(
+        "Where the failures come from: each frame's result against the pose its refinement "
+        "started from (the motion cues' prediction, or the last pose where the prediction was "
+        "rejected), by the same limits, summed over the objects."
+    )
+    doc.table(
+        ["variant", "S", "failed frames", "start already outside (not rescued)",
+         "start within, lost by the refinement", "start outside, rescued",
+         "median start rotation error (°, median over objects)"],
+        table,
     )
 
 

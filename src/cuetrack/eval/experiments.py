@@ -1241,7 +1241,7 @@ def diagnostics_timings(path) -> dict:
 
 
 def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
-    from cuetrack.eval.metrics import evaluate
+    from cuetrack.eval.metrics import evaluate, refinement_start_poses
     from cuetrack.io.sequence import read_poses_jsonl
     from cuetrack.tracking.run import track_sequence
 
@@ -1265,6 +1265,8 @@ def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
         sequence=sequence.name,
         run=str(run_dir),
         frames=sorted(gt),
+        start_poses=refinement_start_poses(run_dir / "diagnostics.jsonl", model.tree.joint_names)
+        or None,
     )
     errors = evaluation.errors
     summary = evaluation.summary
@@ -1288,6 +1290,7 @@ def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
         "closest_mm_mean": (summary.get("closest_mm") or {}).get("mean"),
         **(summary.get("accuracy") or {}),
         "success_rate": evaluation.success_rate,
+        "refinement_start": summary.get("refinement_start"),
         "diameter_mm": errors.diameter_mm,
         "curves": {
             "frames": errors.frames.tolist(),

@@ -25,6 +25,12 @@ compared) the IoU averaged over the cameras that see the object drops below 0.5.
 RBOT success (Tjaden et al.): rotation error < 5° and translation error < 5 cm; the success
 rate is the fraction of frames after the first (initialisation) frame that succeed.
 
+Where a failure comes from: the tracker records, per frame, the pose its refinement started
+from (``refinement_start`` in ``diagnostics.jsonl``: the motion cues' prediction, or the last
+pose where the prediction was rejected). Its errors against the ground truth tell a failure the
+refinement could not rescue from one the refinement made out of a good start
+(:func:`start_attribution`).
+
 Over a run, as the YCB-Video evaluations report them (PoseCNN; the trackers ICG and SRT3D): the
 area under the accuracy–threshold curve of ADD and of ADD-S for thresholds 0 to 10 cm, in %
 (:func:`auc_percent`; frames without an estimate count as failures), and the ADD-0.1d accuracy
@@ -72,6 +78,9 @@ class PoseErrors:
         Model diameter (the scale of the vertex-error criterion).
     closest_mm : (N,) float or None
         Closest-point vertex error (ADD-S); None for articulated models.
+    start_rotation_deg, start_translation_mm : (N,) float or None
+        Rotation and translation errors of the pose the refinement started from (NaN where the
+        run recorded none); None when no start poses were given.
     """
 
     frames: np.ndarray
@@ -84,6 +93,8 @@ class PoseErrors:
     missing: np.ndarray | None = None
     diameter_mm: float = float("nan")
     closest_mm: np.ndarray | None = None
+    start_rotation_deg: np.ndarray | None = None
+    start_translation_mm: np.ndarray | None = None
 
     @property
     def mean_iou(self) -> np.ndarray | None:
@@ -164,6 +175,7 @@ def pose_errors(
     frames=None,
     compute_iou: bool = True,
     iou_every: int = 1,
+    start_poses=None,
 ) -> PoseErrors:
     """Per-frame errors of ``estimated`` against ``ground_truth``.
 
@@ -178,6 +190,8 @@ def pose_errors(
     compute_iou : bool
     iou_every : int
         Compute the IoU on every k-th evaluated frame only (NaN elsewhere), for speed.
+    start_poses : dict frame -> Pose, optional
+        The poses the refinement started from (:func:`refinement_start_poses`).
 
     Returns
     -------
@@ -220,10 +234,7 @@ def pose_errors(
         if guess is None:
             missing[i] = True
             continue
-        rotation[i] = rotation_error_deg(guess.object2world[:3, :3], true.object2world[:3, :3])
-        translation[i] = 1e3 * float(
-            np.linalg.norm(guess.object2world[:3, 3] - true.object2world[:3, 3])
-        )
+        rotation[i], translation[i] = _rigid_errors(guess, true)
         vertex[i] = 1e3 * float(
             np.linalg.norm(model.posed_vertices(guess) - model.posed_vertices(true), axis=1).mean()
         )
@@ -237,6 +248,13 @@ def pose_errors(
         if use_iou and i % max(1, int(iou_every)) == 0:
             for c, camera in enumerate(cameras):
                 iou[i, c] = silhouette_iou(model, guess, true, camera)
+    start_rotation = start_translation = None
+    if start_poses is not None:
+        start_rotation, start_translation = np.full(n, np.nan), np.full(n, np.nan)
+        for i, frame in enumerate(frames):
+            start = start_poses.get(int(frame))
+            if start is not None:
+                start_rotation[i], start_translation[i] = _rigid_errors(start, gt[int(frame)])
     return PoseErrors(
         frames,
         rotation,
@@ -248,7 +266,16 @@ def pose_errors(
         missing,
         1e3 * float(model.diameter),
         closest,
+        start_rotation,
+        start_translation,
     )
+
+
+def _rigid_errors(guess: Pose, true: Pose) -> tuple[float, float]:
+    """Rotation error (degrees) and translation error (mm) of the global pose."""
+    rotation = rotation_error_deg(guess.object2world[:3, :3], true.object2world[:3, :3])
+    translation = 1e3 * float(np.linalg.norm(guess.object2world[:3, 3] - true.object2world[:3, 3]))
+    return rotation, translation
 
 
 def auc_percent(errors_mm, max_mm: float = AUC_MAX_MM) -> float:
@@ -301,6 +328,41 @@ def rbot_success(
     """(N,) bool: RBOT's per-frame success, rotation < 5° and translation < 5 cm."""
     with np.errstate(invalid="ignore"):
         return (errors.rotation_deg < rotation_deg) & (errors.translation_mm < translation_mm)
+
+
+def start_attribution(
+    errors: PoseErrors,
+    *,
+    rotation_deg: float = RBOT_ROTATION_DEG,
+    translation_mm: float = RBOT_TRANSLATION_MM,
+) -> dict | None:
+    """Which stage a frame's success or failure (the RBOT limits) comes from, over the frames
+    after the first with both an estimate and a recorded refinement start.
+
+    Returns None without start errors, else a dict: ``frames``; ``kept`` (the start and the
+    result within the limits), ``rescued`` (the start outside, the result within),
+    ``lost_by_refinement`` (the start within, the result outside), ``not_rescued`` (both
+    outside); and the ``rotation_deg`` and ``translation_mm`` statistics of the start.
+    """
+    if errors.start_rotation_deg is None:
+        return None
+    later = errors.frames > errors.frames.min() if errors.frames.size else np.zeros(0, bool)
+    use = later & np.isfinite(errors.start_rotation_deg) & np.isfinite(errors.rotation_deg)
+    if not use.any():
+        return None
+    final_ok = rbot_success(errors, rotation_deg=rotation_deg, translation_mm=translation_mm)[use]
+    start_ok = (errors.start_rotation_deg[use] < rotation_deg) & (
+        errors.start_translation_mm[use] < translation_mm
+    )
+    return {
+        "frames": int(use.sum()),
+        "kept": int((start_ok & final_ok).sum()),
+        "rescued": int((~start_ok & final_ok).sum()),
+        "lost_by_refinement": int((start_ok & ~final_ok).sum()),
+        "not_rescued": int((~start_ok & ~final_ok).sum()),
+        "rotation_deg": _stats(errors.start_rotation_deg[use]),
+        "translation_mm": _stats(errors.start_translation_mm[use]),
+    }
 
 
 def _stats(values) -> dict:
@@ -375,8 +437,10 @@ def evaluate(
     iou_every: int = 1,
     frames=None,
     diagnostics=None,
+    start_poses=None,
 ) -> Evaluation:
-    """:func:`pose_errors` plus failure frame, RBOT success rate and summary statistics."""
+    """:func:`pose_errors` plus failure frame, RBOT success rate and summary statistics
+    (with ``start_poses``, :func:`start_attribution` as ``summary["refinement_start"]``)."""
     errors = pose_errors(
         estimated,
         ground_truth,
@@ -385,6 +449,7 @@ def evaluate(
         frames=frames,
         compute_iou=compute_iou,
         iou_every=iou_every,
+        start_poses=start_poses,
     )
     frame, reason = failure_frame(errors)
     success = rbot_success(errors)
@@ -421,6 +486,9 @@ def evaluate(
             name: _stats(errors.joint_deg[:, j]) for j, name in enumerate(errors.joint_names)
         }
         summary["all_joints_deg"] = _stats(errors.joint_deg.ravel())
+    attribution = start_attribution(errors)
+    if attribution is not None:
+        summary["refinement_start"] = attribution
     flagged = (diagnostics or {}).get("lost_frame_numbers")
     if flagged is not None and errors.frames.size:
         summary["lost_detector"] = _lost_detector_check(errors, {int(f) for f in flagged})
@@ -470,22 +538,7 @@ def summarize_diagnostics(path) -> dict:
     path = Path(path)
     if not path.exists():
         return {}
-    lines = read_text(path).splitlines()
-    records = []
-    for number, line in enumerate(lines, start=1):
-        if not line.strip():
-            continue
-        try:
-            record = json.loads(line)
-        except json.JSONDecodeError:
-            if number == len(lines):
-                break  # interrupted write
-            raise FileFormatError(path, f"invalid JSON on line {number}") from None
-        if not isinstance(record, dict):
-            raise FileFormatError(
-                path, f"expected a JSON object on line {number}, got {type(record).__name__}"
-            )
-        records.append(record)
+    records = _diagnostics_records(path)
     lost_records = [
         r for r in records if r.get("lost") or r.get("lost_track") or r.get("status") == "lost"
     ]
@@ -508,6 +561,55 @@ def summarize_diagnostics(path) -> dict:
         "bad_frames": bad,
         "mean_timings_ms": {k: float(np.mean(v)) for k, v in timings.items()},
     }
+
+
+def _diagnostics_records(path: Path) -> list[dict]:
+    """The JSON objects of a ``diagnostics.jsonl`` (a torn last line is dropped)."""
+    lines = read_text(path).splitlines()
+    records = []
+    for number, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            record = json.loads(line)
+        except json.JSONDecodeError:
+            if number == len(lines):
+                break  # interrupted write
+            raise FileFormatError(path, f"invalid JSON on line {number}") from None
+        if not isinstance(record, dict):
+            raise FileFormatError(
+                path, f"expected a JSON object on line {number}, got {type(record).__name__}"
+            )
+        records.append(record)
+    return records
+
+
+def refinement_start_poses(path, joint_names=()) -> dict[int, Pose]:
+    """dict frame -> the pose the refinement started from, from a run's ``diagnostics.jsonl``
+    (its ``refinement_start`` entries; empty without the file or the entries)."""
+    from cuetrack.io.sequence import PoseRecord
+
+    path = Path(path)
+    if not path.exists():
+        return {}
+    out = {}
+    for record in _diagnostics_records(path):
+        start = record.get("refinement_start")
+        if not isinstance(start, dict) or not isinstance(record.get("frame"), int):
+            continue
+        try:
+            matrix = np.asarray(start["T_world_object"], dtype=np.float64)
+        except (KeyError, TypeError, ValueError):
+            raise FileFormatError(
+                path, f"expected a 4x4 T_world_object in refinement_start of frame {record['frame']}"
+            ) from None
+        if matrix.shape != (4, 4):
+            raise FileFormatError(
+                path, f"expected a 4x4 T_world_object in refinement_start of frame {record['frame']}"
+            )
+        joints = start.get("joints") or {}
+        out[int(record["frame"])] = PoseRecord(record["frame"], matrix, joints).to_pose(list(joint_names))
+    return out
 
 
 def evaluate_run(
@@ -582,4 +684,6 @@ def evaluate_run(
         iou_every=iou_every,
         frames=frames,
         diagnostics=summarize_diagnostics(run_dir / "diagnostics.jsonl"),
+        start_poses=refinement_start_poses(run_dir / "diagnostics.jsonl", sequence.model.tree.joint_names)
+        or None,
     )

@@ -2,7 +2,8 @@
 
 The plot shows error against frame like the paper's Figs. 10, 11 (angle over time) and 17
 (joint angles): rotation error, translation error and mean vertex error, the silhouette IoU when
-computed, and the joint-angle errors of articulated models; the failure frame is marked.
+computed, and the joint-angle errors of articulated models; the failure frame is marked, and,
+where the run recorded them, the errors of the pose each frame's refinement started from.
 """
 
 from __future__ import annotations
@@ -70,6 +71,24 @@ def markdown_summary(evaluation: Evaluation) -> str:
             lines.append(
                 f"| {name} | {_fmt(stats['mean'])} ± {_fmt(stats['std'])} | {_fmt(stats['max'])} |"
             )
+    start = evaluation.summary.get("refinement_start")
+    if start:
+        rotation, translation = evaluation.summary["rotation_deg"], evaluation.summary["translation_mm"]
+        lines += [
+            "",
+            f"Where the results come from, over {start['frames']} frames: the pose the refinement "
+            "started from (the motion cues' prediction, or the last pose where the prediction was "
+            "rejected) against the final pose, by the RBOT limits (5°, 5 cm).",
+            "",
+            "| | final within the limits | final outside |",
+            "|---|---|---|",
+            f"| start within the limits | {start['kept']} kept | {start['lost_by_refinement']} lost by the refinement |",
+            f"| start outside | {start['rescued']} rescued by the refinement | {start['not_rescued']} not rescued |",
+            "",
+            f"Refinement start: rotation error median {_fmt(start['rotation_deg']['median'])}° "
+            f"(final {_fmt(rotation['median'])}°), translation error median "
+            f"{_fmt(start['translation_mm']['median'])} mm (final {_fmt(translation['median'])} mm).",
+        ]
     if evaluation.diagnostics:
         d = evaluation.diagnostics
         lines += [
@@ -100,7 +119,9 @@ def markdown_summary(evaluation: Evaluation) -> str:
 
 
 def write_csv(evaluation: Evaluation, path) -> Path:
-    """Per-frame errors as CSV (frame, rotation_deg, translation_mm, vertex_mm, iou_<cam>…, joint_<name>…)."""
+    """Per-frame errors as CSV (frame, rotation_deg, translation_mm, vertex_mm,
+    start_rotation_deg and start_translation_mm of the refinement start when recorded,
+    iou_<cam>…, joint_<name>…)."""
     e = evaluation.errors
     columns = {
         "frame": e.frames,
@@ -108,6 +129,9 @@ def write_csv(evaluation: Evaluation, path) -> Path:
         "translation_mm": e.translation_mm,
         "vertex_mm": e.vertex_mm,
     }
+    if e.start_rotation_deg is not None:
+        columns["start_rotation_deg"] = e.start_rotation_deg
+        columns["start_translation_mm"] = e.start_translation_mm
     if e.iou is not None:
         for c in range(e.iou.shape[1]):
             columns[f"iou_cam{c}"] = e.iou[:, c]
@@ -137,12 +161,12 @@ def plot_errors(evaluation: Evaluation, path) -> Path:
 
     e = evaluation.errors
     panels = [
-        ("rotation error (°)", e.rotation_deg),
-        ("translation error (mm)", e.translation_mm),
-        ("mean vertex error (mm)", e.vertex_mm),
+        ("rotation error (°)", e.rotation_deg, e.start_rotation_deg),
+        ("translation error (mm)", e.translation_mm, e.start_translation_mm),
+        ("mean vertex error (mm)", e.vertex_mm, None),
     ]
     if e.iou is not None:
-        panels.append(("silhouette IoU", e.mean_iou))
+        panels.append(("silhouette IoU", e.mean_iou, None))
     has_joints = e.joint_deg is not None and e.joint_deg.shape[1] > 0
     fig, axes = plt.subplots(
         len(panels) + int(has_joints),
@@ -152,10 +176,14 @@ def plot_errors(evaluation: Evaluation, path) -> Path:
         squeeze=False,
     )
     axes = axes[:, 0]
-    for ax, (label, values) in zip(axes, panels):
-        ax.plot(e.frames, values, lw=1.2, color="tab:blue")
+    for ax, (label, values, start) in zip(axes, panels):
+        if start is not None and np.isfinite(start).any():
+            ax.plot(e.frames, start, lw=0.8, color="tab:gray", ls=":", label="refinement start")
+        ax.plot(e.frames, values, lw=1.2, color="tab:blue", label="final")
         ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)
+        if start is not None and np.isfinite(start).any():
+            ax.legend(fontsize=6)
     if has_joints:
         ax = axes[len(panels)]
         for j, name in enumerate(e.joint_names):

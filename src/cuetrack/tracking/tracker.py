@@ -481,6 +481,7 @@ from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import exp_twist, log_transform, rotation_angle_between
+from cuetrack.io.sequence import pose_record
 from cuetrack.model.mesh import Model, simplified_model
 from cuetrack.render.tracking import TrackingRender, render_tracking
 from cuetrack.solver import GaussNewtonSolver
@@ -501,7 +502,11 @@ class FrameResult:
         (an unusable image: the predicted pose is returned).
     diagnostics : dict
         Per-cue correspondence counts and total weights, solver iterations and residuals,
-        the lost-track measure, and ``timings_ms``: wall-clock ms per stage, in order
+        the lost-track measure, ``refinement_start`` (with the region cue: the pose the
+        refinement started from, the motion cues' prediction or the last pose, as a line of
+        ``poses.jsonl`` without the frame; :func:`cuetrack.eval.metrics.evaluate_run` tells
+        from it whether a failure came from the prediction or from the refinement), and
+        ``timings_ms``: wall-clock ms per stage, in order
         ``input`` (checks, noise filter, grey), ``sift``, ``sift_pose`` (SIFT's pose, the
         flow's start), ``flow``, ``prediction``, ``chain_search`` (articulated models: the
         photometric limb search), ``contour_occlusion`` (render at the prediction,
@@ -984,6 +989,8 @@ class Tracker:
                     hidden = occluded_full[c][y0:y1, x0:x1]
                 return regions[c].step(c, region_images[c], render, hidden)
 
+            start_line = pose_record(self.frame + 1, pose, self.model.tree.joint_names).to_json()
+            diagnostics["refinement_start"] = {k: v for k, v in start_line.items() if k != "frame"}
             rounds = self._refinement_rounds(
                 pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics,
                 (images, grey),
