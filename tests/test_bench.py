@@ -422,6 +422,11 @@ def test_rbot_suite_on_synthetic_and_rbot_layout_data(tmp_path):
     assert (
         "Success rate (%), frame step S = 1" in report and "| variant | spot | average |" in report
     )
+    # each run sorts its frames by where the refinement started; the report sums them
+    start = stepped["refinement_start"]
+    assert start["frames"] == 2
+    assert start["kept"] + start["rescued"] + start["lost_by_refinement"] + start["not_rescued"] == 2
+    assert "Where the failures come from" in report and "| d_occlusion | 2 |" in report
 
     # the same set in RBOT's own layout, read in place
     set_dir = Path(synthetic.outcomes[picked[0].run_id].result["sequence_dir"])

@@ -1064,9 +1064,10 @@ def _rbot_attribution(doc, rows, variants, steps) -> None:
             if not starts:
                 continue
             failed = totals["lost_by_refinement"] + totals["not_rescued"]
+            medians = [v for v in starts if v is not None]
             table.append(
                 [variant, step, failed, totals["not_rescued"], totals["lost_by_refinement"],
-                 totals["rescued"], _fmt(float(np.median([v for v in starts if v is not None])))]
+                 totals["rescued"], _fmt(float(np.median(medians)) if medians else None)]
             )
     if not table:
         return

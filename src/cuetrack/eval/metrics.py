@@ -600,10 +600,8 @@ def refinement_start_poses(path, joint_names=()) -> dict[int, Pose]:
         try:
             matrix = np.asarray(start["T_world_object"], dtype=np.float64)
         except (KeyError, TypeError, ValueError):
-            raise FileFormatError(
-                path, f"expected a 4x4 T_world_object in refinement_start of frame {record['frame']}"
-            ) from None
-        if matrix.shape != (4, 4):
+            matrix = None
+        if matrix is None or matrix.shape != (4, 4):
             raise FileFormatError(
                 path, f"expected a 4x4 T_world_object in refinement_start of frame {record['frame']}"
             )
