@@ -252,6 +252,19 @@ class OcclusionConfig:
 # Compiled kernels
 
 
+@njit(cache=True, inline="always")
+def _patch_axis(centre, half, length, constant_border, first, second, fraction, outside):
+    """One axis of a patch's samples centre + (i - half): the two pixels to interpolate
+    between, the weight of the second, and (``constant_border``) whether it lies outside."""
+    for i in range(first.size):
+        v = centre + (i - half)
+        outside[i] = constant_border and (v < -0.5 or v > length - 0.5)
+        vc = min(max(v, 0.0), length - 1.0)
+        first[i] = int(np.floor(vc))
+        second[i] = min(first[i] + 1, length - 1)
+        fraction[i] = vc - first[i]
+
+
 @njit(cache=True)
 def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, constant_border, out):
     """Bilinear samples of each channel of ``image`` (H, W, K) on a ``patch_size``² grid (1 px
@@ -273,21 +286,8 @@ def _sample_patches_kernel(image, centres, offset_x, offset_y, patch_size, const
     row_f = np.empty(patch_size, np.float64)
     row_out = np.empty(patch_size, np.bool_)
     for n in range(centres.shape[0]):
-        cx = centres[n, 0] - offset_x
-        cy = centres[n, 1] - offset_y
-        for i in range(patch_size):
-            x = cx + (i - half)
-            col_out[i] = constant_border and (x < -0.5 or x > width - 0.5)
-            xc = min(max(x, 0.0), width - 1.0)
-            col0[i] = int(np.floor(xc))
-            col1[i] = min(col0[i] + 1, width - 1)
-            col_f[i] = xc - col0[i]
-            y = cy + (i - half)
-            row_out[i] = constant_border and (y < -0.5 or y > height - 0.5)
-            yc = min(max(y, 0.0), height - 1.0)
-            row0[i] = int(np.floor(yc))
-            row1[i] = min(row0[i] + 1, height - 1)
-            row_f[i] = yc - row0[i]
+        _patch_axis(centres[n, 0] - offset_x, half, width, constant_border, col0, col1, col_f, col_out)
+        _patch_axis(centres[n, 1] - offset_y, half, height, constant_border, row0, row1, row_f, row_out)
         for j in range(patch_size):
             y0 = row0[j]
             y1 = row1[j]
