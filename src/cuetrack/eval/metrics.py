@@ -538,7 +538,11 @@ def summarize_diagnostics(path) -> dict:
     path = Path(path)
     if not path.exists():
         return {}
-    records = _diagnostics_records(path)
+    return _summarize_records(_diagnostics_records(path))
+
+
+def _summarize_records(records: list[dict]) -> dict:
+    """:func:`summarize_diagnostics` of records already read."""
     lost_records = [
         r for r in records if r.get("lost") or r.get("lost_track") or r.get("status") == "lost"
     ]
@@ -587,13 +591,18 @@ def _diagnostics_records(path: Path) -> list[dict]:
 def refinement_start_poses(path, joint_names=()) -> dict[int, Pose]:
     """dict frame -> the pose the refinement started from, from a run's ``diagnostics.jsonl``
     (its ``refinement_start`` entries; empty without the file or the entries)."""
-    from cuetrack.io.sequence import PoseRecord
-
     path = Path(path)
     if not path.exists():
         return {}
+    return _start_poses_of(_diagnostics_records(path), path, joint_names)
+
+
+def _start_poses_of(records: list[dict], path: Path, joint_names) -> dict[int, Pose]:
+    """:func:`refinement_start_poses` of records already read from ``path``."""
+    from cuetrack.io.sequence import PoseRecord
+
     out = {}
-    for record in _diagnostics_records(path):
+    for record in records:
         start = record.get("refinement_start")
         if not isinstance(start, dict) or not isinstance(record.get("frame"), int):
             continue
@@ -671,6 +680,8 @@ def evaluate_run(
         )
     first = min(r.frame for r in estimated)
     frames = [f for f in sorted(gt) if f >= first]
+    diagnostics_path = run_dir / "diagnostics.jsonl"
+    records = _diagnostics_records(diagnostics_path) if diagnostics_path.exists() else None
     return evaluate(
         estimated,
         gt,
@@ -681,7 +692,7 @@ def evaluate_run(
         compute_iou=compute_iou,
         iou_every=iou_every,
         frames=frames,
-        diagnostics=summarize_diagnostics(run_dir / "diagnostics.jsonl"),
-        start_poses=refinement_start_poses(run_dir / "diagnostics.jsonl", sequence.model.tree.joint_names)
+        diagnostics=_summarize_records(records) if records is not None else {},
+        start_poses=_start_poses_of(records or [], diagnostics_path, sequence.model.tree.joint_names)
         or None,
     )
