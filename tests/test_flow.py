@@ -307,6 +307,60 @@ def test_initial_flow_enables_large_motion_without_pyramid(rng):
     np.testing.assert_allclose(roi_guess.flow, with_guess.flow)
 
 
+def test_smoothness_about_the_initial_flow_keeps_its_rotation(rng):
+    """Weak texture, rotation + zoom: smoothing the flow itself shrinks its gradient (the
+    rotation) toward a translation; smoothing its difference to the start keeps it."""
+    texture = smooth_texture(rng, (SIZE, SIZE), sigma=6.0, contrast=10.0)
+    centre = SIZE / 2
+    angle, zoom = np.deg2rad(6.0), 1.06
+    forward = zoom * np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    inverse = np.linalg.inv(forward)
+    image1 = moved(
+        texture,
+        lambda x, y: (
+            centre + inverse[0, 0] * (x - centre) + inverse[0, 1] * (y - centre),
+            centre + inverse[1, 0] * (x - centre) + inverse[1, 1] * (y - centre),
+        ),
+    )
+    ys, xs = np.mgrid[0:SIZE, 0:SIZE].astype(np.float64) - centre
+    flow_true = np.stack(
+        [forward[0, 0] * xs + forward[0, 1] * ys - xs, forward[1, 0] * xs + forward[1, 1] * ys - ys], axis=-1
+    )
+    mask = disc(40)
+
+    def gradient_ratio(result):
+        x0, y0, x1, y1 = result.roi
+        truth, estimate = flow_true[y0:y1, x0:x1][result.mask], result.flow[result.mask]
+        truth, estimate = truth - truth.mean(0), estimate - estimate.mean(0)
+        return float((estimate * truth).sum() / (truth * truth).sum())
+
+    constant = np.broadcast_to(flow_true[mask].mean(0), flow_true.shape)
+    results = {}
+    for about_start in (False, True):
+        config = FlowConfig(smoothness_weight=200.0, max_levels=1, smooth_about_initial=about_start)
+        lagging = compute_flow(texture, image1, mask=mask, config=config, initial_flow=0.8 * flow_true)
+        results[about_start] = (lagging, compute_flow(texture, image1, mask=mask, config=config, initial_flow=constant))
+    plain, about = results[False][0], results[True][0]
+    # measured: 0.54 and 0.98; mean endpoint errors 1.48 and 0.08 px
+    assert gradient_ratio(plain) < 0.7 and gradient_ratio(about) > 0.95
+    assert roi_error(about, flow_true)[about.mask].mean() < 0.15
+    # a constant start has no gradient: both smoothness terms are the same (robust one too)
+    np.testing.assert_allclose(results[True][1].flow, results[False][1].flow, atol=1e-9)
+    robust = [
+        compute_flow(texture, image1, mask=mask, initial_flow=constant, config=FlowConfig(
+            robust_smoothness=True, max_levels=1, smooth_about_initial=about_start))
+        for about_start in (False, True)
+    ]
+    np.testing.assert_allclose(robust[1].flow, robust[0].flow, atol=1e-9)
+    # in the robust setting too, smoothing about a lagging start keeps more of the rotation
+    robust = [
+        compute_flow(texture, image1, mask=mask, initial_flow=0.8 * flow_true, config=FlowConfig(
+            robust_smoothness=True, max_levels=1, smooth_about_initial=about_start))
+        for about_start in (False, True)
+    ]
+    assert gradient_ratio(robust[1]) > gradient_ratio(robust[0]) + 0.2  # measured 0.50 and 0.80
+
+
 def test_pyramid_recovers_large_motion(rng):
     frame = 160
     texture = multiscale_texture(rng, (frame, frame))
@@ -476,6 +530,8 @@ def test_config_validation():
         FlowConfig(gradient_weight=float("nan"))
     with pytest.raises(ConfigError, match="presmoothing_sigma"):
         FlowConfig(presmoothing_sigma=-0.5)
+    with pytest.raises(ConfigError, match="a bool for `smooth_about_initial`"):
+        FlowConfig(smooth_about_initial="yes")
     with pytest.raises(TypeError):
         FlowConfig(5.0)  # keyword-only
     assert FlowConfig(robust_smoothness=True, smoothness_weight=20.0).smoothness_weight == 20.0
@@ -537,7 +593,7 @@ def _solve_one_warp(kernels, mask, warped, image0_x, image0_y):
         np.ones((height, width)), mask, np.zeros((height, width)), np.zeros((height, width)),
         flow_u, flow_v, 5.0, 50.0, 0.001, False, 2, 6, 1.95,
         np.empty((height, width, 9), np.float32), np.ones((height + 2, width + 2)),
-        np.ones((height, width), np.bool_),
+        np.ones((height, width), np.bool_), np.zeros((1, 1)), np.zeros((1, 1)), False,
     )
     return flow_u[1:-1, 1:-1], flow_v[1:-1, 1:-1]
 

@@ -76,10 +76,42 @@ def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):
     rot, trans = _errors(tmp_path / "search")
     # measured 3.7 deg / 2.6 mm at most
     assert rot.max() < 6.0 and trans.max() < 8.0
-    off = dataclasses.replace(config, flow_translation_search=0.0)
+    off = dataclasses.replace(config, flow_translation_search=0.0, flow_second_pass="never")
     track_sequence(sequence, tmp_path / "off", off, overlays=False, progress=False)
     _, trans_off = _errors(tmp_path / "off")
     assert trans_off.max() > 30.0  # measured > 60 mm from frame 1
+    # the second flow pass, started from the first flow's prediction, reaches the rest of the
+    # motion too (measured 0.44 mm at most)
+    second = dataclasses.replace(off, flow_second_pass="unseeded")
+    track_sequence(sequence, tmp_path / "second", second, overlays=False, progress=False)
+    assert _errors(tmp_path / "second")[1].max() < 8.0
+
+
+def test_second_flow_pass_smoothed_about_the_prediction_reduces_the_rotation_lag(teabox):
+    # flow alone: the first flow starts from a translation (no SIFT pose), its smoothness
+    # shrinks the rotation, and the track drifts; a second flow started from and smoothed
+    # about the prediction's model flow drifts less (Notes, "The flow's rotation lag")
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    base = TrackerConfig().with_cues("flow")
+
+    def rotation_errors(second_pass):
+        tracker = Tracker(sequence.model, list(sequence.cameras), dataclasses.replace(base, flow_second_pass=second_pass))
+        tracker.start(sequence.images(0), gt[0])
+        errors, passes = [], []
+        for frame in range(1, sequence.num_frames):
+            result = tracker.step(sequence.images(frame))
+            errors.append(pose_error(result.pose, gt[frame])[0])
+            passes.append(result.diagnostics.get("flow_second_pass"))
+        return np.array(errors), passes
+
+    never, passes = rotation_errors("never")
+    assert set(passes) == {None}
+    second, passes = rotation_errors("unseeded")
+    # the silhouette check keeps the second pass in some frames (measured 3 of 6)
+    assert "kept" in passes and set(passes) <= {"kept", "rejected"}
+    # measured: 0.97 mean / 1.22 max deg without, 0.54 / 0.68 with the second pass
+    assert never.max() > 1.0 and second.max() < 0.85 and second.mean() < 0.7
 
 
 def test_run_folder_overlays_resume_and_report(teabox, tmp_path):
@@ -215,6 +247,7 @@ def test_config_rejects_wrong_types_and_ranges():
         ("region_window_range_px", (24.0, 4.0), "0 < low <= high"),
         ("region_window_range_px", (4.0,), "0 < low <= high"),
         ("region_previous_densities", "never", "'always', 'unmoved' or 'moved'"),
+        ("flow_second_pass", True, "'never', 'unseeded' or 'always'"),
     ):
         with pytest.raises(ConfigError, match=message):
             TrackerConfig(**{key: value})
@@ -346,8 +379,9 @@ def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
     # median leaves too little of the box's colours (measured 7.6 deg mean with the filter).
     # The region and flow cues' noise-adaptive smoothing also removes much of this noise when the
     # median filter is off (region alone: 2.1 deg mean); it is off in both runs to test the
-    # median filter alone. After the filter the noise level (2.0) is below both thresholds, so
-    # the "auto" run is the default one.
+    # median filter alone, and so is the second flow pass (without the median filter but with
+    # it: 1.8 deg mean). After the filter the noise level (2.0) is below both thresholds and
+    # SIFT seeds the flow in every frame (no second pass), so the "auto" run is the default one.
     import cv2
 
     from cuetrack.synth.degradations import uniform_noise_pixels
@@ -364,6 +398,7 @@ def test_impulse_noise_is_filtered_before_the_cues(tmp_path_factory, tmp_path):
             f"impulse_noise.mode={mode}",
             "region.denoise_per_grey_level=0",
             "flow.denoise_per_grey_level=0",
+            "flow_second_pass=never",
         ]
         track_sequence(sequence, tmp_path / mode, build_config(None, overrides),
                        overlays=False, progress=False)

@@ -192,6 +192,12 @@ class FlowConfig:
         closest frames (up to 41 000 px) are shrunk, by at most 1 %, and the success rates at
         S = 1 / 2 / 3 / 4 went from 98.2 / 97.0 / 94.7 / 88.3 to 98.2 / 97.0 / 94.5 / 88.0 %
         (one noisy frame each at S = 3 and 4).
+    smooth_about_initial : bool
+        With an ``initial_flow``, the smoothness term penalises the gradient of the flow minus
+        the initial flow (resampled to each level) rather than of the flow itself, so that the
+        flow is smoothed toward the start's structure instead of toward a constant. A constant
+        start gives the same flow either way. Not in the paper; see Notes. Default False (the
+        tracker's second flow pass turns it on, ``TrackerConfig.flow_second_pass``).
 
     Notes
     -----
@@ -206,6 +212,20 @@ class FlowConfig:
     like measurements, those pixels outvote the contour. With τ (κ = 100, σ = 3) the
     tracker's mean rotation error over 60 frames went from 9.9° to 1.4° (teapot turntable) and
     4.3° to 0.4° (toy car), textured objects unchanged (tea box 0.73° / 0.64°).
+
+    Smoothness about the initial flow: first-order smoothness penalises the gradient of the
+    flow, which for a rigid motion is the rotation (and the change of depth); where the data
+    term is weak it shrinks that part toward a translation. On the RBOT-style toy car (100
+    frames, S = 4, pairs started at the true pose) the flow's motion minus its mean over the
+    object was 0.71 of the true one (0.72 noisy, 0.59 occlusion variant), though its mean
+    was right (ratio 1.00), and the pose solved from the flow alone captured a median 0.83 of
+    the true rotation (0.62 noisy, 0.55 occlusion). Started from the model flow of the SIFT
+    pose and smoothed about it: 0.96 of the motion, 0.96 of the rotation (regular variant).
+    On a weakly textured disc turning by 6° and zooming by 6 % (``test_flow``), started from
+    0.8 times the true flow: 0.54 of the motion minus its mean plainly, 0.98 about the start.
+    Where the image says little, though, a flow smoothed about a wrong start keeps its error:
+    the tracker uses it only in its second flow pass, checked against the silhouettes
+    (``TrackerConfig.flow_second_pass``).
 
     Energy window and boundary factor: the integrand of Eq. (6) at one pixel, the paper's e(x),
     says little about that pixel's flow error; its average over a small window says more.
@@ -248,6 +268,7 @@ class FlowConfig:
     energy_window_sigma: float = 4.0
     boundary_confidence_px: float = 6.0
     max_mask_pixels: int = 40_000
+    smooth_about_initial: bool = False
 
     def __post_init__(self):
         if self.smoothness_weight is None:
@@ -319,6 +340,10 @@ class FlowConfig:
         if not isinstance(self.warp_second_derivatives, (bool, np.bool_)):
             raise ConfigError(
                 f"expected a bool for `warp_second_derivatives`, got {self.warp_second_derivatives!r}"
+            )
+        if not isinstance(self.smooth_about_initial, (bool, np.bool_)):
+            raise ConfigError(
+                f"expected a bool for `smooth_about_initial`, got {self.smooth_about_initial!r}"
             )
         if not isinstance(self.robust_smoothness, (bool, np.bool_)):
             raise ConfigError(
@@ -730,6 +755,8 @@ def compute_flow(
     robust = bool(config.robust_smoothness)
     u = v = None
     previous = None
+    use_prior = bool(config.smooth_about_initial) and flow_start is not None
+    prior_u = prior_v = np.zeros((1, 1))
     for level in reversed(levels):
         map_x, map_y = _level_positions(level, *roi_in_search)
         if previous is None:
@@ -759,6 +786,11 @@ def compute_flow(
             )
         u = np.ascontiguousarray(u)
         v = np.ascontiguousarray(v)
+        if use_prior:
+            prior_u, prior_v = _resample_flow(
+                flow_start[..., 0], flow_start[..., 1], map_x, map_y, level.scale_x, level.scale_y
+            )
+            prior_u, prior_v = np.ascontiguousarray(prior_u), np.ascontiguousarray(prior_v)
         warped = np.empty((level.height, level.width, 6))
         valid = np.empty((level.height, level.width), dtype=np.bool_)
         flow_u = np.zeros((level.height + 2, level.width + 2))
@@ -806,6 +838,9 @@ def compute_flow(
                     coef,
                     psi_s,
                     level.active,
+                    prior_u,
+                    prior_v,
+                    use_prior,
                 )
                 u = flow_u[1:-1, 1:-1].copy()
                 v = flow_v[1:-1, 1:-1].copy()

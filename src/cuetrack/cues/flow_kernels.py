@@ -217,6 +217,9 @@ def solve_warp(
     coef,
     psi_s,
     active,
+    prior_u,
+    prior_v,
+    use_prior,
 ):
     """One warping step: inner fixed point (lagged Ψ') with red-black block SOR.
 
@@ -251,6 +254,10 @@ def solve_warp(
         Pixels that are updated: the mask and the band of the harmonic extension around it
         (must contain the mask); the others keep their value and act as fixed boundary values
         of the extension.
+    prior_u, prior_v : (h, w) float64
+        With ``use_prior``, the smoothness term penalises the gradient of the flow minus this
+        prior flow instead of the flow's own (``FlowConfig.smooth_about_initial``); unread
+        otherwise.
 
     Notes
     -----
@@ -283,6 +290,11 @@ def solve_warp(
                     vx = scale_x * (flow_v[yp, xb] - flow_v[yp, xa])
                     uy = scale_y * (flow_u[yb, xp] - flow_u[ya, xp])
                     vy = scale_y * (flow_v[yb, xp] - flow_v[ya, xp])
+                    if use_prior:
+                        ux -= scale_x * (prior_u[y, xb - 1] - prior_u[y, xa - 1])
+                        vx -= scale_x * (prior_v[y, xb - 1] - prior_v[y, xa - 1])
+                        uy -= scale_y * (prior_u[yb - 1, x] - prior_u[ya - 1, x])
+                        vy -= scale_y * (prior_v[yb - 1, x] - prior_v[ya - 1, x])
                     psi_s[yp, xp] = 0.5 / np.sqrt(ux * ux + uy * uy + vx * vx + vy * vy + eps2)
         for y in range(height):
             for x in range(width):
@@ -374,6 +386,22 @@ def solve_warp(
                         + a12 * u[y, x]
                         + a22 * v[y, x]
                     )
+                if use_prior:
+                    # smoothness of w - p: each edge adds c (p_here - p_neighbour) to the rhs
+                    pu = prior_u[y, x]
+                    pv = prior_v[y, x]
+                    if ww > 0.0:
+                        b1 += ww * (pu - prior_u[y, x - 1])
+                        b2 += ww * (pv - prior_v[y, x - 1])
+                    if we > 0.0:
+                        b1 += we * (pu - prior_u[y, x + 1])
+                        b2 += we * (pv - prior_v[y, x + 1])
+                    if wn > 0.0:
+                        b1 += wn * (pu - prior_u[y - 1, x])
+                        b2 += wn * (pv - prior_v[y - 1, x])
+                    if ws > 0.0:
+                        b1 += ws * (pu - prior_u[y + 1, x])
+                        b2 += ws * (pv - prior_v[y + 1, x])
                 total = ww + we + wn + ws
                 m11 = a11 + total
                 m22 = a22 + total

@@ -442,6 +442,17 @@ class TrackerConfig:
         histograms of the previous frame (:mod:`cuetrack.cues.colour_model`). False: always
         fall back to the last pose, which guards against motion cues that followed an
         occluder but gives up the motion cues in noisy frames with large motion.
+    flow_second_pass : {"never", "unseeded", "always"}
+        Rigid models: once the motion cues' prediction is accepted, compute the flow again,
+        started from the prediction's model flow (one pyramid level) and smoothed about it
+        (``FlowConfig.smooth_about_initial`` for this pass), and solve the prediction again
+        with it and the SIFT matches. The new prediction is kept if it passes the same
+        consistency check and its silhouettes explain the new images at least as well as the
+        first's (the colour histograms of ``arbitrate_predictions``). ``"unseeded"`` (default)
+        does it only where the first flow did not start from a SIFT pose; ``"always"`` also
+        where it did (RBOT-style set: 107 against 108 failed frames, for one more flow in every
+        frame). Not in the paper: the flow's smoothness shrinks the rotation (tracker Notes,
+        "The flow's rotation lag").
     num_threads : int
         Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
         number of cores; 1: sequential).
@@ -561,6 +572,7 @@ class TrackerConfig:
     articulated_region_method: str = "level_set"
     articulated_stop_when_motion_grows: bool = True
     arbitrate_predictions: bool = True
+    flow_second_pass: str = "unseeded"
     num_threads: int = 0
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
@@ -598,6 +610,11 @@ class TrackerConfig:
                 f"expected two non-negative numbers (factor, minimum) for `sift_search_motion`, got {self.sift_search_motion!r}"
             )
         object.__setattr__(self, "sift_search_motion", search)
+        if self.flow_second_pass not in ("never", "unseeded", "always"):
+            raise ConfigError(
+                "expected 'never', 'unseeded' or 'always' for `flow_second_pass`, got "
+                f"{self.flow_second_pass!r}"
+            )
         if self.region_previous_densities not in ("always", "unmoved", "moved"):
             raise ConfigError(
                 "expected 'always', 'unmoved' or 'moved' for `region_previous_densities`, got "

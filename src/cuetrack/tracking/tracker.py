@@ -24,7 +24,10 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    reprojection error is an outlier are dropped and the pose re-solved; a prediction the
    remaining matches do not agree with is kept only when the new image agrees with it better
    than with the last pose (object and background colours of frame t,
-   :mod:`cuetrack.cues.colour_model`), otherwise the last pose is kept.
+   :mod:`cuetrack.cues.colour_model`), otherwise the last pose is kept. Rigid models, where SIFT
+   did not seed the flow: the flow again, started from the prediction's model flow and smoothed
+   about it, and the pose solved again; kept where its silhouettes explain the new images at
+   least as well (``flow_second_pass``, Notes).
 4. Refinement: render at the current pose, level-set segmentation with the shape prior
    (Eq. 13) that starts with the densities of frame t (learnt at the given pose for the first
    frame and after a reset), contour matching (IV-B), solve with contour + flow + SIFT
@@ -36,7 +39,7 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
    next frame.
 
 Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, a motion-sized SIFT search region, outlier rejection
-for flow too, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
+for flow too, the second flow pass, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
 size-scaled density window, the optional initial refinement) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow confidence's energy
 window, texture factor and boundary factor on :class:`~cuetrack.cues.flow.FlowConfig`.
@@ -81,10 +84,64 @@ colours mix. Seeding the flow a second time from the prediction's motion where t
 search had seeded it (a second flow per such frame) took the shutter-0.5 regular variant from 83.3
 to 86.5 % (an earlier rendering of the blur) and the development set at S = 1 / 2 / 3 / 4 from 98.2
 / 96.8 / 94.7 / 89.8 to 98.2 / 97.2 / 94.9 / 90.6 %, but the held-out objects from 95.8 / 93.1 /
-86.6 / 79.2 to 95.6 / 92.7 / 87.3 / 78.4 %: not kept. Compression costs less: with ``--degrade
+86.6 / 79.2 to 95.6 / 92.7 / 87.3 / 78.4 %: not kept then; smoothed about its start and checked
+against the silhouettes it now is (``flow_second_pass``, "The flow's rotation lag" below). Compression costs less: with ``--degrade
 jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7 / 89.8 to
 97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 / 99.2 / 96.9 %, the teapot's drift
 at frames 62-66 over the limits).
+
+The flow's rotation lag (``flow_second_pass``, ``FlowConfig.smooth_about_initial``). Frame pairs
+of the RBOT-style toy car at S = 4 (every third pair, the tracker started at the true pose of the
+first frame): the flow's displacements are right on average (estimated along true over true
+squared, median 1.00), but the motion left after removing its mean over the object, which holds
+the rotation, is only 0.71 of the true one (noisy variant 0.72, occlusion 0.59), and the pose
+solved from the flow alone captures a median 0.83 of the true rotation (0.62, 0.55). From the
+true correspondences at the same points the solver recovers it exactly (1.000), so the loss is
+the flow's first-order smoothness, which penalises the flow's gradient: the rotation. Started from
+the model flow of the SIFT pose, as the tracker does, it is still 0.84 of the motion and 0.87 of
+the rotation; smoothed about that start (the smoothness on the flow minus its start), 0.96 and
+0.96. The second flow pass does this from the prediction. The tracker keeps it only where its
+silhouettes explain the new images at least as well (the histograms of
+``arbitrate_predictions``): smoothed about a wrong start, the flow keeps the start's error where
+the image says little. On the held-out banana (thin, weakly textured, noisy variant, S = 3) the
+first flow's rotation points the wrong way in 8 of its first 20 pairs (median capture 0.29, a
+perpendicular error of 0.40 of the motion), and a second pass without the check extends it (0.13
+and 0.55). Likewise, smoothing the first flow about the SIFT pose held the tea box with half its
+pixels replaced by noise (median filtered) 11.9 deg off at frame 1, where SIFT's pose was wrong:
+so only the second pass, whose start already combines the flow and SIFT, is smoothed about it.
+
+Flow alone on teabox-fast (320x240, 7 frames): 0.97 deg mean / 1.22 deg largest rotation error
+without the second pass, 0.54 / 0.68 deg with it (0.21 deg largest when kept in every frame,
+without the check; that second pass with the plain smoothness: 1.18 deg). Cost where it runs
+(one more flow at one level, two renders, the silhouette score): region + flow on stereo-noise
+(one camera, 640x480, 30 frames, run in every frame, kept in 19 of 29) 63 -> 90 ms per frame,
+the flow stage 26 -> 50 ms, accuracy unchanged (1.25 -> 1.26 deg mean); with all cues, SIFT
+seeds every frame of stereo-noise and teabox-fast, and nothing changes there. With two warps
+instead of three (the finest pyramid level's) it costs 79 ms per frame, and the RBOT-style set
+below went 108 -> 102 failed frames (held-out 262 -> 247), but in the paper suite the occluders
+run without occlusion detection was lost from frame 89 on (6.45 deg mean against 1.10) and flow
+alone on teabox-fast failed at frame 21: not kept.
+
+RBOT-style set, all cues, success at S = 1 / 2 / 3 / 4 (failed frames in all; median rotation
+error of the refinement's start at S = 4 in the regular / dynamic light / noisy / occlusion
+variants):
+
+=======================================================  =============================  ======  ==========================
+variant                                                  development set                failed  start at S = 4 (deg)
+=======================================================  =============================  ======  ==========================
+before                                                   98.2 / 96.8 / 94.7 / 89.8      120     1.14 / 1.81 / 3.49 / 5.77
+first flow smoothed about the SIFT pose                  98.2 / 97.0 / 95.1 / 89.3      120     0.97 / 1.44 / 3.43 / 5.90
+that, and a second pass in every frame, not checked      98.3 / 97.5 / 94.9 / 92.2      104     0.71 / 0.74 / 1.58 / 3.20
+that, second pass where SIFT did not seed, not checked   98.3 / 97.0 / 95.6 / 93.2      100     0.77 / 0.92 / 1.56 / 2.91
+default: first flow plain, pass where SIFT did not seed  98.3 / 97.3 / 94.9 / 91.4      108     0.93 / 1.00 / 2.23 / 3.07
+the same, second pass in every frame (``"always"``)      98.2 / 97.3 / 94.5 / 92.7      107     0.84 / 0.74 / 1.96 / 2.35
+=======================================================  =============================  ======  ==========================
+
+On the four held-out objects: 95.8 / 93.1 / 86.5 / 79.2 % before (272 failed frames); rows 4 and
+5 (the default) of the table: 95.4 / 92.9 / 86.4 / 79.9 % (278; the banana 87 -> 112) and 95.4 / 93.5 / 87.7 /
+80.7 % (262; the fuze bottle 117 -> 100 failed frames, the banana 87 -> 97, the duck 54 -> 54,
+the squirrel 14 -> 11); row 4 with the check: 95.4 / 93.8 / 88.1 / 81.2 % (257). Single runs;
+one frame is 1-4 points.
 
 Contour lines (``region.method="lines"``, :mod:`cuetrack.cues.contour_lines`; not in the paper,
 off by default). The paper's densities (Eq. 12) read along short lines normal to the projected
@@ -505,10 +562,11 @@ class FrameResult:
         the lost-track measure, ``refinement_start`` (with the region cue: the pose the
         refinement started from, the motion cues' prediction or the last pose, as a line of
         ``poses.jsonl`` without the frame; :func:`cuetrack.eval.metrics.evaluate_run` tells
-        from it whether a failure came from the prediction or from the refinement), and
+        from it whether a failure came from the prediction or from the refinement),
+        ``flow_second_pass`` (``"kept"`` or ``"rejected"`` where the second flow pass ran), and
         ``timings_ms``: wall-clock ms per stage, in order
         ``input`` (checks, noise filter, grey), ``sift``, ``sift_pose`` (SIFT's pose, the
-        flow's start), ``flow``, ``prediction``, ``chain_search`` (articulated models: the
+        flow's start), ``flow`` (both passes), ``prediction``, ``chain_search`` (articulated models: the
         photometric limb search), ``contour_occlusion`` (render at the prediction,
         occluders masking the contour), ``refinement``, ``occlusion`` (final render, appearance
         update).
@@ -916,6 +974,8 @@ class Tracker:
 
         t0 = time.perf_counter()
         prediction = None
+        second_flow_ms = 0.0  # the second flow pass, timed with the flow
+        predicted_renders = None  # (pose, its renders) where the second pass rendered them
         if flow_corrs or sift_corrs:
             start = guess.pose if guess is not None else pose
             prediction, kept = self._robust_solve([], flow_corrs, sift_corrs, start)
@@ -924,6 +984,28 @@ class Tracker:
                 # the motion cues disagree: keep their pose only if the new image agrees with it
                 consistent = self._explains_image_better(prediction.pose, images, grey)
                 diagnostics["prediction_arbitrated"] = "prediction" if consistent else "last pose"
+            second_pass = cfg.flow_second_pass == "always" or (cfg.flow_second_pass == "unseeded" and guess is None)
+            second_pass = second_pass and not self.model.is_articulated
+            if consistent and second_pass and flow_corrs and prediction.pose_estimated:
+                # the flow again, started from (and smoothed about) the prediction's model flow
+                t1 = time.perf_counter()
+                again_flow = self._flow_correspondences(grey, prediction.pose, images, about_start=True)
+                second_flow_ms = 1e3 * (time.perf_counter() - t1)
+                timings["flow"] += second_flow_ms
+                diagnostics["flow_second_pass"] = "rejected"
+                if again_flow:
+                    again, again_kept = self._robust_solve([], again_flow, sift_corrs, prediction.pose)
+                    if self._consistent(again, again_kept):
+                        # where the image says little, the flow follows its start (and its
+                        # errors): keep the new pose only if its silhouettes explain the new
+                        # images at least as well
+                        candidates = [self._render_all(prediction.pose), self._render_all(again.pose)]
+                        scores = self._silhouette_scores(candidates, images, grey)
+                        better = scores is None or scores[1] >= scores[0]
+                        if better:
+                            prediction, kept = again, again_kept
+                            diagnostics["flow_second_pass"] = "kept"
+                        predicted_renders = (prediction.pose, candidates[1 if better else 0])
             if consistent:
                 pose = prediction.pose
                 flow_corrs = [c for c in kept if c.cue == "flow"]
@@ -933,7 +1015,7 @@ class Tracker:
                 # last pose and refine with the region cue alone.
                 diagnostics["prediction_rejected"] = True
                 flow_corrs, sift_corrs = [], []
-        timings["prediction"] = 1e3 * (time.perf_counter() - t0)
+        timings["prediction"] = 1e3 * (time.perf_counter() - t0) - second_flow_ms
         diagnostics["prediction"] = _solver_summary(prediction)
 
         # Not in the paper: limbs beyond the flow's reach, searched photometrically.
@@ -953,7 +1035,12 @@ class Tracker:
             # the last frame's final renders are those of its pose: reuse them when the
             # refinement starts there (no prediction, or the prediction was rejected)
             same = pose is previous_pose and self._renders is not None and len(self._renders) == len(self.cameras)
-            renders = list(self._renders) if same else self._render_all(pose)
+            if same:
+                renders = list(self._renders)
+            elif predicted_renders is not None and predicted_renders[0] is pose:
+                renders = predicted_renders[1]
+            else:
+                renders = self._render_all(pose)
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
             occluded_full = self._occluded_pixels(renders, self._appearance_inputs(images, grey))
         timings["contour_occlusion"] = 1e3 * (time.perf_counter() - t0)
@@ -1321,7 +1408,11 @@ class Tracker:
     def _vertex_arrays(self):
         return self.model.vertices, self.model.vertex_segments
 
-    def _flow_correspondences(self, grey, guess: Pose | None = None, images=None) -> list[Correspondences]:
+    def _flow_correspondences(
+        self, grey, guess: Pose | None = None, images=None, about_start: bool = False
+    ) -> list[Correspondences]:
+        """Flow correspondences of every camera, the flow started from ``guess``'s model flow
+        (and smoothed about it with ``about_start``) where given."""
         from cuetrack.cues.flow import compute_flow, flow_correspondences, translation_search
 
         cfg = self.config
@@ -1342,6 +1433,8 @@ class Tracker:
             flow_config = cfg.flow
             if self.model.is_articulated and cfg.articulated_flow_smoothness > 0:
                 flow_config = replace(flow_config, smoothness_weight=cfg.articulated_flow_smoothness)
+            if about_start:
+                flow_config = replace(flow_config, smooth_about_initial=True)
             if initial_flow is not None:
                 # Only the residual motion is left: a shallow pyramid keeps the coarse levels, where
                 # object and background mix, from pulling the good start away.
