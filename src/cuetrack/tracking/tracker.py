@@ -85,8 +85,8 @@ search had seeded it (a second flow per such frame) took the shutter-0.5 regular
 to 86.5 % (an earlier rendering of the blur) and the development set at S = 1 / 2 / 3 / 4 from 98.2
 / 96.8 / 94.7 / 89.8 to 98.2 / 97.2 / 94.9 / 90.6 %, but the held-out objects from 95.8 / 93.1 /
 86.6 / 79.2 to 95.6 / 92.7 / 87.3 / 78.4 %: not kept then; smoothed about its start and checked
-against the silhouettes it now is (``flow_second_pass``, "The flow's rotation lag" below). Compression costs less: with ``--degrade
-jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7 / 89.8 to
+against the silhouettes it now is (``flow_second_pass``, "The flow's rotation lag" below).
+Compression costs less: with ``--degrade jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7 / 89.8 to
 97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 / 99.2 / 96.9 %, the teapot's drift
 at frames 62-66 over the limits).
 
@@ -137,11 +137,11 @@ default: first flow plain, pass where SIFT did not seed  98.3 / 97.3 / 94.9 / 91
 the same, second pass in every frame (``"always"``)      98.2 / 97.3 / 94.5 / 92.7      107     0.84 / 0.74 / 1.96 / 2.35
 =======================================================  =============================  ======  ==========================
 
-On the four held-out objects: 95.8 / 93.1 / 86.5 / 79.2 % before (272 failed frames); rows 4 and
-5 (the default) of the table: 95.4 / 92.9 / 86.4 / 79.9 % (278; the banana 87 -> 112) and 95.4 / 93.5 / 87.7 /
-80.7 % (262; the fuze bottle 117 -> 100 failed frames, the banana 87 -> 97, the duck 54 -> 54,
-the squirrel 14 -> 11); row 4 with the check: 95.4 / 93.8 / 88.1 / 81.2 % (257). Single runs;
-one frame is 1-4 points.
+On the four held-out objects: 95.8 / 93.1 / 86.5 / 79.2 % before (272 failed frames); rows 4
+and 5 (the default) of the table: 95.4 / 92.9 / 86.4 / 79.9 % (278; the banana 87 -> 112) and
+95.4 / 93.5 / 87.7 / 80.7 % (262; the fuze bottle 117 -> 100 failed frames, the banana 87 -> 97,
+the duck 54 -> 54, the squirrel 14 -> 11); row 4 with the check: 95.4 / 93.8 / 88.1 / 81.2 %
+(257). Single runs; one frame is 1-4 points.
 
 Contour lines (``region.method="lines"``, :mod:`cuetrack.cues.contour_lines`; not in the paper,
 off by default). The paper's densities (Eq. 12) read along short lines normal to the projected
