@@ -12,6 +12,10 @@ Cases: textured object (rotation 3°, scale 1.02, translation (3, -2)); homogene
 Gaussian noise σ = 20; large motion (translation (16, -12) plus 4°, about 20 px); an occluding
 patch moving the other way, with r(x) from the known occluder mask versus r ≡ 1.
 
+A third table compares, at the tracker's α = 200, the data term kept up to the mask's edge
+with it faded out over the outer 4 pixels (``boundary_data_px``), on those cases and on a thin,
+weakly textured, anti-aliased bar gliding over a static textured background.
+
 A second table is the tracker's case: the flow starts from a good initial flow (the true flow,
 3 % too short, offset by (0.3, -0.2) px) with a 3-level pyramid, with the harmonic extension in
 a band around the mask (default) and over the whole region of interest.
@@ -156,6 +160,32 @@ def cases():
     yield "occluder, r ≡ 1", occluded, None
 
 
+def thin_case():
+    """A thin (≈ 140 × 24 px), weakly textured bar gliding over a static, textured background,
+    its edges anti-aliased (coverage of 4 × 4 samples per pixel): the pixels along the mask's
+    edge mix the two, which ``FlowConfig.boundary_data_px`` is for."""
+    rng = np.random.default_rng(2)
+    background = _crop(_load_grey("coffee.png"), (0, 100)).astype(np.float64)
+    noise = cv2.GaussianBlur(rng.standard_normal((FRAME, FRAME)).astype(np.float32), (0, 0), 4.0)
+    texture = 150.0 + 12.0 * noise / noise.std()
+    shift = np.array([3.0, 1.5])
+
+    def coverage(cx, cy, samples=4):
+        ys, xs = np.mgrid[0 : FRAME * samples, 0 : FRAME * samples].astype(np.float64)
+        xs, ys = (xs + 0.5) / samples - 0.5, (ys + 0.5) / samples - 0.5
+        inside = ((xs - cx) / 70.0) ** 2 + ((ys - cy) / 12.0) ** 2 < 1
+        return inside.reshape(FRAME, samples, FRAME, samples).mean(axis=(1, 3))
+
+    centre = FRAME / 2
+    a0, a1 = coverage(centre, centre), coverage(centre + shift[0], centre + shift[1])
+    ys, xs = np.mgrid[0:FRAME, 0:FRAME].astype(np.float64)
+    moved = map_coordinates(texture, [ys - shift[1], xs - shift[0]], order=3, mode="mirror")
+    image0 = (background * (1 - a0) + texture * a0).astype(np.float32)
+    image1 = (background * (1 - a1) + moved * a1).astype(np.float32)
+    flow = np.broadcast_to(shift, (FRAME, FRAME, 2)).copy()
+    return image0, image1, a0 >= 0.5, flow, np.ones((FRAME, FRAME))
+
+
 def _timed(function, repeats):
     """Result and median wall time; the median CPU time of this process is kept in ``CPU_TIMES``."""
     times = []
@@ -282,6 +312,24 @@ def main(argv=None):
             error = np.linalg.norm(result.flow - flow_true[y0:y1, x0:x1], axis=-1)[result.mask]
             row[label] = (float(error.mean()), seconds)
         guess_rows.append(row)
+    # The data term faded out at the mask's edge, at the tracker's alpha: every case above and
+    # the thin bar over a static background.
+    fade_methods = {
+        "α=200": FlowConfig(smoothness_weight=200.0),
+        "α=200, boundary_data_px=4": FlowConfig(smoothness_weight=200.0, boundary_data_px=4.0),
+    }
+    fade_rows = []
+    all_cases = list(cases()) + [("thin weak bar over a static background", thin_case(), None)]
+    for name, (image0, image1, mask, flow_true, weights), weight_mode in all_cases:
+        row = {"case": name}
+        for label, config in fade_methods.items():
+            result = compute_flow(
+                image0, image1, mask=mask, weights=weights if weight_mode else None, config=config
+            )
+            x0, y0, x1, y1 = result.roi
+            error = np.linalg.norm(result.flow - flow_true[y0:y1, x0:x1], axis=-1)[result.mask]
+            row[label] = float(error.mean())
+        fade_rows.append(row)
     labels = list(methods) + references
     print("| case | " + " | ".join(labels) + " |")
     print("|---|" + "---|" * len(labels))
@@ -308,6 +356,13 @@ def main(argv=None):
             f"{row[label][0]:.3f} px / {row[label][1] * 1e3:.0f} ms" for label in guess_methods
         ]
         print(f"| {row['case']} | " + " | ".join(cells) + " |")
+    print()
+    print("The data term faded out over the mask's outer pixels (`boundary_data_px`), mean EPE:")
+    print()
+    print("| case | " + " | ".join(fade_methods) + " |")
+    print("|---|" + "---|" * len(fade_methods))
+    for row in fade_rows:
+        print(f"| {row['case']} | " + " | ".join(f"{row[label]:.3f} px" for label in fade_methods) + " |")
     print()
     print("| case | method | Pearson(c, EPE) | Spearman(c, EPE) | median c |")
     print("|---|---|---|---|---|")

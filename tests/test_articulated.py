@@ -379,11 +379,12 @@ def test_limbs_are_searched_again_after_the_refinement(running_track):
 def test_articulated_flow_smoothness_applies_to_bodies_only(running_track, monkeypatch):
     import cuetrack.cues.flow as flow_module
 
-    used = []
+    used, fades = [], []
     compute_flow = flow_module.compute_flow
 
     def recording(*args, **kwargs):
         used.append(kwargs["config"].smoothness_weight)
+        fades.append(kwargs["config"].boundary_data_px)
         return compute_flow(*args, **kwargs)
 
     monkeypatch.setattr(flow_module, "compute_flow", recording)
@@ -395,8 +396,12 @@ def test_articulated_flow_smoothness_applies_to_bodies_only(running_track, monke
     tracker.close()
     assert used and set(used) == {50.0}  # one flow per segment chain, all with the body's alpha
     assert TrackerConfig().flow.smoothness_weight != 50.0  # rigid models keep the flow's own
+    # the data term's fade at the mask edge: the body's own value (off), not the rigid default
+    assert set(fades) == {0.0} and TrackerConfig().flow.boundary_data_px > 0
     with pytest.raises(ConfigError, match="articulated_flow_smoothness"):
         TrackerConfig(articulated_flow_smoothness=-1.0)
+    with pytest.raises(ConfigError, match="articulated_flow_boundary_data_px"):
+        TrackerConfig(articulated_flow_boundary_data_px=float("nan"))
 
 
 def test_sift_pose_seeds_the_flow_of_a_body_only_when_asked(running_track, monkeypatch):

@@ -361,6 +361,45 @@ def test_smoothness_about_the_initial_flow_keeps_its_rotation(rng):
     assert gradient_ratio(robust[1]) > gradient_ratio(robust[0]) + 0.2  # measured 0.50 and 0.80
 
 
+def test_fading_the_data_term_at_the_mask_edge_keeps_a_static_background_out(rng):
+    """A thin, weakly textured object slides over a static, strongly textured background.
+    frame t's pixels at the mask's edge mix the two (anti-aliased coverage, pre-smoothing,
+    the gradient's stencil), so the data term there pulls the flow toward zero; with
+    ``boundary_data_px`` the data term fades out over the outer pixels and the interior's
+    motion reaches the edge."""
+    height, width = 96, 160
+    background = multiscale_texture(rng, (height, width), contrast=60.0)
+    texture = smooth_texture(rng, (height, width), sigma=4.0, contrast=12.0) + 60.0
+    shift = np.array([3.0, 1.5])
+
+    def coverage(cx, cy, s=4):
+        ys, xs = np.mgrid[0 : height * s, 0 : width * s].astype(np.float64)
+        xs, ys = (xs + 0.5) / s - 0.5, (ys + 0.5) / s - 0.5
+        inside = ((xs - cx) / 60.0) ** 2 + ((ys - cy) / 9.0) ** 2 < 1
+        return inside.reshape(height, s, width, s).mean(axis=(1, 3))
+
+    a0, a1 = coverage(78, 46), coverage(78 + shift[0], 46 + shift[1])
+    image0 = background * (1 - a0) + texture * a0
+    image1 = background * (1 - a1) + moved(texture, lambda x, y: (x - shift[0], y - shift[1])) * a1
+    mask = a0 >= 0.5
+    errors = {}
+    for width_px in (0.0, 4.0):
+        config = FlowConfig(smoothness_weight=200.0, boundary_data_px=width_px)
+        result = compute_flow(image0, image1, mask=mask, config=config)
+        errors[width_px] = np.linalg.norm(result.flow[result.mask] - shift, axis=1).mean()
+    # measured: mean endpoint error 0.20 px plainly, 0.06 px with the fade
+    assert errors[0.0] > 0.15 and errors[4.0] < 0.1 and errors[4.0] < 0.4 * errors[0.0]
+    # regions thinner than the fade keep the data term at their middle: a strip two pixels
+    # thick, all edge, keeps all of it
+    textured = smooth_texture(rng, (height, width))
+    image1 = moved(textured, lambda x, y: (x - 1.0, y))
+    for rows in (2, 3):
+        strip = np.zeros((height, width), bool)
+        strip[44 : 44 + rows, 20:140] = True
+        thin = compute_flow(textured, image1, mask=strip, config=FlowConfig(boundary_data_px=4.0))
+        assert np.abs(thin.flow[thin.mask] - [1.0, 0.0]).mean() < 0.1
+
+
 def test_pyramid_recovers_large_motion(rng):
     frame = 160
     texture = multiscale_texture(rng, (frame, frame))
@@ -530,6 +569,8 @@ def test_config_validation():
         FlowConfig(gradient_weight=float("nan"))
     with pytest.raises(ConfigError, match="presmoothing_sigma"):
         FlowConfig(presmoothing_sigma=-0.5)
+    with pytest.raises(ConfigError, match="boundary_data_px"):
+        FlowConfig(boundary_data_px=-1.0)
     with pytest.raises(ConfigError, match="a bool for `smooth_about_initial`"):
         FlowConfig(smooth_about_initial="yes")
     with pytest.raises(TypeError):

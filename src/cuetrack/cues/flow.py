@@ -176,6 +176,15 @@ class FlowConfig:
         The confidence is multiplied by d / (d + this), d the distance (pixels) to the edge of
         the mask, where the flow mixes the object's and the surroundings' motion. 0 switches
         the factor off. Not in the paper, see Notes.
+    boundary_data_px : float
+        r(x) is multiplied by clip((d − 1) / b, 0, 1), d the distance (pixels) of a mask pixel to
+        the nearest pixel outside the mask and b this value (at most the deepest pixel's d − 1,
+        so the deepest pixels keep the whole data term; a mask at most two pixels thick keeps
+        it everywhere): the data term fades out over the mask's outer b pixels. Frame t's
+        pixels there mix the object with what lies behind it (anti-aliasing, pre-smoothing, the
+        gradient's stencil, a render a pixel or two off), and a static textured background then
+        pulls the flow toward zero; the smoothness carries the interior's flow out to the edge
+        instead. 0 switches it off (the paper). Not in the paper, see Notes.
     max_mask_pixels : int
         An object region Ω1 (``mask``) of more pixels is solved on frames shrunk (area
         averaging) so that it has about this many, and the flow, energy and confidence are
@@ -227,6 +236,19 @@ class FlowConfig:
     the tracker uses it only in its second flow pass, checked against the silhouettes
     (``TrackerConfig.flow_second_pass``).
 
+    Fading the data term at the mask's edge (``boundary_data_px``): frame t's pixels along the
+    edge of Ω1 carry some of what lies behind the object. Where that is a static, textured
+    background, the data term there is met best by zero motion, and the smoothness carries
+    that pull into a weakly textured interior. On the RBOT-style banana (yellow, 4 cm thick,
+    over the background photograph's cup rim), frame pairs started at the true pose, the
+    pose solved from the flow alone was 5.05° off on average (16 pairs, 0.91 of the motion)
+    and 1.92° with b = 4, 1.00° with the data term cut hard at 4 px; on textured objects,
+    whose edges carry real information, it cost a little (toy car 0.45 -> 0.53°, spot 0.16 ->
+    0.22°, duck 0.83 -> 0.90°; the hard cut 0.65 / 0.31 / 1.10°). ``benchmarks/bench_flow.py``
+    at α = 200, mean EPE: textured 0.119 -> 0.098 px, a thin weakly textured bar gliding over a
+    static background 0.131 -> 0.041 px, the other cases within 0.06 px. The tracker uses b = 4
+    for rigid models (``TrackerConfig.flow``, where the tracking measurements are).
+
     Energy window and boundary factor: the integrand of Eq. (6) at one pixel, the paper's e(x),
     says little about that pixel's flow error; its average over a small window says more.
     Pearson correlation of c with the true endpoint error (``benchmarks/bench_flow.py``,
@@ -267,6 +289,7 @@ class FlowConfig:
     extension_band: int | None = 3
     energy_window_sigma: float = 4.0
     boundary_confidence_px: float = 6.0
+    boundary_data_px: float = 0.0
     max_mask_pixels: int = 40_000
     smooth_about_initial: bool = False
 
@@ -304,6 +327,7 @@ class FlowConfig:
             "texture_weight_scale",
             "energy_window_sigma",
             "boundary_confidence_px",
+            "boundary_data_px",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -456,6 +480,24 @@ def _check_roi(roi, shape) -> tuple:
             f"expected 0 <= x0 < x1 <= {width} and 0 <= y0 < y1 <= {height} for `roi`, got {(x0, y0, x1, y1)}"
         )
     return x0, y0, x1, y1
+
+
+def _boundary_data_factor(mask: np.ndarray, width: float) -> np.ndarray:
+    """(h, w) float32: clip((d - 1) / b, 0, 1) on the mask (d its pixels' distance to the
+    outside, b = min(width, deepest d - 1), so the deepest pixels keep the whole data term;
+    all ones for a mask no more than two pixels thick), 1 outside it
+    (``FlowConfig.boundary_data_px``)."""
+    # the roi's own border (clipped at the frame) is no edge of the object
+    inside = cv2.distanceTransform(
+        np.pad(mask.astype(np.uint8), 1, constant_values=1), cv2.DIST_L2, cv2.DIST_MASK_5
+    )[1:-1, 1:-1]
+    deepest = float(inside[mask].max()) if mask.any() else 0.0
+    width = min(float(width), deepest - 1.0)
+    if width <= 0:
+        return np.ones(mask.shape, np.float32)
+    factor = np.clip((inside - 1.0) / np.float32(width), 0.0, 1.0).astype(np.float32)
+    factor[~mask] = 1.0
+    return factor
 
 
 def _region_of_interest(mask, margin, shape) -> tuple:
@@ -703,6 +745,8 @@ def compute_flow(
         if np.any(weight_full < 0) or np.any(weight_full > 1):
             raise InputError("expected values in [0, 1] for `weights`, got values outside")
         weight_roi = weight_full[y0:y1, x0:x1].astype(np.float32)
+    if config.boundary_data_px > 0:
+        weight_roi = weight_roi * _boundary_data_factor(mask_roi, config.boundary_data_px)
     flow_start = None
     if initial_flow is not None:
         initial = np.asarray(initial_flow, dtype=np.float64)

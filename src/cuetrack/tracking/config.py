@@ -183,6 +183,12 @@ class TrackerConfig:
         in front of the torso), where a large alpha makes the fast part take on the slow part's
         motion; the paper also smooths less for bodies (robust, alpha = 50). See the tracker's
         Notes for measurements.
+    articulated_flow_boundary_data_px : float
+        ``flow.boundary_data_px`` for articulated models (the tracker's rigid default is 4);
+        default 0, the data term kept up to the edge. A limb's flow is solved on its own thin
+        part of the silhouette, whose edges carry most of what a weakly textured limb shows:
+        with 4, the flow of an arm swinging 14.5 px in one step (running-4cam at 24 fps) was
+        11.3 instead of 3.5 px off (``test_seeded_group_flows_reach_a_fast_arm``).
     flow_boundary_margin_px : float
         Pixel samples keep at least this distance from the silhouette contour, where the flow mixes
         object and background motion (measured: errors of 3-5 px within 5 px of the contour, 0.1-0.2 px
@@ -484,7 +490,13 @@ class TrackerConfig:
         RBOT-style set, noisy variant, success at S = 1 / 2 / 3 / 4: 99.5 / 98.0 / 93.2 / 84.4
         -> 99.5 / 98.5 / 94.7 / 87.5 %, the clean variants unchanged. The noise level is that
         of the flow's search window: a thin part's region of interest, mostly edges, read up to
-        12 where the window read 5.
+        12 where the window read 5. The data term fades out over the mask's outer 4 pixels
+        (``boundary_data_px=4``; articulated models: ``articulated_flow_boundary_data_px``),
+        where frame t mixes the object with a static background: RBOT-style set (all cues, 100
+        frames) success at S = 1 / 2 / 3 / 4 98.3 / 97.3 / 94.9 / 91.4 -> 98.3 / 97.5 / 96.2 /
+        91.9 % (failed frames 108 -> 98), held-out objects 95.4 / 93.5 / 87.7 / 80.7 -> 96.2 /
+        93.8 / 88.8 / 82.0 % (262 -> 237; the banana 97 -> 81, the bottle 100 -> 95); b = 6:
+        105 and 238 failed frames.
     sift : SiftConfig
         SIFT matching and filtering, Section III-D (ratio 0.6).
     occlusion : OcclusionConfig
@@ -543,6 +555,7 @@ class TrackerConfig:
     region_grey: bool = False
     flow_sampling: str = "auto"
     articulated_flow_smoothness: float = 50.0
+    articulated_flow_boundary_data_px: float = 0.0
     flow_boundary_margin_px: float = 6.0
     flow_max_points: int = 400
     sift_transfer: str = "pixels"
@@ -584,7 +597,9 @@ class TrackerConfig:
     )
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
     flow: FlowConfig = field(
-        default_factory=lambda: FlowConfig(smoothness_weight=200.0, denoise_per_grey_level=0.07)
+        default_factory=lambda: FlowConfig(
+            smoothness_weight=200.0, denoise_per_grey_level=0.07, boundary_data_px=4.0
+        )
     )
     sift: SiftConfig = field(default_factory=SiftConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
@@ -648,6 +663,11 @@ class TrackerConfig:
         if not (isinstance(self.articulated_flow_smoothness, (int, float)) and self.articulated_flow_smoothness >= 0):
             raise ConfigError(
                 f"expected a number >= 0 for `articulated_flow_smoothness`, got {self.articulated_flow_smoothness!r}"
+            )
+        value = self.articulated_flow_boundary_data_px
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise ConfigError(
+                f"expected a finite number >= 0 for `articulated_flow_boundary_data_px`, got {value!r}"
             )
         if self.articulated_flow_groups not in ("none", "chains", "segments"):
             raise ConfigError(

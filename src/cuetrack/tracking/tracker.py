@@ -71,7 +71,10 @@ frames per run), success in the regular / dynamic light / noisy / occlusion vari
 / 84.4 / 76.0 % on sharp frames, 80.2 / 82.3 / 63.5 / 49.0 % with the shutter open half the frame
 interval and 50.0 / 54.2 / 32.3 / 32.3 % with it open the whole interval (at the set's own motion,
 about 8 px per frame, shutter 0.5: 97.7 / 95.8 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4 against 98.2 /
-96.8 / 94.7 / 89.8 %). One step from the true pose of the frame before (the tea box, regular
+96.8 / 94.7 / 89.8 %). Measured again with the second flow pass and the flow's faded edge
+(below): 100 / 97.9 / 89.6 / 80.2 % sharp, 85.4 / 82.3 / 76.0 / 55.2 % with the shutter open
+half the interval, 65.6 / 60.4 / 43.8 / 38.5 % with it open the whole interval (averages 91.9 /
+74.7 / 52.1 % against 89.8 / 68.8 / 42.2 %). One step from the true pose of the frame before (the tea box, regular
 variant, shutter 0.5): SIFT yields a pose in 7 of 24 frames (24 sharp), the flow ends 2.6 px
 (median endpoint error) off the true motion against 0.15 px, short of it by 1.2 px along the motion
 (a synthetic stretched and blurred texture gives no such lag; it comes with the turning object),
@@ -142,6 +145,28 @@ and 5 (the default) of the table: 95.4 / 92.9 / 86.4 / 79.9 % (278; the banana 8
 95.4 / 93.5 / 87.7 / 80.7 % (262; the fuze bottle 117 -> 100 failed frames, the banana 87 -> 97,
 the duck 54 -> 54, the squirrel 14 -> 11); row 4 with the check: 95.4 / 93.8 / 88.1 / 81.2 %
 (257). Single runs; one frame is 1-4 points.
+
+The flow's edge and a static background (``FlowConfig.boundary_data_px``, 4 for rigid models).
+On the held-out banana the prediction was 5-24 deg off at frame step 1 where the true motion
+was 2 deg per frame (frames 27-33 of the regular variant, the refinement pulling it back over
+4-16 rounds each); the error was a rotation about the axis normal to the banana's flat side.
+From the true pose, the flow there captured 0.42-0.60 of the motion with median endpoint errors
+of 1.2-5.8 px, against 0.99 and 0.18 px at frame 40 over the plain coffee: frame t's pixels
+along the mask's edge also show the cup's rim behind the thin, weakly textured banana, the rim
+does not move, and the smoothness carries that zero motion inward. Fading the data term out
+over the outer 4 pixels (the smoothness fills them in): the pose from the flow alone 5.05 ->
+1.92 deg mean over 16 pairs of the banana, a little worse on textured objects whose edges carry
+information (toy car 0.45 -> 0.53, spot 0.16 -> 0.22, duck 0.83 -> 0.90 deg, tea box 0.04 ->
+0.04). Tracking, all cues, RBOT-style set at S = 1 / 2 / 3 / 4: 98.3 / 97.3 / 94.9 / 91.4 ->
+98.3 / 97.5 / 96.2 / 91.9 % (108 -> 98 failed frames; 3 px: 108, 6 px: 105), held-out objects
+95.4 / 93.5 / 87.7 / 80.7 -> 96.2 / 93.8 / 88.8 / 82.0 % (262 -> 237; 3 px: 241, 6 px: 238;
+banana 97 -> 81, bottle 100 -> 95, duck 54 -> 52, squirrel 11 -> 9). Paper suite: flow alone on
+teabox-fast 2.75 -> 2.55 deg, the others within 0.1 deg except stereo-noise sigma 60 (all cues
+0.72 -> 0.94 deg, a transient of 5.2 deg at frame 72; sigma 80: 1.10 -> 1.03), the teapot with
+50 % uniform noise (2.59 -> 2.71 deg) and the occluders without occlusion detection, which were
+disturbed at frames 19-26 and are now lost from frame 55 (with detection: 0.62 deg either way).
+Bodies keep the data term up to the edge (``articulated_flow_boundary_data_px``): a limb's
+flow is solved on its own thin region, whose edges carry most of what it shows.
 
 Contour lines (``region.method="lines"``, :mod:`cuetrack.cues.contour_lines`; not in the paper,
 off by default). The paper's densities (Eq. 12) read along short lines normal to the projected
@@ -1431,8 +1456,10 @@ class Tracker:
                     initial_flow = np.empty(render.mask.shape + (2,), np.float32)
                     initial_flow[...] = shift[:2]
             flow_config = cfg.flow
-            if self.model.is_articulated and cfg.articulated_flow_smoothness > 0:
-                flow_config = replace(flow_config, smoothness_weight=cfg.articulated_flow_smoothness)
+            if self.model.is_articulated:
+                flow_config = replace(flow_config, boundary_data_px=cfg.articulated_flow_boundary_data_px)
+                if cfg.articulated_flow_smoothness > 0:
+                    flow_config = replace(flow_config, smoothness_weight=cfg.articulated_flow_smoothness)
             if about_start:
                 flow_config = replace(flow_config, smooth_about_initial=True)
             if initial_flow is not None:
