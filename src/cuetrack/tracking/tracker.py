@@ -71,27 +71,28 @@ frames per run), success in the regular / dynamic light / noisy / occlusion vari
 / 84.4 / 76.0 % on sharp frames, 80.2 / 82.3 / 63.5 / 49.0 % with the shutter open half the frame
 interval and 50.0 / 54.2 / 32.3 / 32.3 % with it open the whole interval (at the set's own motion,
 about 8 px per frame, shutter 0.5: 97.7 / 95.8 / 92.8 / 87.5 % at S = 1 / 2 / 3 / 4 against 98.2 /
-96.8 / 94.7 / 89.8 %). Measured again with the second flow pass and the flow's faded edge
-(below): 100 / 97.9 / 89.6 / 80.2 % sharp, 85.4 / 82.3 / 76.0 / 55.2 % with the shutter open
-half the interval, 65.6 / 60.4 / 43.8 / 38.5 % with it open the whole interval (averages 91.9 /
-74.7 / 52.1 % against 89.8 / 68.8 / 42.2 %). One step from the true pose of the frame before (the tea box, regular
-variant, shutter 0.5): SIFT yields a pose in 7 of 24 frames (24 sharp), the flow ends 2.6 px
-(median endpoint error) off the true motion against 0.15 px, short of it by 1.2 px along the motion
-(a synthetic stretched and blurred texture gives no such lag; it comes with the turning object),
-and the prediction is 5.0 deg off on average. The refinement does not repair that: started 4 deg
-from the truth about a fixed axis it ends 1.5 deg off (0.5 deg on the sharp frames), its
+96.8 / 94.7 / 89.8 %). Measured again with the second flow pass and the flow's faded edge (below):
+100 / 97.9 / 89.6 / 80.2 % sharp, 85.4 / 82.3 / 76.0 / 55.2 % with the shutter open half the
+interval, 65.6 / 60.4 / 43.8 / 38.5 % with it open the whole interval (averages 91.9 / 74.7 / 52.1
+% against 89.8 / 68.8 / 42.2 %). One step from the true pose of the frame before (the tea box,
+regular variant, shutter 0.5): SIFT yields a pose in 7 of 24 frames (24 sharp), the flow ends 2.6
+px (median endpoint error) off the true motion against 0.15 px, short of it by 1.2 px along the
+motion (a synthetic stretched and blurred texture gives no such lag; it comes with the turning
+object), and the prediction is 5.0 deg off on average. The refinement does not repair that: started
+4 deg from the truth about a fixed axis it ends 1.5 deg off (0.5 deg on the sharp frames), its
 segmentation's IoU with the true silhouette 0.97-0.98 against 0.995, and none of these changed it:
 flow and SIFT weights 0, ``region.shape_weight`` 0.01, ``region.num_iter`` 30, closest-point
-matching, a wider density window, a lower ``refinement_tol``; started at the truth it stays there. The level set settles anywhere within the smear, where object and background
-colours mix. Seeding the flow a second time from the prediction's motion where the translation
-search had seeded it (a second flow per such frame) took the shutter-0.5 regular variant from 83.3
-to 86.5 % (an earlier rendering of the blur) and the development set at S = 1 / 2 / 3 / 4 from 98.2
-/ 96.8 / 94.7 / 89.8 to 98.2 / 97.2 / 94.9 / 90.6 %, but the held-out objects from 95.8 / 93.1 /
-86.6 / 79.2 to 95.6 / 92.7 / 87.3 / 78.4 %: not kept then; smoothed about its start and checked
-against the silhouettes it now is (``flow_second_pass``, "The flow's rotation lag" below).
-Compression costs less: with ``--degrade jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7 / 89.8 to
-97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 / 99.2 / 96.9 %, the teapot's drift
-at frames 62-66 over the limits).
+matching, a wider density window, a lower ``refinement_tol``; started at the truth it stays there.
+The level set settles anywhere within the smear, where object and background colours mix. Seeding
+the flow a second time from the prediction's motion where the translation search had seeded it (a
+second flow per such frame) took the shutter-0.5 regular variant from 83.3 to 86.5 % (an earlier
+rendering of the blur) and the development set at S = 1 / 2 / 3 / 4 from 98.2 / 96.8 / 94.7 / 89.8
+to 98.2 / 97.2 / 94.9 / 90.6 %, but the held-out objects from 95.8 / 93.1 / 86.6 / 79.2 to 95.6 /
+92.7 / 87.3 / 78.4 %: not kept then; smoothed about its start and checked against the silhouettes
+it now is (``flow_second_pass``, "The flow's rotation lag" below). Compression costs less: with
+``--degrade jpeg_quality=30`` the development set at S = 1 / 2 / 3 / 4 goes from 98.2 / 96.8 / 94.7
+/ 89.8 to 97.7 / 96.0 / 92.4 / 87.0 % (regular variant 100 -> 99.7 / 99.5 / 99.2 / 96.9 %, the
+teapot's drift at frames 62-66 over the limits).
 
 The flow's rotation lag (``flow_second_pass``, ``FlowConfig.smooth_about_initial``). Frame pairs
 of the RBOT-style toy car at S = 4 (every third pair, the tracker started at the true pose of the
