@@ -609,15 +609,19 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
     # refinement_keep_best_min_rounds rounds keeps, of the rounds' starts and the last pose, the
     # one whose silhouettes the previous frame's colours explain best, not the end of the
     # drift; the frame is still flagged lost (unconverged). Without occlusion, or with the rule
-    # off (0), the last pose stays.
+    # off (0), the last pose stays unless refinement_keep_best_unsettled makes the same choice
+    # for a refinement that ran all its rounds unsettled.
     import cuetrack.tracking.tracker as tracker_module
 
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
     monkeypatch.setattr(tracker_module, "largest_segment_motion", lambda *_: 1.0)
 
-    def track(min_rounds, occluded):
-        config = dataclasses.replace(TrackerConfig(), max_refinement_iter=8, refinement_keep_best_min_rounds=min_rounds)
+    def track(min_rounds, occluded, unsettled=False, cues="region,flow,sift"):
+        config = dataclasses.replace(
+            TrackerConfig().with_cues(cues), max_refinement_iter=8,
+            refinement_keep_best_min_rounds=min_rounds, refinement_keep_best_unsettled=unsettled,
+        )
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), gt[0])
         tracker.step(sequence.images(1))  # a settled frame first
@@ -652,6 +656,63 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
     assert "refinement_kept_round" not in unoccluded.diagnostics and unoccluded_error > 50.0
     beyond, _ = track(9, True)  # more rounds than ran
     assert "refinement_kept_round" not in beyond.diagnostics
+    # every round unsettled (8 of 8): the choice is made without an occluder too, but only
+    # where the motion cues' prediction started the rounds
+    unsettled, unsettled_error = track(0, False, unsettled=True)
+    assert unsettled.diagnostics["refinement_kept_round"] <= 2
+    assert unsettled_error < 15.0 and unsettled.status == "lost"
+    region_only, region_error = track(0, False, unsettled=True, cues="region")
+    assert "refinement_kept_round" not in region_only.diagnostics and region_error > 20.0
+
+
+def test_a_settled_refinement_is_not_second_guessed(teabox):
+    # refinement_keep_best_unsettled acts only where every allowed round ran: frames whose
+    # rounds settle keep exactly the pose they get with the rule off.
+    sequence = open_sequence(teabox)
+    poses = {}
+    for unsettled in (False, True):
+        config = dataclasses.replace(TrackerConfig(), refinement_keep_best_unsettled=unsettled)
+        tracker = Tracker(sequence.model, list(sequence.cameras), config)
+        tracker.start(sequence.images(0), sequence.gt_poses[0])
+        results = [tracker.step(sequence.images(i)) for i in (1, 2, 3)]
+        tracker.close()
+        assert all(r.diagnostics["refinement_converged"] for r in results)
+        assert not any("refinement_kept_round" in r.diagnostics for r in results)
+        poses[unsettled] = [np.asarray(r.pose.object2world) for r in results]
+    np.testing.assert_array_equal(poses[False], poses[True])
+
+
+M3T_REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "m3t-real-sequence"
+
+
+@pytest.mark.skipif(not M3T_REAL.exists(), reason="shared data not present")
+def test_a_real_object_partly_hidden_at_the_start_does_not_slide_away():
+    # Real frames 200 -> 201 of M3T's test sequence: a small green prism whose far corner the
+    # bottle in front hides. The start pose's silhouette takes in the bottle's colours, the
+    # segmentation gives the corner up and, round after round, the contour pulls the prism away
+    # from the camera (67 mm after 16 unsettled rounds). Choosing among the rounds by the image's
+    # colours keeps a pose within a few millimetres of the one M3T's own tracker (region and
+    # depth) converges to.
+    from cuetrack.camera import Camera
+    from cuetrack.io.inputs import read_image
+    from cuetrack.model import load_mesh
+
+    def m3t_pose(name):
+        rows = [line for line in (M3T_REAL / name).read_text().splitlines()[2:] if line.strip()]
+        return np.array([[float(v) for v in row.replace(",", " ").split()] for row in rows[:4]])
+
+    mesh = load_mesh(M3T_REAL / "triangle.obj")
+    model = Model(mesh.vertices + [0.0, 0.0, -0.006], mesh.faces, name="triangle")
+    camera = Camera("color", 960, 540, np.array([[698.128, 0, 478.459], [0, 698.617, 274.426], [0, 0, 1.0]]))
+    images = [read_image(M3T_REAL / f"color_camera_image_{i}.png") for i in (200, 201)]
+    reference = Pose(m3t_pose("tracker_test_triangle_pose.txt"))
+    tracker = Tracker(model, [camera], TrackerConfig())
+    tracker.start([images[0]], Pose(m3t_pose("detector_test_triangle_pose.txt")))
+    result = tracker.step([images[1]])
+    tracker.close()
+    rotation, translation = pose_error(result.pose, reference)
+    assert "refinement_kept_round" in result.diagnostics
+    assert rotation < 3.0 and translation < 0.010, (rotation, translation)
 
 
 def test_a_dense_mesh_is_tracked_with_its_simplified_copy(teabox, tmp_path, capsys):

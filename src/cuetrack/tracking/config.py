@@ -534,6 +534,18 @@ class TrackerConfig:
         object and background colours of the previous frame (the measure of
         ``arbitrate_predictions``), instead of the last. 0 switches it off. Not in the paper.
         Default 3; measured in the tracker's Notes ("Rounds that drift under an occluder").
+    refinement_keep_best_unsettled : bool
+        Make the same choice wherever every one of the ``max_refinement_iter`` rounds ran
+        without the pose settling from a prediction of the motion cues (flow or SIFT), occluder
+        or not. Such rounds slide along a direction the image hardly constrains, e.g. where the
+        given start pose's silhouette takes in an occluder the detector, which has seen no
+        earlier frame, cannot know of. Without a prediction (the region cue alone) the rounds
+        start at the last pose, which the colours then favour wrongly where the object moved.
+        Not in the paper. Default True: on M3T's real frames it keeps a partly hidden prism
+        5 mm from M3T's own result instead of 67 mm; on the RBOT-style set it acted in 8 of
+        3344 held-out frames (237 -> 236 failed) and in none of the development set, in the
+        paper suite only on the occluders run without occlusion detection (lost from frame 54
+        either way); the tracker's Notes, "Rounds that slide without an occluder".
     """
 
     cues: tuple = CUES
@@ -590,6 +602,7 @@ class TrackerConfig:
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
     refinement_keep_best_min_rounds: int = 3
+    refinement_keep_best_unsettled: bool = True
     region: RegionConfig = field(
         default_factory=lambda: RegionConfig(
             texture=False, color_space="lab", denoise_per_grey_level=0.015

@@ -467,6 +467,28 @@ the end). Table II at 320x240, all cues 1.45 / 1.60 / 1.92 / 1.67 -> 1.39 / 1.58
 deg at 120 / 40 / 30 / 24 fps, region+flow 1.62 / 1.74 / 1.58 / 1.54 -> 1.74 / 1.95 / 2.08 /
 2.25 (on bodies the detector fires at self-occlusions).
 
+Rounds that slide without an occluder (``refinement_keep_best_unsettled``). M3T's real frames
+200 -> 201 (``benchmarks/bench_real_m3t.py``): a small green prism whose far corner the shampoo
+bottle in front hides. The start pose's silhouette takes in the bottle's orange, the
+segmentation gives the ambiguous corner up, the contour there pulls inward, and while the rest
+of the outline holds, the prism slides away from the camera. The prediction (flow and SIFT) was
+1.9 deg / 5 mm from the pose M3T's own tracker (region and depth) converges to; the 16 rounds
+moved it 18, 17, 15, 7, 7, 3, ... mm, to 7.6 deg / 67 mm, never settling (the last rounds
+jittered by 0.2-0.6 mm, above the 0.13 mm tolerance of a 67 mm object). The occlusion detector,
+with no earlier frame, found nothing, so the rule above did not act. Choosing among the rounds'
+starts and the last wherever all rounds ran unsettled keeps the prediction: 1.9 deg / 5.0 mm.
+With the region cue alone the same choice kept 0.5 deg / 5.6 mm instead of 17 deg / 117 mm,
+but there the rounds start at the last pose, and under heavy noise the colours prefer an early
+round of a slow but right refinement: stereo-noise sigma = 80, region only, frame 86 kept a
+round 17.5 mm off where the last was 0.9 mm (failure at frame 145 -> 87), as found for the
+occlusion rule above. The choice is therefore made only where the motion cues' prediction
+started the rounds. On the RBOT-style set every unsettled refinement had already been chosen
+under the occlusion condition on the development set (identical results); on the held-out
+objects it chose in 8 more of the 3344 frames, 237 -> 236 failed frames (the bottle's noisy
+variant at S = 1: 96.0 -> 96.2 %). Paper suite: identical except the occluders without
+occlusion detection, lost from frame 54 either way (67 instead of 70 frames over the limits);
+waving-2cam had no unsettled refinement.
+
 Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
 failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
 at the true angles, once with the rest of the body at the predicted pose (as the search sees it)
@@ -1212,12 +1234,19 @@ class Tracker:
         occluded = occluded_full is not None and any(o is not None for o in occluded_full)
         min_rounds = cfg.refinement_keep_best_min_rounds
         keep_best = bool(min_rounds) and occluded and frame_images is not None
-        visited = []  # with keep_best: (pose, renders) each round started from
+        # without an occluder the choice is made only where every round ran unsettled from a
+        # prediction of the motion cues, whose correspondences take part in the rounds
+        keep_unsettled = (
+            cfg.refinement_keep_best_unsettled
+            and frame_images is not None
+            and bool(flow_corrs or sift_corrs)
+        )
+        visited = []  # with keep_best or keep_unsettled: (pose, renders) each round started from
         start_pose = pose  # anchor of the solver's priors (SolverConfig.*_prior_weight)
         for round_index in range(cfg.max_refinement_iter):
             if round_index > 0:
                 renders = self._render_all(pose)
-            if keep_best:
+            if keep_best or keep_unsettled:
                 visited.append((pose, renders))
             rounds.contour_corrs = []
             for c, out in enumerate(self._map(region_step, range(len(renders)), renders)):
@@ -1278,12 +1307,12 @@ class Tracker:
             last_change = change
         else:
             rounds.exhausted = cfg.max_refinement_iter > 1
-        if keep_best and rounds.num_rounds >= min_rounds:
+        if (keep_best and rounds.num_rounds >= min_rounds) or (keep_unsettled and rounds.exhausted):
             # the rounds went on while something hides part of the object (the contour next to
-            # an occluder can drag the pose along a direction the rest hardly constrains): keep
-            # the pose, of the rounds' starts and the last, whose silhouettes explain the new
-            # images best by the colours of the previous frame (the prediction arbitration's
-            # measure)
+            # an occluder can drag the pose along a direction the rest hardly constrains), or
+            # never settled at all: keep the pose, of the rounds' starts and the last, whose
+            # silhouettes explain the new images best by the colours of the previous frame (the
+            # prediction arbitration's measure)
             visited.append((pose, self._render_all(pose)))
             scores = self._silhouette_scores([r for _, r in visited], *frame_images)
             if scores is not None:
