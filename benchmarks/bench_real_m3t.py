@@ -1,8 +1,14 @@
 """Real images: two calibrated frames (200 -> 201) of M3T's test sequence (issue: combined tracker, item 6).
 
-Tracks the wooden triangle from M3T's detector pose and compares the result with the pose M3T's own
-tracker converges to on the same frames (another tracker's estimate, not ground truth), and tracks
-the shampoo bottle from the pose M3T's tests use. Writes overlays to ``--out``.
+Tracks the green triangular prism (its far corner hidden by the bottle in front) from M3T's
+detector pose and compares the result with the pose M3T's own tracker converges to on the same
+frames (another tracker's estimate, not ground truth), and tracks the shampoo bottle from the pose
+M3T's tests use. Writes overlays to ``--out``.
+
+A second table tracks a static scene made of the same two frames: 200, 201, 200, 201, ... (12
+steps after the start, each with Gaussian noise of sigma 2 grey levels, seeded), so every pose
+should stay where the first one is. It gives the largest and the last difference to the reference
+(the prism: M3T's result; the bottle: the start pose) and the first step more than 10 mm off.
 
     python benchmarks/bench_real_m3t.py [--data ../shared/data/m3t-real-sequence] [--out m3t-real]
 """
@@ -10,6 +16,7 @@ the shampoo bottle from the pose M3T's tests use. Writes overlays to ``--out``.
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import cv2
@@ -66,8 +73,6 @@ def main() -> None:
         for cues in ("region", "region,flow,sift"):
             tracker = Tracker(model, [camera], TrackerConfig().with_cues(cues))
             tracker.start([images[0]], Pose(start))
-            import time
-
             t0 = time.perf_counter()
             result = tracker.step([images[1]])
             ms = 1e3 * (time.perf_counter() - t0)
@@ -88,6 +93,31 @@ def main() -> None:
                 cv2.drawContours(overlay, contours, -1, (255, 0, 255), 1, cv2.LINE_AA)
             cv2.imwrite(str(args.out / f"{name}_{cues.replace(',', '+')}.png"), overlay)
     print(f"\noverlays in {args.out} (green: ours, magenta: M3T's result where given)")
+    print()
+    print("Static scene, frames 200 / 201 alternating, 12 steps (noise sigma 2):")
+    print()
+    print("| object | cues | largest / last difference to the reference (deg / mm) | first step > 10 mm off | frames flagged lost |")
+    print("|---|---|---|---|---|")
+    for name, model, start, reference in cases:
+        target = Pose(start if reference is None else reference)
+        for cues in ("region", "region,flow,sift"):
+            rng = np.random.default_rng(0)
+            tracker = Tracker(model, [camera], TrackerConfig().with_cues(cues))
+            tracker.start([images[0]], Pose(start))
+            errors, lost = [], 0
+            for step in range(1, 13):
+                noisy = images[step % 2].astype(np.float32) + rng.normal(0.0, 2.0, images[0].shape)
+                result = tracker.step([np.clip(noisy, 0, 255).astype(np.uint8)])
+                rot, trans = pose_error(result.pose, target)
+                errors.append((rot, 1e3 * trans))
+                lost += result.status == "lost"
+            tracker.close()
+            worst = max(errors, key=lambda e: e[1])
+            first = next((i + 1 for i, e in enumerate(errors) if e[1] > 10.0), None)
+            print(
+                f"| {name} | {cues} | {worst[0]:.2f} / {worst[1]:.1f}, {errors[-1][0]:.2f} / "
+                f"{errors[-1][1]:.1f} | {first if first is not None else '-'} | {lost} of 12 |"
+            )
 
 
 if __name__ == "__main__":

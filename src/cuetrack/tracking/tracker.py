@@ -487,7 +487,13 @@ under the occlusion condition on the development set (identical results); on the
 objects it chose in 8 more of the 3344 frames, 237 -> 236 failed frames (the bottle's noisy
 variant at S = 1: 96.0 -> 96.2 %). Paper suite: identical except the occluders without
 occlusion detection, lost from frame 54 either way (67 instead of 70 frames over the limits);
-waving-2cam had no unsettled refinement.
+waving-2cam had no unsettled refinement, and running-4cam-dark (320x240, 120 and 24 fps,
+restarted after failures) gave identical results. What the rule does not fix: a static scene
+made of the same two frames (``bench_real_m3t.py``'s second table) slides from the second step
+on, because from there the rounds settle where the segmentation has given the hidden corner up
+(93 mm off after 12 steps). Putting back the region densities of the kept round, so that the
+next frame starts from those, did not help there and cost the RBOT-style development set 98 ->
+111 failed frames.
 
 Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
 failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
