@@ -493,7 +493,11 @@ made of the same two frames (``bench_real_m3t.py``'s second table) slides from t
 on, because from there the rounds settle where the segmentation has given the hidden corner up
 (93 mm off after 12 steps). Putting back the region densities of the kept round, so that the
 next frame starts from those, did not help there and cost the RBOT-style development set 98 ->
-111 failed frames.
+111 failed frames. Going back to the rounds' start where the refined pose contradicts the
+occlusion detector's learnt vertex appearance at 10 % more of the vertices than the start did
+held the static prism (5-12 mm over the 12 steps), but on the development set (98 -> 100 failed
+frames) it acted in 4 frames and undid a good refinement in all 4: under an occluder the right
+pose can contradict more vertices than a wrong one.
 
 Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
 failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
