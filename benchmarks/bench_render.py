@@ -5,7 +5,9 @@ Rows:
   a full 640x480 image;
 * tracking render (silhouette, depth, surface points, visible vertices, Phi0) of the same
   mesh, full image and automatic ROI, pinhole and distorted camera;
-* tracking render of a real scanned mesh (YCB banana, ~16k triangles) at its usual size;
+* tracking render of a real scanned mesh (YCB banana, ~16k triangles) at its usual size, and
+  the same with its back faces drawn (the render culls them on a closed mesh,
+  ``Model.back_face_sign``);
 * shaded render at 640x480, supersample 2: the textured banana or a textured cow with a box
   occluder over a photo background.
 
@@ -18,6 +20,7 @@ Run ``python benchmarks/bench_render.py``
 from __future__ import annotations
 
 import argparse
+import copy
 import time
 from pathlib import Path
 
@@ -142,6 +145,17 @@ def main(argv=None) -> None:
                 lambda roi=roi: render_tracking(banana, banana_pose, banana_camera, roi=roi),
                 int(render.mask.sum()),
             )
+        drawn = copy.copy(banana)  # the same mesh with its back faces drawn
+        drawn.__dict__["back_face_sign"] = 0
+        render = render_tracking(drawn, banana_pose, banana_camera)
+        x0, y0, x1, y1 = render.roi
+        add(
+            f"render_tracking, YCB banana, back faces drawn (culled: {banana.back_face_sign != 0})",
+            len(banana.faces),
+            f"640x480 auto ROI ({x1 - x0}x{y1 - y0})",
+            lambda: render_tracking(drawn, banana_pose, banana_camera),
+            int(render.mask.sum()),
+        )
         shaded = render_shaded([(banana, banana_pose)], banana_camera)
         add(
             "render_shaded, textured banana, s=2",

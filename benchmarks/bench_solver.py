@@ -8,6 +8,11 @@ Run ``python benchmarks/bench_solver.py [--repeats 15]``; prints a Markdown tabl
 is one linearisation (normal equations of Eq. 5), one solve and one update on the manifold;
 the per-solve set-up (back-projection of every pixel to a Plücker line, sorting by segment)
 is reported separately.
+
+A second table times whole rigid solves with the default settings, as the tracker runs them
+(a few hundred to a few thousand correspondences, started 2-3 degrees and centimetres off):
+the compiled rigid loop against the general loop on the same problems, alternated, with the
+largest difference of their poses.
 """
 
 from __future__ import annotations
@@ -137,6 +142,40 @@ def main(argv=None):
         print(
             f"| {name} | {dof} | {cams} | {num} | {step:.3f} | {whole:.3f} | "
             f"{setup:.2f} | {target:g} |"
+        )
+    compare_rigid_loops(args.repeats)
+
+
+def compare_rigid_loops(repeats: int) -> None:
+    """Whole default solves of rigid problems: compiled loop vs the general Python loop."""
+    from cuetrack.solver import _Problem
+
+    print()
+    print("| correspondences | compiled rigid loop ms per solve | general loop ms per solve "
+          "| speed-up | iterations | largest pose difference |")
+    print("|---|---|---|---|---|---|")
+    solver = GaussNewtonSolver()
+    for count in (200, 600, 2000, 10000):
+        tree, cameras, correspondences, start = make_case(0, 1, count, seed=count)
+        stacked = stack_correspondences(cameras, correspondences, tree.num_segments)
+        problem = _Problem(
+            tree, stacked["lines"], stacked["points_model"], stacked["segment_ids"],
+            stacked["weights"], stacked["tangents"],
+        )
+        times = {True: [], False: []}
+        results = {}
+        for _ in range(repeats + 1):  # the first round warms up
+            for compiled in (True, False):
+                t0 = time.perf_counter()
+                results[compiled] = solver._solve_problem(problem, start, compiled=compiled)
+                times[compiled].append(time.perf_counter() - t0)
+        fast, slow = np.median(times[True][1:]), np.median(times[False][1:])
+        difference = np.abs(
+            results[True].pose.object2world - results[False].pose.object2world
+        ).max()
+        print(
+            f"| {count} | {1e3 * fast:.3f} | {1e3 * slow:.3f} | {slow / fast:.1f}x | "
+            f"{results[True].num_iter} / {results[False].num_iter} | {difference:.1e} |"
         )
 
 

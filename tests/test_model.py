@@ -16,6 +16,22 @@ def _box_model():
     return Model(box.vertices, box.faces, name="box")
 
 
+def test_back_face_sign_of_closed_open_and_inverted_meshes():
+    box = trimesh.creation.box((0.1, 0.2, 0.3))
+    assert Model(box.vertices, box.faces).back_face_sign == 1
+    assert Model(box.vertices, box.faces[:, ::-1]).back_face_sign == -1
+    assert Model(box.vertices, box.faces[1:]).back_face_sign == 0  # an open border
+    flipped = box.faces.copy()
+    flipped[0] = flipped[0, ::-1]
+    assert Model(box.vertices, flipped).back_face_sign == 0  # inconsistent winding
+    # texture seams: every face with its own copies of the vertices, still one closed surface
+    seams = box.vertices[box.faces].reshape(-1, 3)
+    assert Model(seams, np.arange(seams.shape[0]).reshape(-1, 3)).back_face_sign == 1
+    # two faces over one edge pair twice: non-manifold
+    doubled = np.concatenate([box.faces, box.faces])
+    assert Model(box.vertices, doubled).back_face_sign == 0
+
+
 def test_box_model_diameter_and_center():
     model = _box_model()
     assert model.diameter == pytest.approx(np.sqrt(0.01 + 0.04 + 0.09), rel=1e-9)

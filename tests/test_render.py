@@ -405,6 +405,49 @@ def test_near_plane_ground_plane_through_camera():
     assert reprojection_errors(render, model, Pose(np.eye(4))).max() < 1e-4
 
 
+def _render_without_culling(model, pose, camera, **options):
+    sign = model.back_face_sign
+    model.__dict__["back_face_sign"] = 0
+    try:
+        return render_tracking(model, pose, camera, **options)
+    finally:
+        model.__dict__["back_face_sign"] = sign
+
+
+@pytest.mark.parametrize("inverted", [False, True])
+def test_culling_back_faces_of_a_closed_mesh_changes_nothing(rng, distorted_camera, inverted):
+    # The first surface a ray from outside meets is a front face: the render without the back
+    # faces is the same, pixel for pixel, in a distorted camera and with either winding.
+    # a torus hides parts of itself: front faces behind front faces, back faces in between
+    mesh = trimesh.creation.torus(major_radius=0.12, minor_radius=0.04)
+    faces = mesh.faces[:, ::-1] if inverted else mesh.faces
+    model = Model(mesh.vertices * [1.0, 0.8, 1.2], faces)
+    assert model.back_face_sign == (-1 if inverted else 1)
+    for _ in range(4):
+        pose = Pose(exp_twist(np.concatenate([rng.normal(scale=0.05, size=3), rng.normal(size=3)])))
+        culled = render_tracking(model, pose, distorted_camera)
+        full = _render_without_culling(model, pose, distorted_camera)
+        assert culled.mask.sum() > 500
+        np.testing.assert_array_equal(culled.triangle_ids, full.triangle_ids)
+        np.testing.assert_array_equal(culled.depth, full.depth)
+        np.testing.assert_array_equal(culled.points_model, full.points_model)
+        np.testing.assert_array_equal(culled.visible_vertices, full.visible_vertices)
+
+
+def test_a_closed_mesh_cut_by_the_near_plane_shows_its_inside(camera):
+    # A box around the camera's near plane: the part in front of the plane is seen from inside
+    # (its back faces), so nothing is culled there.
+    box = trimesh.creation.box((0.4, 0.3, 0.4))
+    model = Model(box.vertices, box.faces)
+    assert model.back_face_sign == 1
+    pose = Pose(translation(0.05, 0.0, 0.1))  # z from -0.1 to 0.3: the plane z = 0.01 cuts it
+    culled = render_tracking(model, pose, camera, roi=None)
+    full = _render_without_culling(model, pose, camera, roi=None)
+    assert culled.mask.mean() > 0.5
+    np.testing.assert_array_equal(culled.triangle_ids, full.triangle_ids)
+    np.testing.assert_array_equal(culled.depth, full.depth)
+
+
 def test_object_behind_camera_renders_empty(sphere_model, camera):
     render = render_tracking(sphere_model, Pose(translation(0, 0, -2.0)), camera)
     assert render.is_empty and render.roi == (0, 0, 0, 0)

@@ -570,6 +570,68 @@ def test_stopping_rules():
     assert len(tight.cost_history) >= 2
 
 
+@pytest.mark.parametrize(
+    "config",
+    [
+        SolverConfig(),
+        SolverConfig(damping=1e-3),
+        SolverConfig(adaptive_damping=False),
+        SolverConfig(max_num_iter=2),
+        SolverConfig(tol_translation=1e-3, tol_rotation=1e-3),
+        SolverConfig(max_condition_number=30.0),
+    ],
+)
+def test_compiled_rigid_iteration_matches_the_python_loop(config):
+    # A rigid model without priors is solved in one compiled call; the general loop (joints,
+    # priors) is the reference: the same iterations, stopping decision, cost and pose.
+    from cuetrack.solver import _Problem
+
+    rng = np.random.default_rng(17)
+    tree = rigid_tree()
+    solver = GaussNewtonSolver(config)
+    cameras = ring_cameras(2)
+    flagged = []
+    for trial in range(12):
+        points, segments = scatter_points(rng, tree, int(rng.integers(5, 200)))
+        if trial % 4 == 3:
+            points[:, 1:] *= 0.1  # a flat, elongated cloud: a worse-conditioned system
+        truth = random_pose(rng, tree)
+        correspondences = observe(
+            tree, cameras, truth, points, segments, noise_px=float(trial % 3), rng=rng,
+            weights=rng.uniform(0.1, 1.0, len(points)),
+        )
+        stacked = stack_correspondences(cameras, correspondences, tree.num_segments)
+        tangents = np.zeros_like(stacked["tangents"])
+        if trial % 2:
+            # normal-only rows: a unit direction perpendicular to each line
+            free = np.cross(stacked["lines"][:, :3], rng.normal(size=tangents.shape))
+            half = len(free) // 2
+            tangents[:half] = free[:half] / np.linalg.norm(free[:half], axis=1, keepdims=True)
+        problem = _Problem(
+            tree, stacked["lines"], stacked["points_model"], stacked["segment_ids"],
+            stacked["weights"], tangents,
+        )
+        start = perturb(rng, truth, translation=0.1, rotation=0.4)
+        compiled = solver._solve_problem(problem, start)
+        reference = solver._solve_problem(problem, start, compiled=False)
+        assert compiled.num_iter == reference.num_iter
+        assert compiled.converged == reference.converged
+        assert compiled.degenerate == reference.degenerate
+        # the same arithmetic in another order: equal to rounding (of the start's cost)
+        scale = reference.cost_history[0]
+        assert np.allclose(compiled.cost_history, reference.cost_history, rtol=0, atol=1e-9 * scale)
+        assert np.allclose(
+            compiled.pose.object2world, reference.pose.object2world, rtol=0, atol=1e-10
+        )
+        assert compiled.condition_number == pytest.approx(reference.condition_number, rel=1e-6)
+        assert compiled.rms_residual == pytest.approx(reference.rms_residual, rel=1e-6, abs=1e-12)
+        rotation = compiled.pose.object2world[:3, :3]
+        assert np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
+        flagged.append(compiled.degenerate)
+    # the low condition-number bound takes the truncated (eigen-decomposition) steps
+    assert any(flagged) == (config.max_condition_number < 1e6)
+
+
 def test_parameter_names():
     tree = random_tree(np.random.default_rng(16), 3)
     assert parameter_names(tree) == [

@@ -27,6 +27,10 @@ line, in which the pixel moves along the image tangent: ``E^T (I - n n^T - T T^T
 normal equations (:func:`_normal_only_tangents`, :func:`_accumulate`). ``linearise`` and
 ``normal_equations`` describe the point-to-line case.
 
+A rigid model without priors (the usual tracking solve) runs the whole iteration in one
+compiled call (:func:`_rigid_gauss_newton`: the same steps, damping and stopping rules as the
+general loop, to rounding); models with joints, and the priors, use the general loop.
+
 Joint limits are handled by a projected active set (angles clipped into their limits; a joint
 at a bound whose step points outward is frozen for that iteration). Joints with no weight
 behind them are held fixed and reported. Numerical trouble (degenerate point sets, an
@@ -576,6 +580,224 @@ def _accumulate(
     return blocks, gradients, cost
 
 
+@njit(cache=True, nogil=True)
+def _cholesky_solve(system, rhs):
+    """Cholesky factorisation of a small SPD ``system`` and the solution of system x = rhs.
+
+    Returns ``(x, smallest pivot)``; a pivot <= 0 or NaN (not positive definite, as LAPACK's
+    potrf decides) gives ``(zeros, -1)``."""
+    n = system.shape[0]
+    lower = np.zeros((n, n))
+    smallest = np.inf
+    for j in range(n):
+        pivot = system[j, j]
+        for k in range(j):
+            pivot -= lower[j, k] * lower[j, k]
+        if not pivot > 0.0:
+            return np.zeros(n), -1.0
+        smallest = min(smallest, pivot)
+        diagonal = np.sqrt(pivot)
+        lower[j, j] = diagonal
+        for i in range(j + 1, n):
+            value = system[i, j]
+            for k in range(j):
+                value -= lower[i, k] * lower[j, k]
+            lower[i, j] = value / diagonal
+    y = np.empty(n)
+    for i in range(n):
+        value = rhs[i]
+        for k in range(i):
+            value -= lower[i, k] * y[k]
+        y[i] = value / lower[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        value = y[i]
+        for k in range(i + 1, n):
+            value -= lower[k, i] * x[k]
+        x[i] = value / lower[i, i]
+    return x, smallest
+
+
+@njit(cache=True, nogil=True)
+def _solve_scaled_compiled(h, g, damping, max_condition_number):
+    """:func:`_solve_scaled` in compiled code: ``(x, truncated)``."""
+    n = h.shape[0]
+    scale = np.empty(n)
+    for i in range(n):
+        scale[i] = 1.0 / np.sqrt(max(h[i, i], 1e-300))
+    scaled = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            scaled[i, j] = h[i, j] * scale[i] * scale[j]
+    rhs = -g * scale
+    system = scaled.copy()
+    if damping:
+        for i in range(n):
+            system[i, i] += damping
+    x, smallest = _cholesky_solve(system, rhs)
+    if smallest > 0.0 and smallest * max_condition_number > 1.0:
+        return scale * x, False
+    eigenvalues, eigenvectors = np.linalg.eigh(scaled)
+    top = max(eigenvalues[-1], 1e-300)
+    coefficients = eigenvectors.T @ rhs
+    solution = np.zeros(n)
+    truncated = False
+    for i in range(n):
+        if eigenvalues[i] > top / max_condition_number:
+            solution[i] = coefficients[i] / (eigenvalues[i] + damping)
+        else:
+            truncated = True
+    return scale * (eigenvectors @ solution), truncated
+
+
+@njit(cache=True, nogil=True)
+def _rigid_motion(delta, center):
+    """exp of the twist ``delta`` (v, omega) about ``center`` as a 4 x 4 motion: rotate about
+    the centre, then translate by J(omega) v."""
+    v0, v1, v2 = delta[0], delta[1], delta[2]
+    w0, w1, w2 = delta[3], delta[4], delta[5]
+    theta = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    k = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    kk = k @ k
+    if theta < 1e-5:
+        a, b, c = 1.0 - theta**2 / 6.0, 0.5 - theta**2 / 24.0, 1.0 / 6.0 - theta**2 / 120.0
+    else:
+        a = np.sin(theta) / theta
+        b = (1.0 - np.cos(theta)) / theta**2
+        c = (theta - np.sin(theta)) / theta**3
+    v = np.array([v0, v1, v2])
+    rotation = np.eye(3) + a * k + b * kk
+    motion = np.eye(4)
+    motion[:3, :3] = rotation
+    motion[:3, 3] = center - rotation @ center + (v + b * (k @ v) + c * (kk @ v))
+    return motion
+
+
+@njit(cache=True, nogil=True)
+def _rigid_normal_equations(
+    points_model, directions, moments, tangents, weights, point_sum, total_weight, object2world
+):
+    """:meth:`_Problem.normal_equations` of a rigid problem: ``(H, g, cost, center)``."""
+    transforms = np.empty((1, 4, 4))
+    transforms[0] = object2world
+    center = np.empty(3)
+    for a in range(3):
+        value = total_weight * object2world[a, 3]
+        for b in range(3):
+            value += object2world[a, b] * point_sum[b]
+        center[a] = value / total_weight
+    starts = np.zeros(1, np.int64)
+    stops = np.full(1, points_model.shape[0], np.int64)
+    blocks, gradients, cost = _accumulate(
+        points_model, directions, moments, tangents, weights, starts, stops, transforms, center
+    )
+    h = 0.5 * (blocks[0] + blocks[0].T)
+    return h, gradients[0].copy(), cost, center
+
+
+@njit(cache=True, nogil=True)
+def _rigid_gauss_newton(
+    points_model, directions, moments, tangents, weights, object2world,
+    max_num_iter, tol_translation, tol_rotation, tol_cost_decrease, base_damping,
+    adaptive_damping, initial_adaptive_damping, max_condition_number,
+):
+    """The iteration of :meth:`GaussNewtonSolver._solve_problem` for a rigid model without
+    priors, in one compiled call (the same steps, damping schedule and stopping rules).
+
+    Returns ``(object2world, num_iter, converged, cost_history, condition number,
+    truncated)``: the pose with its rotation projected back onto SO(3), and the condition
+    number of the last accepted linearisation (:func:`_condition_number`)."""
+    point_sum = np.zeros(3)
+    total_weight = 0.0
+    for i in range(points_model.shape[0]):
+        w = weights[i]
+        total_weight += w
+        for a in range(3):
+            point_sum[a] += w * points_model[i, a]
+    pose = object2world.copy()
+    h, g, cost, center = _rigid_normal_equations(
+        points_model, directions, moments, tangents, weights, point_sum, total_weight, pose
+    )
+    history = np.empty(max_num_iter + 1)
+    history[0] = cost
+    count = 1
+    damping = base_damping
+    converged = False
+    truncated_any = False
+    num_iter = 0
+    while num_iter < max_num_iter:
+        num_iter += 1
+        delta, truncated = _solve_scaled_compiled(h, g, damping, max_condition_number)
+        truncated_any = truncated_any or truncated
+        new_pose = _rigid_motion(delta, center) @ pose
+        small = (
+            np.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2) <= tol_translation
+            and np.sqrt(delta[3] ** 2 + delta[4] ** 2 + delta[5] ** 2) <= tol_rotation
+        )
+        new_h, new_g, new_cost, new_center = _rigid_normal_equations(
+            points_model, directions, moments, tangents, weights, point_sum, total_weight,
+            new_pose,
+        )
+        if small:
+            pose = new_pose
+            history[count] = new_cost
+            count += 1
+            converged = True
+            break
+        if new_cost <= cost * (1.0 + 1e-12) or not adaptive_damping:
+            decrease = (cost - new_cost) / cost if cost > 0 else 0.0
+            pose, h, g, center, cost = new_pose, new_h, new_g, new_center, new_cost
+            history[count] = cost
+            count += 1
+            if adaptive_damping:
+                damping = damping / 10.0
+                if damping < max(base_damping, initial_adaptive_damping):
+                    damping = base_damping
+            if 0 <= decrease <= tol_cost_decrease:
+                converged = True
+                break
+        else:
+            damping = max(damping * 10.0, initial_adaptive_damping)
+            if damping > 1e12:
+                converged = True
+                break
+    # the condition number of the (all free) Jacobi-scaled system, as _condition_number
+    scale = np.empty(6)
+    for i in range(6):
+        scale[i] = 1.0 / np.sqrt(max(h[i, i], 1e-300))
+    scaled = np.empty((6, 6))
+    for i in range(6):
+        for j in range(6):
+            scaled[i, j] = h[i, j] * scale[i] * scale[j]
+    eigenvalues = np.linalg.eigvalsh(scaled)
+    condition_number = np.inf if eigenvalues[0] <= 0 else eigenvalues[-1] / eigenvalues[0]
+    # the rotation projected back onto SO(3), once per solve
+    u, _, vt = np.linalg.svd(np.ascontiguousarray(pose[:3, :3]))
+    pose[:3, :3] = u @ vt
+    return pose, num_iter, converged, history[:count].copy(), condition_number, truncated_any
+
+
+@njit(cache=True, nogil=True)
+def _rigid_collinear(points_model, weights, tol):
+    """:func:`_collinear` of a rigid problem's points (collinearity does not depend on the
+    pose)."""
+    total = 0.0
+    centroid = np.zeros(3)
+    for i in range(points_model.shape[0]):
+        total += weights[i]
+        for a in range(3):
+            centroid[a] += weights[i] * points_model[i, a]
+    centroid /= total
+    scatter = np.zeros((3, 3))
+    for i in range(points_model.shape[0]):
+        for a in range(3):
+            xa = points_model[i, a] - centroid[a]
+            for b in range(3):
+                scatter[a, b] += weights[i] * xa * (points_model[i, b] - centroid[b])
+    eigenvalues = np.linalg.eigvalsh(scatter / total)
+    return eigenvalues[1] <= tol * max(eigenvalues[2], 1e-300) or eigenvalues[2] <= 0
+
+
 class _Problem:
     """Correspondences prepared once per solve: sorted by segment, zero weights dropped.
 
@@ -599,8 +821,10 @@ class _Problem:
                 f"got [{segment_ids.min()}, {segment_ids.max()}]"
             )
         keep = weights > 0
-        order = np.argsort(segment_ids[keep], kind="stable")
-        self.index = np.flatnonzero(keep)[order]
+        if tree.num_segments == 1:
+            self.index = np.flatnonzero(keep)  # one segment: nothing to sort
+        else:
+            self.index = np.flatnonzero(keep)[np.argsort(segment_ids[keep], kind="stable")]
         self.directions = np.ascontiguousarray(lines[self.index, :3])
         self.moments = np.ascontiguousarray(lines[self.index, 3:])
         self.tangents = np.ascontiguousarray(tangents[self.index])
@@ -611,7 +835,11 @@ class _Problem:
         self.total_weight = float(self.weights.sum())
         self.reference_weight = self.total_weight
         # Contiguous runs of one segment each.
-        self.segments, self.starts = np.unique(segments, return_index=True)
+        if tree.num_segments == 1:
+            self.segments = np.zeros(min(self.num_points, 1), np.int64)
+            self.starts = np.zeros(min(self.num_points, 1), np.int64)
+        else:
+            self.segments, self.starts = np.unique(segments, return_index=True)
         self.stops = np.append(self.starts[1:], self.num_points)
         self.chain = tree.chain[self.segments]  # (S', n)
         self.segment_weights = (
@@ -893,8 +1121,10 @@ class GaussNewtonSolver:
         )
 
     def _solve_problem(
-        self, problem: _Problem, pose: Pose, anchor=None, rigid_anchor=None
+        self, problem: _Problem, pose: Pose, anchor=None, rigid_anchor=None, compiled=True
     ) -> SolverResult:
+        """The iteration; ``compiled`` False keeps a rigid problem without priors in Python
+        (the reference the compiled loop is tested against)."""
         config = self.config
         tree = problem.tree
         if problem.num_points == 0:
@@ -907,8 +1137,16 @@ class GaussNewtonSolver:
                 pose,
                 f"too few points: {problem.num_points} with weight > 0, need >= 3 non-collinear",
             )
-        points = problem.posed_points(pose)
-        if _collinear(points, problem.weights, config.collinearity_tol):
+        rigid = compiled and not tree.num_joints and anchor is None and rigid_anchor is None
+        if rigid:
+            collinear = _rigid_collinear(
+                problem.points_model, problem.weights, float(config.collinearity_tol)
+            )
+        else:
+            collinear = _collinear(
+                problem.posed_points(pose), problem.weights, config.collinearity_tol
+            )
+        if collinear:
             return self._degenerate_result(
                 problem, pose, "all points lie on one 3D line (rotation about it is free)"
             )
@@ -922,6 +1160,8 @@ class GaussNewtonSolver:
                 "held fixed"
             )
 
+        if rigid:
+            return self._solve_rigid(problem, pose)
         h, g, cost, center = problem.normal_equations(pose)
         # Joints whose motion no point observes (e.g. all points on the joint axis).
         if tree.num_joints:
@@ -989,12 +1229,58 @@ class GaussNewtonSolver:
                     # No step lowers the cost: a minimum to numerical precision.
                     converged = True
                     break
+        return self._result(
+            problem, pose, converged, num_iter, cost_history, h, ill_conditioned, frozen, reasons,
+            frozen_names, prior,
+        )
+
+    def _solve_rigid(self, problem: _Problem, pose: Pose) -> SolverResult:
+        """The iteration of :meth:`_solve_problem` for a rigid model without priors, as one
+        compiled call (:func:`_rigid_gauss_newton`, the same steps and stopping rules): a
+        tracking round's solve then costs tens of microseconds instead of about a
+        millisecond of per-step overhead."""
+        config = self.config
+        object2world, num_iter, converged, cost_history, condition_number, truncated = (
+            _rigid_gauss_newton(
+                problem.points_model, problem.directions, problem.moments, problem.tangents,
+                problem.weights, np.ascontiguousarray(pose.object2world, dtype=np.float64),
+                int(config.max_num_iter), float(config.tol_translation),
+                float(config.tol_rotation), float(config.tol_cost_decrease),
+                float(config.damping), bool(config.adaptive_damping),
+                float(config.initial_adaptive_damping), float(config.max_condition_number),
+            )
+        )
+        reason = None
+        if truncated or condition_number > config.max_condition_number:
+            reason = _ill_conditioned_reason(condition_number, config.max_condition_number)
+        cost = float(cost_history[-1])
+        return SolverResult(
+            pose=_fast_pose(object2world, pose.joint_angles),
+            converged=bool(converged),
+            num_iter=int(num_iter),
+            cost_history=cost_history,
+            final_cost=cost,
+            rms_residual=float(np.sqrt(max(cost, 0.0) / problem.reference_weight)),
+            condition_number=float(condition_number),
+            num_points=problem.num_points,
+            degenerate=reason is not None,
+            degenerate_reason=reason,
+            frozen_parameters=(),
+            joints_at_limit=(),
+        )
+
+    def _result(
+        self, problem, pose, converged, num_iter, cost_history, h, ill_conditioned, frozen,
+        reasons, frozen_names, prior=None,
+    ) -> SolverResult:
+        """The :class:`SolverResult` of a finished iteration: condition number, RMS of the
+        data term, rotation projected back onto SO(3)."""
+        config = self.config
+        tree = problem.tree
         condition_number = _condition_number(h, np.concatenate([np.ones(6, bool), ~frozen]))
         if ill_conditioned or condition_number > config.max_condition_number:
-            reasons.append(
-                f"ill-conditioned normal equations (condition number {condition_number:.3g}, "
-                f"limit {config.max_condition_number:.3g}): minimum-norm steps"
-            )
+            reasons.append(_ill_conditioned_reason(condition_number, config.max_condition_number))
+        cost = float(cost_history[-1])
         if prior is not None:
             # Report the data term of Eq. (4) alone.
             cost = problem.cost(pose)
@@ -1003,7 +1289,7 @@ class GaussNewtonSolver:
         u, _, vt = np.linalg.svd(pose.object2world[:3, :3])
         object2world = pose.object2world.copy()
         object2world[:3, :3] = u @ vt
-        pose = Pose(object2world, pose.joint_angles)
+        pose = _fast_pose(object2world, pose.joint_angles)
         return SolverResult(
             pose=pose,
             converged=converged,
@@ -1145,29 +1431,22 @@ def _condition_number(h: np.ndarray, free: np.ndarray) -> float:
 
 def _apply_step(pose: Pose, delta: np.ndarray, center: np.ndarray, tree: KinematicTree) -> Pose:
     """object2world <- exp(xi^) object2world, xi the world twist of ``delta`` about ``center``."""
-    v, omega = delta[:3], delta[3:6]
-    # exp of the twist about the centre: rotate about c, then translate by J(omega) v.
-    theta = float(np.sqrt(omega @ omega))
-    k = np.array(
-        [[0.0, -omega[2], omega[1]], [omega[2], 0.0, -omega[0]], [-omega[1], omega[0], 0.0]]
+    motion = _rigid_motion(
+        np.ascontiguousarray(delta[:6], dtype=np.float64),
+        np.ascontiguousarray(center, dtype=np.float64),
     )
-    kk = k @ k
-    if theta < 1e-5:
-        a, b, c = 1.0 - theta**2 / 6.0, 0.5 - theta**2 / 24.0, 1.0 / 6.0 - theta**2 / 120.0
-    else:
-        a = np.sin(theta) / theta
-        b = (1.0 - np.cos(theta)) / theta**2
-        c = (theta - np.sin(theta)) / theta**3
-    motion = np.eye(4)
-    rotation = np.eye(3) + a * k + b * kk
-    motion[:3, :3] = rotation
-    # T(c) exp(delta^) T(-c): translation c - R c + J v.
-    motion[:3, 3] = center - rotation @ center + (v + b * (k @ v) + c * (kk @ v))
     object2world = motion @ pose.object2world
     angles = pose.joint_angles
     if angles.size:
         angles = np.minimum(np.maximum(angles + delta[6:], tree.lower), tree.upper)
     return _fast_pose(object2world, angles)
+
+
+def _ill_conditioned_reason(condition_number: float, limit: float) -> str:
+    return (
+        f"ill-conditioned normal equations (condition number {condition_number:.3g}, "
+        f"limit {limit:.3g}): minimum-norm steps"
+    )
 
 
 def _joints_at_limit(tree: KinematicTree, pose: Pose) -> tuple:

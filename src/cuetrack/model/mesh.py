@@ -135,6 +135,39 @@ class Model:
         return best
 
     @cached_property
+    def back_face_sign(self) -> int:
+        """+1 for a closed, consistently wound mesh with outward normals (counter-clockwise
+        seen from outside), -1 for one wound the other way, 0 otherwise (open borders,
+        edges of more than two faces, inconsistent winding, zero volume).
+
+        Vertices at the same position (texture seams) count as one. For a closed mesh the
+        first surface a ray from outside meets faces the camera, so the tracking render may
+        skip the faces turned away from it (the sign of their projected area, in the
+        rasteriser's convention, is this value).
+        """
+        _, merged = np.unique(self.vertices, axis=0, return_inverse=True)
+        faces = merged.reshape(-1)[self.faces]
+        a, b, c = faces.T
+        if np.any((a == b) | (b == c) | (c == a)):
+            return 0  # a face collapsed by the merge
+        count = int(faces.max()) + 1
+        edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+        codes = np.sort(edges[:, 0] * count + edges[:, 1])
+        if np.any(codes[1:] == codes[:-1]):
+            return 0  # an edge walked twice the same way: non-manifold or inconsistent
+        reverse = edges[:, 1] * count + edges[:, 0]
+        found = np.minimum(np.searchsorted(codes, reverse), codes.size - 1)
+        if np.any(codes[found] != reverse):
+            return 0  # an edge with no opposite: an open border
+        v = self.vertices
+        f = self.faces
+        volume = float(np.einsum("ij,ij->", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]]))) / 6.0
+        scale = float(np.ptp(v, axis=0).prod())
+        if not abs(volume) > 1e-9 * scale:
+            return 0
+        return 1 if volume > 0 else -1
+
+    @cached_property
     def center(self) -> np.ndarray:
         """(3,) centre of the rest-pose bounding box."""
         return 0.5 * (self.vertices.min(0) + self.vertices.max(0))

@@ -32,7 +32,11 @@ Conventions
   entirely behind it are dropped. Triangles crossing it are clipped against the plane
   z = z_near in the camera frame (one or two sub-triangles, projected with the camera) when
   the camera is given; without a camera they are dropped (documented rule, no garbage).
-  No back-face culling: the z-buffer decides visibility.
+  No back-face culling by default: the z-buffer decides visibility. The tracking render
+  (:func:`cuetrack.render.tracking.render_tracking`) culls the back faces of a closed,
+  consistently wound rigid mesh (:attr:`cuetrack.model.mesh.Model.back_face_sign`): seen from
+  outside, the nearest surface of a closed mesh is always a front face, so the z-buffer keeps
+  the same triangles while drawing about half of them.
 """
 
 from __future__ import annotations
@@ -82,11 +86,15 @@ class Rasterization:
 
 # -- kernels --------------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
-def _raster_kernel(fixed_x, fixed_y, z, faces, x0, y0, x1, y1, z_near, triangle_ids, inverse_depth):
+def _raster_kernel(
+    fixed_x, fixed_y, z, faces, x0, y0, x1, y1, z_near, triangle_ids, inverse_depth,
+    back_sign=0, num_cullable=0,
+):
     """Z-buffer pass: for each covered pixel keep the nearest triangle id and its 1/z.
 
     ``fixed_x``, ``fixed_y`` are vertex pixel coordinates times SUBPIXEL, rounded; the edge
-    functions are then integer-valued and exact.
+    functions are then integer-valued and exact. ``back_sign`` +1 (-1) skips the first
+    ``num_cullable`` faces whose signed screen area is positive (negative): back faces.
     """
     s = SUBPIXEL
     for f in range(faces.shape[0]):
@@ -114,7 +122,7 @@ def _raster_kernel(fixed_x, fixed_y, z, faces, x0, y0, x1, y1, z_near, triangle_
         ):
             continue
         area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
-        if area == 0.0:
+        if area == 0.0 or (f < num_cullable and area * back_sign > 0.0):
             continue
         if area < 0.0:
             # Reorder to positive orientation; the fill rule below assumes it.
@@ -382,8 +390,14 @@ class _RasterPass:
     empty: bool  # nothing to draw (empty ROI or no faces)
 
 
-def _raster_pass(vertices_camera, vertices_pixels, faces, roi, z_near, camera) -> _RasterPass:
-    """Near-plane clipping and the z-buffer pass over a validated ROI (inputs checked)."""
+def _raster_pass(
+    vertices_camera, vertices_pixels, faces, roi, z_near, camera, back_sign: int = 0
+) -> _RasterPass:
+    """Near-plane clipping and the z-buffer pass over a validated ROI (inputs checked).
+
+    ``back_sign``: 0 draws every face; +1 or -1 culls the faces whose signed screen area has
+    that sign (the back faces of a closed mesh, :attr:`Model.back_face_sign`), unless a vertex
+    lies behind the near plane: through a mesh cut open by the plane its inside is seen."""
     x0, y0, x1, y1 = roi
     h, w = y1 - y0, x1 - x0
     num_faces = faces.shape[0]
@@ -392,6 +406,8 @@ def _raster_pass(vertices_camera, vertices_pixels, faces, roi, z_near, camera) -
     all_faces = faces
     parents = np.zeros(0, np.int64)
     bary_maps = np.zeros((0, 3, 3))
+    if back_sign and not np.all(vertices_camera[:, 2] >= z_near):
+        back_sign = 0
     if camera is not None:
         new_points, new_faces, parents, bary_maps = _clip_near(vertices_camera, faces, z_near)
         if new_faces.shape[0]:
@@ -435,6 +451,8 @@ def _raster_pass(vertices_camera, vertices_pixels, faces, roi, z_near, camera) -
         float(z_near),
         triangle_ids,
         inverse_depth,
+        int(back_sign),
+        num_faces,
     )
     if camera is not None and camera.has_distortion:
         reference = _pinhole_pixels(camera, points)

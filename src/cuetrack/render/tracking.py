@@ -732,7 +732,11 @@ def render_tracking(
     if not (np.isfinite(z_near) and z_near > 0):
         raise InputError(f"expected z_near > 0 for `z_near`, got {z_near}")
     faces = np.ascontiguousarray(model.faces, dtype=np.int64)
-    prepared = _raster_pass(vertices_camera, vertices_pixels, faces, roi, z_near, camera)
+    # a closed rigid mesh: its back faces are never the nearest surface (Model.back_face_sign)
+    back_sign = 0 if model.is_articulated else model.back_face_sign
+    prepared = _raster_pass(
+        vertices_camera, vertices_pixels, faces, roi, z_near, camera, back_sign
+    )
     triangle_ids = prepared.triangle_ids
     zbuffer = prepared.inverse_depth  # camera z after the deferred pass
     h, w = triangle_ids.shape

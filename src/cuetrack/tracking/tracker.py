@@ -567,6 +567,29 @@ frames where the objects are first lost by at most 3 (teapot 16-19, car 15-23, s
 box 33-40). The faster appearance update (``occlusion.update_rate`` 0.2 -> 0.5) does not move
 them either, but finds the teapot again (from frame 70 on within 4.2 deg).
 
+Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
+640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
+2.3 before its back faces were culled), runs the region step (8 ms: the level set's 5 + 10
+iterations with three re-initialisations 4.3 ms, the densities 1.0, the regularised matching
+2.0, Phi0 1.1) and solves (0.9 ms, 2.3 before). Two of those costs were overhead, not work.
+(1) The solver's general loop spent about a millisecond per solve in small array calls around
+its compiled pass over the points; a rigid solve without priors is now one compiled call
+(:func:`cuetrack.solver._rigid_gauss_newton`; ``bench_solver.py``, 600 correspondences: 0.99 ->
+0.23 ms per solve, the same iterations, poses equal within 1e-15). (2) The rasteriser drew every
+triangle and let the z-buffer throw the far half away; a closed rigid mesh now skips its back
+faces (``Model.back_face_sign``; the 5 856-face spot covering 14 000 pixels: 1.70 -> 0.55 ms per
+raster pass, the same pixels). The two versions side by side in one process, frames alternated:
+region only 0.90 of the time per frame on stereo-noise (54 -> 43 ms median) and 0.92 on
+teabox-fast, all cues 0.95 and 0.98, the contour lines (``region.method="lines"``, 10 solves
+per frame) 0.75 on stereo-noise; the same poses (within 7e-16; the lines within 1e-7), and on
+the RBOT-style set the same failed frames per object. The rest is the paper's own work per
+round; 15 ms would need about 1.3 rounds per frame. Tried again and not adopted: later rounds
+of a frame reusing the first round's densities, as in (3) above (RBOT-style set: 98 -> 123
+failed frames; stereo-noise 1.51 -> 1.32 deg mean); leaving out only their iterations at the
+previous densities (98 -> 103 failed frames); more level-set iterations per round so that fewer
+rounds are needed (15 or 20 instead of 10: still 2.6 rounds, 1.51 -> 1.66 / 1.84 deg mean on
+stereo-noise).
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
 cameras), when the refinement used every allowed round without settling
