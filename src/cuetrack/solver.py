@@ -47,7 +47,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.linalg import cho_solve
 
 from cuetrack.correspondences import Correspondences
 from cuetrack.errors import ConfigError, InputError, check_array
@@ -619,8 +618,8 @@ def _cholesky_solve(system, rhs):
 
 
 @njit(cache=True, nogil=True)
-def _solve_scaled_compiled(h, g, damping, max_condition_number):
-    """:func:`_solve_scaled` in compiled code: ``(x, truncated)``."""
+def _jacobi_scaled(h):
+    """``(D H D, diag(D))`` with D = diag(H)^(-1/2): the system on the parameters' scales."""
     n = h.shape[0]
     scale = np.empty(n)
     for i in range(n):
@@ -629,6 +628,22 @@ def _solve_scaled_compiled(h, g, damping, max_condition_number):
     for i in range(n):
         for j in range(n):
             scaled[i, j] = h[i, j] * scale[i] * scale[j]
+    return scaled, scale
+
+
+@njit(cache=True, nogil=True)
+def _scaled_condition_number(h):
+    """Condition number of the Jacobi-scaled ``h`` (inf unless positive definite)."""
+    scaled, _ = _jacobi_scaled(h)
+    eigenvalues = np.linalg.eigvalsh(scaled)
+    return np.inf if eigenvalues[0] <= 0 else eigenvalues[-1] / eigenvalues[0]
+
+
+@njit(cache=True, nogil=True)
+def _solve_scaled_compiled(h, g, damping, max_condition_number):
+    """:func:`_solve_scaled` in compiled code: ``(x, truncated)``."""
+    n = h.shape[0]
+    scaled, scale = _jacobi_scaled(h)
     rhs = -g * scale
     system = scaled.copy()
     if damping:
@@ -761,16 +776,7 @@ def _rigid_gauss_newton(
             if damping > 1e12:
                 converged = True
                 break
-    # the condition number of the (all free) Jacobi-scaled system, as _condition_number
-    scale = np.empty(6)
-    for i in range(6):
-        scale[i] = 1.0 / np.sqrt(max(h[i, i], 1e-300))
-    scaled = np.empty((6, 6))
-    for i in range(6):
-        for j in range(6):
-            scaled[i, j] = h[i, j] * scale[i] * scale[j]
-    eigenvalues = np.linalg.eigvalsh(scaled)
-    condition_number = np.inf if eigenvalues[0] <= 0 else eigenvalues[-1] / eigenvalues[0]
+    condition_number = _scaled_condition_number(h)  # all six parameters free
     # the rotation projected back onto SO(3), once per solve
     u, _, vt = np.linalg.svd(np.ascontiguousarray(pose[:3, :3]))
     pose[:3, :3] = u @ vt
@@ -1388,45 +1394,24 @@ class _Prior:
         return h, g, cost + float(self.strength @ offset**2)
 
 
-def _jacobi_scaled(h: np.ndarray):
-    scale = 1.0 / np.sqrt(np.maximum(np.diag(h), 1e-300))
-    return h * scale[:, None] * scale[None, :], scale
-
-
 def _solve_scaled(h: np.ndarray, g: np.ndarray, damping: float, max_condition_number: float):
     """Solve (H + damping diag H) x = -g via the Jacobi-scaled system.
 
     Cholesky when the scaled system is safely positive definite (every pivot above
     1 / max_condition_number, a lower bound on the smallest eigenvalue's scale); otherwise an
     eigendecomposition with the directions below the bound left out (minimum-norm step).
-    Returns ``(x, truncated)``.
+    Returns ``(x, truncated)`` (:func:`_solve_scaled_compiled`).
     """
-    scaled, scale = _jacobi_scaled(h)
-    rhs = -g * scale
-    system = scaled + damping * np.eye(scaled.shape[0]) if damping else scaled
-    try:
-        lower = np.linalg.cholesky(system)
-        pivots = np.diag(lower) ** 2
-        if pivots.min() * max_condition_number > 1.0:
-            return scale * cho_solve((lower, True), rhs, check_finite=False), False
-    except np.linalg.LinAlgError:
-        pass
-    eigenvalues, eigenvectors = np.linalg.eigh(scaled)
-    top = max(eigenvalues[-1], 1e-300)
-    keep = eigenvalues > top / max_condition_number
-    coefficients = eigenvectors.T @ rhs
-    solution = np.where(keep, coefficients / np.where(keep, eigenvalues + damping, 1.0), 0.0)
-    return scale * (eigenvectors @ solution), bool(not np.all(keep))
+    return _solve_scaled_compiled(
+        np.ascontiguousarray(h, dtype=np.float64), np.ascontiguousarray(g, dtype=np.float64),
+        float(damping), float(max_condition_number),
+    )
 
 
 def _condition_number(h: np.ndarray, free: np.ndarray) -> float:
     """Condition number of the Jacobi-scaled normal equations of the free parameters."""
     index = np.flatnonzero(free)
-    scaled, _ = _jacobi_scaled(h[np.ix_(index, index)])
-    eigenvalues = np.linalg.eigvalsh(scaled)
-    if eigenvalues[0] <= 0:
-        return float("inf")
-    return float(eigenvalues[-1] / eigenvalues[0])
+    return float(_scaled_condition_number(np.ascontiguousarray(h[np.ix_(index, index)])))
 
 
 def _apply_step(pose: Pose, delta: np.ndarray, center: np.ndarray, tree: KinematicTree) -> Pose:
