@@ -803,3 +803,40 @@ def test_noise_adaptive_presmoothing(translation_pair):
     assert np.mean(errors["adaptive"]) < 0.85 * np.mean(errors["fixed"])
     with pytest.raises(ConfigError, match="denoise_per_grey_level"):
         FlowConfig(denoise_per_grey_level=-1.0)
+
+
+def test_smoothness_weight_ramps_with_the_noise_level(translation_pair):
+    from cuetrack.cues.noise_level import estimate_noise_level
+
+    image0, image1, _ = translation_pair
+    mask = disc(40)
+    ramp = FlowConfig(smoothness_weight=200.0, clean_smoothness_weight=100.0)
+    assert ramp.smoothness_for_noise(0.0) == 100.0
+    assert ramp.smoothness_for_noise(5.5) == pytest.approx(150.0)
+    assert ramp.smoothness_for_noise(11.0) == ramp.smoothness_for_noise(40.0) == 200.0
+    assert FlowConfig(smoothness_weight=200.0).smoothness_for_noise(0.0) == 200.0
+    # a clean frame is solved at about the clean weight, exactly the flow of that fixed weight
+    clean = compute_flow(image0, image1, mask=mask, config=ramp)
+    expected = ramp.smoothness_for_noise(estimate_noise_level(image0))
+    assert clean.smoothness_weight == pytest.approx(expected)
+    assert clean.smoothness_weight < 105.0
+    fixed = compute_flow(
+        image0, image1, mask=mask, config=FlowConfig(smoothness_weight=clean.smoothness_weight)
+    )
+    np.testing.assert_array_equal(clean.flow, fixed.flow)
+    # from the noise level of `smoothness_noise_level` on, the full weight, as without the ramp
+    noise = np.random.default_rng(1)
+    noisy0 = image0 + noise.normal(0, 20, image0.shape)
+    noisy1 = image1 + noise.normal(0, 20, image1.shape)
+    noisy = compute_flow(noisy0, noisy1, mask=mask, config=ramp)
+    plain = compute_flow(noisy0, noisy1, mask=mask, config=FlowConfig(smoothness_weight=200.0))
+    assert noisy.smoothness_weight == 200.0
+    np.testing.assert_array_equal(noisy.flow, plain.flow)
+    # a region solved on shrunk frames takes the noise level of the full-resolution frame
+    # (shrinking steepens the texture, which the estimate would count as noise)
+    shrunk = compute_flow(image0, image1, mask=mask, config=replace(ramp, max_mask_pixels=1000))
+    assert shrunk.smoothness_weight == pytest.approx(expected, rel=0.02)
+    for bad in ({"clean_smoothness_weight": 0.0}, {"clean_smoothness_weight": 100.0,
+                                                    "smoothness_noise_level": -1.0}):
+        with pytest.raises(ConfigError, match=next(iter(bad)) if len(bad) == 1 else "noise_level"):
+            FlowConfig(**bad)

@@ -90,13 +90,17 @@ def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):
 def test_second_flow_pass_smoothed_about_the_prediction_reduces_the_rotation_lag(teabox):
     # flow alone: the first flow starts from a translation (no SIFT pose), its smoothness
     # shrinks the rotation, and the track drifts; a second flow started from and smoothed
-    # about the prediction's model flow drifts less (Notes, "The flow's rotation lag")
+    # about the prediction's model flow drifts less (Notes, "The flow's rotation lag"), and
+    # so does a smaller smoothness weight on clean frames (``FlowConfig.clean_smoothness_weight``)
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
     base = TrackerConfig().with_cues("flow")
+    assert base.flow.clean_smoothness_weight < base.flow.smoothness_weight
 
-    def rotation_errors(second_pass):
-        tracker = Tracker(sequence.model, list(sequence.cameras), dataclasses.replace(base, flow_second_pass=second_pass))
+    def rotation_errors(second_pass, clean_weight):
+        flow = dataclasses.replace(base.flow, clean_smoothness_weight=clean_weight)
+        config = dataclasses.replace(base, flow_second_pass=second_pass, flow=flow)
+        tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), gt[0])
         errors, passes = [], []
         for frame in range(1, sequence.num_frames):
@@ -105,13 +109,16 @@ def test_second_flow_pass_smoothed_about_the_prediction_reduces_the_rotation_lag
             passes.append(result.diagnostics.get("flow_second_pass"))
         return np.array(errors), passes
 
-    never, passes = rotation_errors("never")
+    never, passes = rotation_errors("never", None)
     assert set(passes) == {None}
-    second, passes = rotation_errors("unseeded")
-    # the silhouette check keeps the second pass in some frames (measured 3 of 6)
+    second, passes = rotation_errors("unseeded", None)
+    # the silhouette check keeps the second pass in some frames (measured 5 of 6)
     assert "kept" in passes and set(passes) <= {"kept", "rejected"}
-    # measured: 0.97 mean / 1.22 max deg without, 0.54 / 0.68 with the second pass
-    assert never.max() > 1.0 and second.max() < 0.85 and second.mean() < 0.7
+    # measured at alpha = 200: 0.87 mean / 1.24 max deg without, 0.30 / 0.37 with the second pass
+    assert never.max() > 1.0 and second.max() < 0.6 and second.mean() < 0.45
+    # at the clean weight (alpha = 100 on these noise-free frames): 0.59 / 0.78 without
+    clean, _ = rotation_errors("never", base.flow.clean_smoothness_weight)
+    assert clean.max() < 0.8 * never.max() and clean.mean() < 0.8 * never.mean()
 
 
 def test_run_folder_overlays_resume_and_report(teabox, tmp_path):
@@ -277,6 +284,10 @@ def test_config_file_and_overrides(tmp_path):
     assert build_config(None, ["refinement_tol=1e-4"]).refinement_tol == 1e-4
     with pytest.raises(ConfigError, match="expected a number for `config.refinement_tol`"):
         build_config(None, ["refinement_tol=small"])
+    # an optional setting is switched off with null; a required one is not
+    assert build_config(None, ["flow.clean_smoothness_weight=null"]).flow.clean_smoothness_weight is None
+    with pytest.raises(ConfigError, match="expected a number for `config.max_refinement_iter`"):
+        build_config(None, ["max_refinement_iter=null"])
     assert main(["track", "--print-config"]) == 0  # no sequence needed
     with pytest.raises(SystemExit):
         main(["track", "--cues", "region"])  # neither a sequence nor --out
@@ -615,13 +626,22 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
 
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
-    monkeypatch.setattr(tracker_module, "largest_segment_motion", lambda *_: 1.0)
+    settle_after = [None]  # rounds after which the motion check says "settled"
+    calls = [0]
 
-    def track(min_rounds, occluded, unsettled=False, cues="region,flow,sift"):
+    def motion(*_):
+        calls[0] += 1
+        return 0.0 if settle_after[0] is not None and calls[0] > settle_after[0] else 1.0
+
+    monkeypatch.setattr(tracker_module, "largest_segment_motion", motion)
+
+    def track(min_rounds, occluded, unsettled=False, cues="region,flow,sift", long_rounds=0, settle=None):
         config = dataclasses.replace(
             TrackerConfig().with_cues(cues), max_refinement_iter=8,
             refinement_keep_best_min_rounds=min_rounds, refinement_keep_best_unsettled=unsettled,
+            refinement_keep_best_long_rounds=long_rounds,
         )
+        settle_after[0] = None
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), gt[0])
         tracker.step(sequence.images(1))  # a settled frame first
@@ -642,6 +662,7 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
             return dataclasses.replace(result, pose=Pose(moved, result.pose.joint_angles))
 
         tracker.solver.solve = drifting
+        calls[0], settle_after[0] = 0, settle
         result = tracker.step(sequence.images(2))
         _, translation = pose_error(result.pose, gt[2])
         return result, 1e3 * translation
@@ -663,6 +684,12 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
     assert unsettled_error < 15.0 and unsettled.status == "lost"
     region_only, region_error = track(0, False, unsettled=True, cues="region")
     assert "refinement_kept_round" not in region_only.diagnostics and region_error > 20.0
+    # rounds that settle, but only after refinement_keep_best_long_rounds of them: the same choice
+    long, long_error = track(0, False, unsettled=True, long_rounds=5, settle=5)
+    assert long.diagnostics["refinement_iterations"] == 6 and long.diagnostics["refinement_converged"]
+    assert long.diagnostics["refinement_kept_round"] <= 2 and long_error < 15.0
+    short, short_error = track(0, False, unsettled=True, long_rounds=7, settle=5)
+    assert "refinement_kept_round" not in short.diagnostics and short_error > 30.0
 
 
 def test_a_settled_refinement_is_not_second_guessed(teabox):
@@ -690,9 +717,10 @@ def test_a_real_object_partly_hidden_at_the_start_does_not_slide_away():
     # Real frames 200 -> 201 of M3T's test sequence: a small green prism whose far corner the
     # bottle in front hides. The start pose's silhouette takes in the bottle's colours, the
     # segmentation gives the corner up and, round after round, the contour pulls the prism away
-    # from the camera (67 mm after 16 unsettled rounds). Choosing among the rounds by the image's
-    # colours keeps a pose within a few millimetres of the one M3T's own tracker (region and
-    # depth) converges to.
+    # from the camera (67 mm after 16 unsettled rounds; with the flow at its clean smoothness
+    # weight the rounds settle there after 11). Choosing among the rounds by the image's colours
+    # (``refinement_keep_best_unsettled``, ``refinement_keep_best_long_rounds``) keeps a pose
+    # within a few millimetres of the one M3T's own tracker (region and depth) converges to.
     from cuetrack.camera import Camera
     from cuetrack.io.inputs import read_image
     from cuetrack.model import load_mesh
@@ -711,7 +739,8 @@ def test_a_real_object_partly_hidden_at_the_start_does_not_slide_away():
     result = tracker.step([images[1]])
     tracker.close()
     rotation, translation = pose_error(result.pose, reference)
-    assert "refinement_kept_round" in result.diagnostics
+    assert result.diagnostics["refinement_kept_round"] == 0
+    assert result.diagnostics["refinement_iterations"] >= TrackerConfig().refinement_keep_best_long_rounds
     assert rotation < 3.0 and translation < 0.010, (rotation, translation)
 
 

@@ -64,7 +64,7 @@ import numpy as np
 
 from cuetrack.correspondences import Correspondences
 from cuetrack.cues import flow_kernels
-from cuetrack.cues.noise_level import noise_adaptive_sigma
+from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.errors import ConfigError, InputError, ShapeError, check_array
 
 __all__ = [
@@ -96,6 +96,17 @@ class FlowConfig:
         if False. Default False (rigid).
     smoothness_weight : float or None
         α of Eq. (6). None picks the paper's value: 50 (robust) or 800 (quadratic).
+    clean_smoothness_weight : float or None
+        α for a noise-free frame: the weight rises linearly with the noise level of frame t
+        in the search window (:func:`~cuetrack.cues.noise_level.estimate_noise_level`, the
+        estimate ``denoise_per_grey_level`` uses) from this value at level 0 to
+        ``smoothness_weight`` at ``smoothness_noise_level`` grey values and stays there
+        (:meth:`smoothness_for_noise`). None (default): ``smoothness_weight`` at every level,
+        as in the paper. Not in the paper, see Notes.
+    smoothness_noise_level : float
+        Noise level (grey values) from which ``smoothness_weight`` applies in full; default
+        11, where the tracker's noise-adaptive pre-smoothing starts to exceed
+        ``presmoothing_sigma``.
     epsilon : float
         ε of Ψ(s²) = sqrt(s² + ε²). Paper: 0.001.
     confidence_scale : float or None
@@ -236,6 +247,22 @@ class FlowConfig:
     the tracker uses it only in its second flow pass, checked against the silhouettes
     (``TrackerConfig.flow_second_pass``).
 
+    Smoothness on clean frames (``clean_smoothness_weight``): α trades the data term's noise
+    against that shrinking of the rotation. On a clean frame the data term can be trusted, and
+    a smaller α keeps more of the rotation, most where the image has little structure along
+    the motion, as under motion blur. Flow-only steps from the true pose of the frame before,
+    RBOT-style set written at every 4th frame (about 10° per step), median rotation error over
+    24 steps, teapot / tea box / spot / toy car, tracker's settings at α = 200 -> 100: sharp
+    0.49 / 1.43 / 0.45 / 0.59° -> 0.44 / 1.30 / 0.16 / 0.56°; with the shutter open half the
+    frame interval 3.75 / 2.36 / 2.49 / 2.01° -> 3.38 / 1.93 / 1.43 / 1.36° (α = 50: 3.03 /
+    1.20 / 1.22 / 1.16°, but more failed frames in tracking). Under noise the smaller α was
+    worse (held-out objects' noisy variant at S = 4: 69.8 -> 64.6 % with α = 100 throughout),
+    hence the ramp back to ``smoothness_weight`` with the noise level. On a plain textured
+    disc turning by 5° (100 px, blurred-noise texture of contrast 30) α = 200 was as good or
+    better (mean EPE 0.082 against 0.092 px at 100): the gain comes from objects, whose
+    texture is weak along some directions and whose edges meet a static background. The
+    tracker's measurements are in :class:`~cuetrack.tracking.config.TrackerConfig` (``flow``).
+
     Fading the data term at the mask's edge (``boundary_data_px``): frame t's pixels along the
     edge of Ω1 carry some of what lies behind the object. Where that is a static, textured
     background, the data term there is met best by zero motion, and the smoothness carries
@@ -267,6 +294,8 @@ class FlowConfig:
     gradient_weight: float = 5.0
     robust_smoothness: bool = False
     smoothness_weight: float | None = None
+    clean_smoothness_weight: float | None = None
+    smoothness_noise_level: float = 11.0
     epsilon: float = 0.001
     confidence_scale: float | None = None
     scale_factor: float = 0.5
@@ -303,6 +332,9 @@ class FlowConfig:
             "epsilon": self.epsilon,
             "confidence_scale": self.confidence_scale,
         }
+        if self.clean_smoothness_weight is not None:
+            positive["clean_smoothness_weight"] = self.clean_smoothness_weight
+            positive["smoothness_noise_level"] = self.smoothness_noise_level
         for name, value in positive.items():
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"expected a finite value > 0 for `{name}`, got {value!r}")
@@ -378,6 +410,16 @@ class FlowConfig:
                 f"expected 'bicubic' or 'bilinear' for `interpolation`, got {self.interpolation!r}"
             )
 
+    def smoothness_for_noise(self, noise_level: float) -> float:
+        """α for a frame with this noise level (grey values): ``smoothness_weight``, or with
+        ``clean_smoothness_weight`` the linear ramp between the two up to
+        ``smoothness_noise_level``."""
+        if self.clean_smoothness_weight is None:
+            return float(self.smoothness_weight)
+        ramp = min(max(noise_level, 0.0) / self.smoothness_noise_level, 1.0)
+        clean = float(self.clean_smoothness_weight)
+        return clean + ramp * (float(self.smoothness_weight) - clean)
+
 
 @dataclass(frozen=True)
 class FlowResult:
@@ -412,6 +454,8 @@ class FlowResult:
         Pyramid levels used.
     texture_weight : (h, w) float or None
         τ(x) in [0, 1), the factor of ``confidence`` beyond Eq. (8); None when switched off.
+    smoothness_weight : float or None
+        The α the flow was solved with (:meth:`FlowConfig.smoothness_for_noise`).
     """
 
     flow: np.ndarray
@@ -423,6 +467,7 @@ class FlowResult:
     timings: dict = field(default_factory=dict)
     num_levels: int = 1
     texture_weight: np.ndarray | None = None
+    smoothness_weight: float | None = None
 
     def full_flow(self, fill: float = np.nan) -> np.ndarray:
         """The flow as a full-frame ``(H, W, 2)`` array, ``fill`` outside the mask."""
@@ -779,7 +824,11 @@ def compute_flow(
     grey0 = to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")
     grey1 = to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")
     # noise level of the whole search window: a thin part's region of interest is mostly edges
-    adaptive = noise_adaptive_sigma(grey0, config.denoise_per_grey_level, config.max_denoise_sigma)
+    noise = 0.0
+    if config.denoise_per_grey_level > 0 or config.clean_smoothness_weight is not None:
+        noise = estimate_noise_level(grey0)
+    alpha = config.smoothness_for_noise(noise)
+    adaptive = min(config.denoise_per_grey_level * noise, config.max_denoise_sigma)
     sigma = max(config.presmoothing_sigma, adaptive)
     if sigma > 0:
         grey0 = cv2.GaussianBlur(grey0, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
@@ -873,7 +922,7 @@ def compute_flow(
                     flow_u,
                     flow_v,
                     float(config.gradient_weight),
-                    float(config.smoothness_weight),
+                    alpha,
                     float(config.epsilon),
                     robust,
                     int(config.num_inner),
@@ -914,7 +963,7 @@ def compute_flow(
         u,
         v,
         float(config.gradient_weight),
-        float(config.smoothness_weight),
+        alpha,
         float(config.epsilon),
         robust,
         energy,
@@ -943,6 +992,7 @@ def compute_flow(
         confidence=confidence,
         image_shape=shape,
         texture_weight=texture_weight,
+        smoothness_weight=alpha,
         timings={
             "preprocess": time_prepared - time_start,
             "solve": time_solved - time_prepared,
@@ -974,7 +1024,13 @@ def _compute_flow_shrunk(
         return cv2.resize(np.ascontiguousarray(array, np.float32), (small_w, small_h),
                           interpolation=cv2.INTER_AREA)
 
-    grey0 = shrink(to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0"))
+    grey0_full = to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")
+    # α from the full-resolution noise level: shrinking steepens texture, which the noise
+    # estimate would take for noise
+    alpha = config.smoothness_weight
+    if config.clean_smoothness_weight is not None:
+        alpha = config.smoothness_for_noise(estimate_noise_level(grey0_full))
+    grey0 = shrink(grey0_full)
     grey1 = shrink(to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1"))
     mask_crop = np.zeros((crop_h, crop_w), np.uint8)
     mask_crop[y0 - sy0 : y1 - sy0, x0 - sx0 : x1 - sx0][mask_roi] = 255
@@ -1004,6 +1060,8 @@ def _compute_flow_shrunk(
         replace(
             config,
             max_mask_pixels=0,
+            smoothness_weight=alpha,
+            clean_smoothness_weight=None,
             # κ is in (grey value / pixel)²: the shrunk frames' gradients are steeper
             texture_weight_scale=config.texture_weight_scale / (fx * fy),
         ),
@@ -1030,7 +1088,7 @@ def _compute_flow_shrunk(
     return FlowResult(
         flow=flow, roi=roi, mask=mask_roi.copy(), energy_density=energy, confidence=confidence,
         image_shape=(height, width), timings=timings, num_levels=small.num_levels,
-        texture_weight=texture,
+        texture_weight=texture, smoothness_weight=small.smoothness_weight,
     )
 
 

@@ -34,7 +34,7 @@ _LOWER_BOUNDS = {
     "sift_min_matches_per_camera": 0, "min_sift_for_flow_guess": 0, "flow_levels_with_guess": 1,
     "outlier_threshold_px": 0.0, "region_window_relative": 0.0,
     "occlusion_contour_margin_px": 0.0, "num_threads": 0, "lost_agreement_threshold": 0.0,
-    "refinement_keep_best_min_rounds": 0, "max_faces": 0,
+    "refinement_keep_best_min_rounds": 0, "refinement_keep_best_long_rounds": 0, "max_faces": 0,
 }
 _EXCLUSIVE_BOUNDS = ("refinement_tol", "outlier_threshold_px")
 _UPPER_BOUNDS = {"lost_agreement_threshold": 1.0}
@@ -497,6 +497,26 @@ class TrackerConfig:
         91.9 % (failed frames 108 -> 98), held-out objects 95.4 / 93.5 / 87.7 / 80.7 -> 96.2 /
         93.8 / 88.8 / 82.0 % (262 -> 237; the banana 97 -> 81, the bottle 100 -> 95); b = 6:
         105 and 238 failed frames.
+        On clean frames alpha falls to 100 (``clean_smoothness_weight=100``: rigid models,
+        rising linearly to 200 at a noise level of 11 grey values, where the noise-adaptive
+        pre-smoothing takes over; M3T's real frames read 1.0, alpha 109), which keeps more of
+        the rotation where the image has little structure along the motion (see the entry in
+        :class:`~cuetrack.cues.flow.FlowConfig`). Measured with
+        ``refinement_keep_best_long_rounds``, which it needs (see there), before -> after:
+        RBOT-style set written at every 4th frame with the shutter open half the frame interval
+        (``--degrade every=4 --degrade motion_blur=0.5``), tracked at S = 1: 75.0 -> 77.1 %
+        (424 -> 406 failed frames; alpha = 100 at every noise level: 77.1 %, 413); the
+        development set 98.3 / 97.5 / 96.0 / 91.9 -> 98.3 / 97.6 / 95.4 / 92.2 % (98 -> 99
+        failed frames), held-out objects 96.2 / 93.8 / 89.0 / 82.0 -> 95.9 / 93.8 / 89.2 /
+        81.5 % (235 -> 241); alpha = 100 at every noise level: 93 and 238 failed frames, but
+        the held-out objects' noisy variant fell from 69.8 to 64.6 % at S = 4 (alpha = 50 on
+        the development set: 106). Paper suite: occluders without occlusion detection no longer
+        over the limits at frame 25 (lost from 54 either way), with it 0.62 / 0.60 -> 0.66 /
+        0.51 deg / mm; teapot turntable 1.23 -> 1.29 deg, with 50 % uniform noise 2.71 -> 2.66;
+        stereo-noise sigma 0, all cues 0.50 -> 0.52 deg; teabox-fast, flow alone 2.55 -> 2.77
+        deg (region + flow 0.28 -> 0.29); the other experiments within 0.02 deg. M3T's
+        real frames: the bottle moves 0.3 deg / 2.4 mm from its start instead of 1.0 / 5.4, the
+        static scene's prism ends 64 instead of 93 mm off.
     sift : SiftConfig
         SIFT matching and filtering, Section III-D (ratio 0.6).
     occlusion : OcclusionConfig
@@ -546,6 +566,16 @@ class TrackerConfig:
         3344 held-out frames (237 -> 236 failed) and in none of the development set, in the
         paper suite only on the occluders run without occlusion detection (lost from frame 54
         either way); the tracker's Notes, "Rounds that slide without an occluder".
+    refinement_keep_best_long_rounds : int
+        With ``refinement_keep_best_unsettled``, make the choice also where the rounds settled,
+        but only after at least this many of them (rigid models; 0 switches it off). A slide
+        that slows down can settle before ``max_refinement_iter``: on M3T's real frames the
+        prism above, with the flow at its clean smoothness weight (``flow``), settles 65 mm
+        off after 11 rounds. Not in the paper. Default 8 (half the default
+        ``max_refinement_iter``). With the clean smoothness weight, against 0: the RBOT-style
+        development set identical (99 failed frames; 153 settled refinements ran that long),
+        the held-out objects 238 -> 241 failed frames (the bottle's noisy variant 39 -> 42);
+        the tracker's Notes, "Smoothness on clean frames".
     """
 
     cues: tuple = CUES
@@ -603,6 +633,7 @@ class TrackerConfig:
     lost_if_unconverged: bool = True
     refinement_keep_best_min_rounds: int = 3
     refinement_keep_best_unsettled: bool = True
+    refinement_keep_best_long_rounds: int = 8
     region: RegionConfig = field(
         default_factory=lambda: RegionConfig(
             texture=False, color_space="lab", denoise_per_grey_level=0.015
@@ -611,7 +642,8 @@ class TrackerConfig:
     impulse_noise: ImpulseNoiseConfig = field(default_factory=ImpulseNoiseConfig)
     flow: FlowConfig = field(
         default_factory=lambda: FlowConfig(
-            smoothness_weight=200.0, denoise_per_grey_level=0.07, boundary_data_px=4.0
+            smoothness_weight=200.0, clean_smoothness_weight=100.0, denoise_per_grey_level=0.07,
+            boundary_data_px=4.0,
         )
     )
     sift: SiftConfig = field(default_factory=SiftConfig)

@@ -52,7 +52,9 @@ def config_from_dict(cls, data: dict | None, where: str = "config", base=None):
         if key not in types:
             raise ConfigError(f"unknown key `{where}.{key}`; expected one of {sorted(types)}")
         default = getattr(defaults, key)
-        if dataclasses.is_dataclass(default):
+        if value is None and type(None) in typing.get_args(types[key]):
+            kwargs[key] = None  # an optional setting switched off (``null``)
+        elif dataclasses.is_dataclass(default):
             kwargs[key] = config_from_dict(type(default), value, f"{where}.{key}", base=default)
         elif isinstance(default, tuple):
             if isinstance(value, str):

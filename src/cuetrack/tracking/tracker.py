@@ -499,6 +499,22 @@ held the static prism (5-12 mm over the 12 steps), but on the development set (9
 frames) it acted in 4 frames and undid a good refinement in all 4: under an occluder the right
 pose can contradict more vertices than a wrong one.
 
+Smoothness on clean frames (``FlowConfig.clean_smoothness_weight``,
+``refinement_keep_best_long_rounds``). Under motion blur the prediction is where tracking fails:
+on the RBOT-style set written at every 4th frame (about 10 deg per step) with the shutter open
+half the frame interval, SIFT's median match count was 0 on three of the four objects (sharp:
+5-48) and the flow's prediction started the refinement a median 3.3-6.1 deg off (sharp:
+0.3-1.4), capturing 0.62-0.88 of the rotation; nearly every failed frame started outside the
+RBOT limits. Flow-only steps from the true pose over a sweep of the flow's settings (warps, SOR
+sweeps, pre-smoothing, edge fade, texture factor, gradient constancy) moved that error less than
+alpha: 200 -> 100 took it from 3.75 / 2.36 / 2.49 / 2.01 to 3.38 / 1.93 / 1.43 / 1.36 deg
+(teapot / tea box / spot / toy car) and helped the sharp frames too. A smaller alpha lets noise
+into the flow, so it falls only on clean frames. On M3T's prism (above) the smaller alpha made
+the sliding rounds settle 65 mm off after 11 rounds instead of running unsettled to the end,
+where the choice among the rounds had caught them; a rigid refinement that needs at least 8
+rounds is now chosen among the same way (on the RBOT-style sets: development identical, held-out
+objects 238 -> 241 failed frames). ``TrackerConfig.flow`` has the whole measurement.
+
 Searched twice (``chain_search.after_refinement``). Dark clothing at 24 fps, restarted after
 failures, lost a limb in 9 of 35 frames. For each failure the search's cost was also evaluated
 at the true angles, once with the rest of the body at the predicted pose (as the search sees it)
@@ -1340,12 +1356,14 @@ class Tracker:
             last_change = change
         else:
             rounds.exhausted = cfg.max_refinement_iter > 1
-        if (keep_best and rounds.num_rounds >= min_rounds) or (keep_unsettled and rounds.exhausted):
+        long_rounds = 0 if self.model.is_articulated else cfg.refinement_keep_best_long_rounds
+        slid = rounds.exhausted or (bool(long_rounds) and rounds.num_rounds >= long_rounds)
+        if (keep_best and rounds.num_rounds >= min_rounds) or (keep_unsettled and slid):
             # the rounds went on while something hides part of the object (the contour next to
             # an occluder can drag the pose along a direction the rest hardly constrains), or
-            # never settled at all: keep the pose, of the rounds' starts and the last, whose
-            # silhouettes explain the new images best by the colours of the previous frame (the
-            # prediction arbitration's measure)
+            # never settled (or, rigid, only after many rounds): keep the pose, of the rounds'
+            # starts and the last, whose silhouettes explain the new images best by the colours
+            # of the previous frame (the prediction arbitration's measure)
             visited.append((pose, self._render_all(pose)))
             scores = self._silhouette_scores([r for _, r in visited], *frame_images)
             if scores is not None:
@@ -1520,7 +1538,10 @@ class Tracker:
                     initial_flow[...] = shift[:2]
             flow_config = cfg.flow
             if self.model.is_articulated:
-                flow_config = replace(flow_config, boundary_data_px=cfg.articulated_flow_boundary_data_px)
+                flow_config = replace(
+                    flow_config, boundary_data_px=cfg.articulated_flow_boundary_data_px,
+                    clean_smoothness_weight=None,
+                )
                 if cfg.articulated_flow_smoothness > 0:
                     flow_config = replace(flow_config, smoothness_weight=cfg.articulated_flow_smoothness)
             if about_start:
