@@ -836,7 +836,7 @@ def test_smoothness_weight_ramps_with_the_noise_level(translation_pair):
     # (shrinking steepens the texture, which the estimate would count as noise)
     shrunk = compute_flow(image0, image1, mask=mask, config=replace(ramp, max_mask_pixels=1000))
     assert shrunk.smoothness_weight == pytest.approx(expected, rel=0.02)
-    for bad in ({"clean_smoothness_weight": 0.0}, {"clean_smoothness_weight": 100.0,
-                                                    "smoothness_noise_level": -1.0}):
-        with pytest.raises(ConfigError, match=next(iter(bad)) if len(bad) == 1 else "noise_level"):
-            FlowConfig(**bad)
+    with pytest.raises(ConfigError, match="clean_smoothness_weight"):
+        FlowConfig(clean_smoothness_weight=0.0)
+    with pytest.raises(ConfigError, match="smoothness_noise_level"):
+        FlowConfig(clean_smoothness_weight=100.0, smoothness_noise_level=-1.0)
