@@ -505,7 +505,8 @@ class TrackerConfig:
         ``refinement_keep_best_long_rounds``, which it needs (see there), before -> after:
         RBOT-style set written at every 4th frame with the shutter open half the frame interval
         (``--degrade every=4 --degrade motion_blur=0.5``), tracked at S = 1: 75.0 -> 77.1 %
-        (424 -> 406 failed frames; alpha = 100 at every noise level: 77.1 %, 413); the
+        (424 -> 406 failed frames; alpha = 100 at every noise level: 77.1 %, 413), with the
+        whole interval open 51.8 -> 50.8 % (556 -> 559: no gain there); the
         development set 98.3 / 97.5 / 96.0 / 91.9 -> 98.3 / 97.6 / 95.4 / 92.2 % (98 -> 99
         failed frames), held-out objects 96.2 / 93.8 / 89.0 / 82.0 -> 95.9 / 93.8 / 89.2 /
         81.5 % (235 -> 241); alpha = 100 at every noise level: 93 and 238 failed frames, but
