@@ -10,12 +10,19 @@ the RBOT-style occluder the refinement moves the pose 1° per frame away from th
 Default sequences (synthesised here, 640x512, one camera): the ``rbot-style`` teapot and toy car,
 variants ``a_regular`` and ``d_occlusion``, the first ``--frames`` frames. ``--sequences DIR ...``
 tracks sequence folders instead. ``--set KEY=VALUE`` (repeatable) adds a second column with those
-tracker overrides, on the same frames.
+tracker overrides, on the same frames. ``--cues`` picks the cues (e.g. ``flow``: the motion cues'
+step alone); ``--every`` and ``--motion-blur`` write the default sequences at every k-th frame
+and with the shutter open that fraction of the (written) frame interval. The flow-only numbers
+of ``FlowConfig.clean_smoothness_weight`` come from ``--objects teapot tea_box spot toy_car
+--variants a_regular --every 4 --motion-blur 0.5 --cues flow --set
+flow.clean_smoothness_weight=null``.
 
 Printed as Markdown: per sequence, the mean, median and largest one-frame rotation error and
 the mean translation error, for the defaults and (with ``--set``) the overrides.
 
-Run: ``python benchmarks/bench_one_frame.py [--frames 26] [--data DIR] [--set KEY=VALUE ...]``.
+Run: ``python benchmarks/bench_one_frame.py [--frames 26] [--data DIR] [--set KEY=VALUE ...]
+[--cues region,flow,sift] [--objects NAME ...] [--variants NAME ...] [--every K]
+[--motion-blur F]``.
 """
 
 from __future__ import annotations
@@ -54,13 +61,19 @@ def one_frame_errors(sequence, config, frames: int) -> tuple[np.ndarray, np.ndar
     return np.array(rotation), np.array(translation)
 
 
-def default_sequences(data: Path, frames: int) -> list[Path]:
+def default_sequences(
+    data: Path, frames: int, objects=OBJECTS, variants=VARIANTS, every: int = 1, motion_blur: float = 0.0
+) -> list[Path]:
     out = []
-    for name in OBJECTS:
-        folder = data / f"rbot-style-{name}"
+    for name in objects:
+        suffix = "" if every == 1 and motion_blur == 0 else f"-every{every}-blur{motion_blur:g}"
+        folder = data / f"rbot-style-{name}{suffix}"
         if not (folder / "rbot_set.json").exists():
-            write_preset("rbot-style", folder, seed=0, frames=frames, object_name=name, progress=False)
-        out += [folder / variant for variant in VARIANTS]
+            write_preset(
+                "rbot-style", folder, seed=0, frames=(frames - 1) * every + 1, object_name=name,
+                every=every, motion_blur=motion_blur, progress=False,
+            )
+        out += [folder / variant for variant in variants]
     return out
 
 
@@ -70,12 +83,19 @@ def main() -> None:
     parser.add_argument("--data", type=Path, default=None, help="folder to keep the synthesised sequences")
     parser.add_argument("--sequences", type=Path, nargs="*", default=None, help="sequence folders instead")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="tracker override")
+    parser.add_argument("--cues", default=None, help="comma list of region, flow, sift (default all)")
+    parser.add_argument("--objects", nargs="*", default=list(OBJECTS), help="rbot-style objects")
+    parser.add_argument("--variants", nargs="*", default=list(VARIANTS), help="rbot-style variants")
+    parser.add_argument("--every", type=int, default=1, help="write every k-th frame")
+    parser.add_argument("--motion-blur", type=float, default=0.0, help="shutter fraction")
     args = parser.parse_args()
-    configs = {"defaults": build_config(None, [], None)}
+    configs = {"defaults": build_config(None, [], args.cues)}
     if args.set:
-        configs[" ".join(args.set)] = build_config(None, args.set, None)
+        configs[" ".join(args.set)] = build_config(None, args.set, args.cues)
     with tempfile.TemporaryDirectory() as tmp:
-        folders = args.sequences or default_sequences(args.data or Path(tmp), args.frames)
+        folders = args.sequences or default_sequences(
+            args.data or Path(tmp), args.frames, args.objects, args.variants, args.every, args.motion_blur
+        )
         rows = []
         for folder in folders:
             sequence = open_sequence(folder)

@@ -248,20 +248,23 @@ class FlowConfig:
     (``TrackerConfig.flow_second_pass``).
 
     Smoothness on clean frames (``clean_smoothness_weight``): α trades the data term's noise
-    against that shrinking of the rotation. On a clean frame the data term can be trusted, and
-    a smaller α keeps more of the rotation, most where the image has little structure along
-    the motion, as under motion blur. Flow-only steps from the true pose of the frame before,
-    RBOT-style set written at every 4th frame (about 10° per step), median rotation error over
-    24 steps, teapot / tea box / spot / toy car, tracker's settings at α = 200 -> 100: sharp
-    0.49 / 1.43 / 0.45 / 0.59° -> 0.44 / 1.30 / 0.16 / 0.56°; with the shutter open half the
-    frame interval 3.75 / 2.36 / 2.49 / 2.01° -> 3.38 / 1.93 / 1.43 / 1.36° (α = 50: 3.03 /
-    1.20 / 1.22 / 1.16°, but more failed frames in tracking). Under noise the smaller α was
-    worse (held-out objects' noisy variant at S = 4: 69.8 -> 64.6 % with α = 100 throughout),
-    hence the ramp back to ``smoothness_weight`` with the noise level. On a plain textured
-    disc turning by 5° (100 px, blurred-noise texture of contrast 30) α = 200 was as good or
-    better (mean EPE 0.082 against 0.092 px at 100): the gain comes from objects, whose
-    texture is weak along some directions and whose edges meet a static background. The
-    tracker's measurements are in :class:`~cuetrack.tracking.config.TrackerConfig` (``flow``).
+    against that shrinking of the rotation. On a clean frame the data term can be trusted, and a
+    smaller α keeps more of the rotation, most where the image has little structure along the
+    motion, as under motion blur. Flow-only steps from the true pose of the frame before
+    (``benchmarks/bench_one_frame.py --objects teapot tea_box spot toy_car --variants a_regular
+    --every 4 --motion-blur 0.5 --cues flow --set flow.clean_smoothness_weight=null``: the
+    RBOT-style set written at every 4th frame, about 10° per step, with the shutter open half
+    the frame interval; 24 steps), median rotation error, teapot / tea box / spot / toy car:
+    4.09 / 2.24 / 2.91 / 1.98° at α = 200, 3.52 / 1.86 / 1.67 / 1.38° at the clean weight (mean
+    5.03 / 5.63 / 5.76 / 2.02 -> 4.74 / 4.55 / 5.04 / 1.70°). α = 50 went further in a like run
+    but failed more frames in tracking (the RBOT-style development set: 106 against 93 at α =
+    100). Under noise the smaller α was worse (held-out objects' noisy variant at S = 4: 69.8 ->
+    64.6 % with α = 100 throughout), hence the ramp back to ``smoothness_weight`` with the noise
+    level. On a plain textured disc turning by 5° (100 px, blurred-noise texture of contrast 30)
+    α = 200 was as good or better (mean EPE 0.082 against 0.092 px at 100): the gain comes from
+    objects, whose texture is weak along some directions and whose edges meet a static
+    background. The tracker's measurements are in
+    :class:`~cuetrack.tracking.config.TrackerConfig` (``flow``).
 
     Fading the data term at the mask's edge (``boundary_data_px``): frame t's pixels along the
     edge of Ω1 carry some of what lies behind the object. Where that is a static, textured

@@ -507,11 +507,12 @@ half the frame interval, SIFT's median match count was 0 on three of the four ob
 0.3-1.4), capturing 0.62-0.88 of the rotation; nearly every failed frame started outside the
 RBOT limits. Flow-only steps from the true pose over a sweep of the flow's settings (warps, SOR
 sweeps, pre-smoothing, edge fade, texture factor, gradient constancy) moved that error less than
-alpha: 200 -> 100 took it from 3.75 / 2.36 / 2.49 / 2.01 to 3.38 / 1.93 / 1.43 / 1.36 deg
-(teapot / tea box / spot / toy car) and helped the sharp frames too. A smaller alpha lets noise
-into the flow, so it falls only on clean frames. On M3T's prism (above) the smaller alpha made
-the sliding rounds settle 65 mm off after 11 rounds instead of running unsettled to the end,
-where the choice among the rounds had caught them; a rigid refinement that needs at least 8
+alpha: 200 -> 100 took its median from 4.09 / 2.24 / 2.91 / 1.98 to 3.52 / 1.86 / 1.67 / 1.38
+deg (teapot / tea box / spot / toy car; ``benchmarks/bench_one_frame.py --every 4 --motion-blur
+0.5 --cues flow``, see ``FlowConfig``) and helped the sharp frames too. A smaller alpha lets
+noise into the flow, so it falls only on clean frames. On M3T's prism (above) the smaller alpha
+made the sliding rounds settle 65 mm off after 11 rounds instead of running unsettled to the
+end, where the choice among the rounds had caught them; a rigid refinement that needs at least 8
 rounds is now chosen among the same way (on the RBOT-style sets: development identical, held-out
 objects 238 -> 241 failed frames). ``TrackerConfig.flow`` has the whole measurement.
 
