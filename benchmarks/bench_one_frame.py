@@ -62,12 +62,13 @@ def one_frame_errors(sequence, config, frames: int) -> tuple[np.ndarray, np.ndar
 
 
 def default_sequences(
-    data: Path, frames: int, objects=OBJECTS, variants=VARIANTS, every: int = 1, motion_blur: float = 0.0
+    data: Path, frames: int, objects=OBJECTS, variants=VARIANTS, every: int = 1,
+    motion_blur: float = 0.0,
 ) -> list[Path]:
     out = []
     for name in objects:
-        suffix = "" if every == 1 and motion_blur == 0 else f"-every{every}-blur{motion_blur:g}"
-        folder = data / f"rbot-style-{name}{suffix}"
+        # named by everything that shapes it, so that a kept --data folder is reused only as is
+        folder = data / f"rbot-style-{name}-{frames}f-every{every}-blur{motion_blur:g}"
         if not (folder / "rbot_set.json").exists():
             write_preset(
                 "rbot-style", folder, seed=0, frames=(frames - 1) * every + 1, object_name=name,
