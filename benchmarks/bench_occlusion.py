@@ -56,7 +56,7 @@ def detector_counts(sequence, config, frames: int) -> np.ndarray:
             images = tracker._condition(tracker._check_images(sequence.images(frame)), None)
             grey = [to_grey(image) for image in images]
             # the tracker's step 6: detection, appearance update and r(x) for the next frame
-            tracker._update_appearance(renders, tracker._appearance_inputs(images, grey))
+            tracker._update_appearance(renders, tracker._appearance_inputs(images, grey), images)
             render, keep = renders[0], tracker._keep_maps[0]
             silhouette = render.mask
             flagged = np.zeros_like(silhouette) if keep is None else (keep == 0) & silhouette

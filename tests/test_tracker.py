@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cuetrack.cli import main
+from cuetrack.correspondences import Correspondences
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.eval import evaluate_run
 from cuetrack.geometry.chain import Pose
@@ -646,7 +647,7 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
         tracker.start(sequence.images(0), gt[0])
         tracker.step(sequence.images(1))  # a settled frame first
         if occluded:
-            def corner_hidden(renders, grey):
+            def corner_hidden(renders, grey, colour):
                 hidden = [np.zeros((c.height, c.width), bool) for c in tracker.cameras]
                 hidden[0][:4, :4] = True  # far from the object: masks no contour
                 return hidden
@@ -822,3 +823,46 @@ def test_region_only_tracking_with_contour_lines(stereo_noise_small, cameras):
     # measured 0.72 / 0.67 / 1.20 % (one camera; the level set: 2.07 / 3.18 / 3.22 %) and
     # 0.17 / 0.32 / 0.75 % (two cameras; the level set: 0.42 / 0.67 / 0.50 %)
     assert max(errors) < 1.5
+
+
+def test_motion_correspondences_on_the_occluder_are_left_out(teabox, monkeypatch):
+    # occlusion_masks_motion: flow and SIFT correspondences landing where the detection at the
+    # prediction finds the object hidden (here a stand-in map over the left half of the box)
+    # leave the refinement, and the prediction is solved again without them.
+    from cuetrack.tracking.tracker import _outside_masks
+
+    sequence = open_sequence(teabox)
+    gt = sequence.gt_poses
+    results = {}
+    for masks_motion in (False, True):
+        config = dataclasses.replace(TrackerConfig(), occlusion_masks_motion=masks_motion)
+        tracker = Tracker(sequence.model, list(sequence.cameras), config)
+        tracker.start(sequence.images(0), gt[0])
+        tracker.step(sequence.images(1))
+
+        def left_half_hidden(renders, grey, colour):
+            x0, y0, x1, y1 = renders[0].roi
+            hidden = [np.zeros((c.height, c.width), bool) for c in tracker.cameras]
+            hidden[0][y0:y1, x0:(x0 + x1) // 2] = True
+            return hidden
+
+        monkeypatch.setattr(tracker, "_occluded_pixels", left_half_hidden)
+        results[masks_motion] = tracker.step(sequence.images(2))
+    off, on = results[False].diagnostics, results[True].diagnostics
+    assert "motion_masked" not in off and on["motion_masked"] > 100  # measured 189 of 730
+    used_off = off["cues"]["flow"]["count"] + off["cues"]["sift"]["count"]
+    used_on = on["cues"]["flow"]["count"] + on["cues"]["sift"]["count"]
+    assert used_on == used_off - on["motion_masked"]
+    assert on["cues"]["sift"]["count"] < off["cues"]["sift"]["count"]
+    # the box is not hidden: without the left half's matches it is still tracked
+    rotation, translation = pose_error(results[True].pose, gt[2])
+    assert rotation < 1.0 and translation < 0.005
+    # the helper: pixels inside a camera's mask go, pixels outside it or off the image stay
+    mask = np.zeros((10, 10), bool)
+    mask[:, :5] = True
+    corr = Correspondences(0, np.array([[1.0, 1.0], [7.0, 2.0], [40.0, 3.0], [4.6, 9.4]]), np.zeros((4, 3)), 0,
+                           np.ones(4), "flow")
+    kept = _outside_masks([corr], [mask])
+    np.testing.assert_array_equal(kept[0].pixels, [[7.0, 2.0], [40.0, 3.0], [4.6, 9.4]])
+    assert _outside_masks([corr], [None])[0] is corr
+    assert _outside_masks([corr.subset(np.array([0]))], [mask]) == []

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, fields, replace
 import numpy as np
 
 from cuetrack.cues.chain_search import ChainSearchConfig
+from cuetrack.cues.colour_occlusion import ColourOcclusionConfig
 from cuetrack.cues.flow import FlowConfig
 from cuetrack.cues.impulse_noise import ImpulseNoiseConfig
 from cuetrack.cues.occlusion import OcclusionConfig
@@ -334,6 +335,26 @@ class TrackerConfig:
         to 89.6 / 89.3 / 83.3 / 71.9 % (occlusion variant), 100 -> 94.8 % (regular, S = 4) and
         94.7 / 87.5 -> 90.9 / 78.1 % (noisy, S = 3 / 4), presumably where the detector fires
         without an occluder and the larger mask drops more of the contour (not traced).
+    occlusion_by_colour : bool
+        Add the colour test of :mod:`cuetrack.cues.colour_occlusion` to the appearance model's
+        detection, wherever that runs (r(x) for the motion cues, ``occlusion_masks_contour``,
+        ``occlusion_masks_motion``): silhouette pixels whose colour is likelier under the
+        surroundings' histogram in the current frame than under the object's, learnt over the
+        frames where the pixels were found unoccluded. Rigid models only. Not in the paper.
+        Default True; measured in the tracker's Notes ("Occluders found by colour"). Bodies,
+        which have no occluder but themselves, keep the appearance model alone: with both
+        settings on them, running-4cam-dark (320x240, all cues, restarted after failures) gave
+        2.05 ± 2.93 deg (2 failures) / 3.61 ± 9.80 deg (3 failures) at 120 / 24 fps against
+        2.45 ± 3.86 (2) / 3.57 ± 6.14 (2) without.
+    occlusion_masks_motion : bool
+        With the region cue: flow and SIFT correspondences whose pixel in the new frame lies
+        where the detection at the prediction (as masked for the contour) finds the object
+        hidden are left out of the refinement, and the prediction is solved again from itself
+        without them. A flow that followed an occluder moving over the object ends on the
+        occluder; r(x) of Eq. (7) only knows what was hidden in the previous frame. Rigid
+        models only. Not in the paper. Default True; measured with ``occlusion_by_colour``.
+    colour_occlusion : ColourOcclusionConfig
+        The colour test's parameters.
     occlusion_masks_segmentation : bool
         Also hand the occluded area (as masked for the contour) to the segmentation: there the
         level set sees no region term, so its contour follows the shape prior, and the densities
@@ -618,6 +639,8 @@ class TrackerConfig:
     occlusion_masks_contour: bool = True
     occlusion_contour_margin_px: float = 4.0
     occlusion_masks_segmentation: bool = False
+    occlusion_by_colour: bool = True
+    occlusion_masks_motion: bool = True
     motion_model: float = 0.0
     articulated_motion_model: float = 1.0
     articulated_flow_groups: str = "chains"
@@ -649,6 +672,7 @@ class TrackerConfig:
     )
     sift: SiftConfig = field(default_factory=SiftConfig)
     occlusion: OcclusionConfig = field(default_factory=OcclusionConfig)
+    colour_occlusion: ColourOcclusionConfig = field(default_factory=ColourOcclusionConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     chain_search: ChainSearchConfig = field(default_factory=ChainSearchConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)

@@ -584,6 +584,39 @@ frames where the objects are first lost by at most 3 (teapot 16-19, car 15-23, s
 box 33-40). The faster appearance update (``occlusion.update_rate`` 0.2 -> 0.5) does not move
 them either, but finds the teapot again (from frame 70 on within 4.2 deg).
 
+Occluders found by colour (``occlusion_by_colour``, ``occlusion_masks_motion``; not in the
+paper). On the RBOT-style occlusion variant most failures began in the prediction: of 820
+frames at S = 1-4 on the development set, 18 % started the refinement outside the RBOT limits
+(0.5 % on the regular variant, same motion), and the share rose with the hidden fraction of the
+silhouette (9 % under a tenth hidden, 55 % at half to 70 %). Three measurements with the true
+occlusion masks (failed frames at S = 1-4 together, development set, 81 with the detector):
+true masks for the contour instead of the detector's, 73; the flow and SIFT correspondences
+whose pixel in the new frame lies under the occluder left out, 52 (held-out objects: 136 ->
+98); both, 40. So the flow that followed the occluder mattered most, and the appearance model
+could not find the occluder: at the tracked poses it flagged 0.36-0.47 of the hidden pixels,
+at a precision of 0.34-0.71. A colour histogram of the object against the surroundings does
+better (:mod:`cuetrack.cues.colour_occlusion`, its Notes). ``bench_occlusion.py`` (along the
+true poses, 59 frames, the four objects pooled), appearance model alone -> with the colour
+test: precision 0.60 -> 0.71, recall 0.40 -> 0.70, F1 0.48 -> 0.70, false alarms without an
+occluder 1.5 -> 1.9 % of the silhouette. Both now act together:
+the colour test adds its finds to r(x) and to the contour mask, and the motion cues'
+correspondences that land in the mask at the prediction leave the refinement, the prediction
+solved again from itself without them. RBOT-style set (100 frames), success at S = 1 / 2 / 3 /
+4, before -> after: development set 98.3 / 97.6 / 95.4 / 92.2 -> 99.2 / 98.6 / 96.8 / 94.0 %
+(99 -> 63 failed frames; occlusion 93.4 / 90.8 / 86.4 / 80.2 -> 97.0 / 94.9 / 92.4 / 86.5 %,
+noisy 16 -> 17 failed frames), held-out objects 95.9 / 93.8 / 89.2 / 81.5 -> 97.5 / 95.8 / 90.7
+/ 83.3 % (241 -> 186; occlusion 88.9 / 83.7 / 77.3 / 68.8 -> 94.7 / 92.9 / 81.8 / 76.0 %, the
+duck 40 -> 17 and the banana 52 -> 27 failed frames there; regular and dynamic light 17 -> 19,
+noisy 88 -> 85). Apart, on the occlusion variant (failed frames at S = 1-4, development /
+held-out): neither 81 / 136, the colour test alone 56 / 101, the motion cues masked with the
+appearance model alone 75 / 124, both 45 / 82. With the appearance model alone, leaving the
+motion cues out without solving the prediction again gave 84 on the development set, and
+solving it again a second time, from a new detection at the new prediction, 85. Bodies keep
+the appearance model alone (the config entry has their numbers). Cost, frames alternated in
+one process (one camera, 640x480): all cues on teabox-fast 92.7 -> 94.9 ms per frame (median
+ratio 1.08; the occlusion stages 6.7 -> 14.0 ms: the test twice, the prediction solved and
+rendered again); region only on stereo-noise 46.2 -> 46.7 ms (ratio 0.99).
+
 Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
 640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
 2.3 before its back faces were culled), runs the region step (8 ms: the level set's 5 + 10
@@ -631,6 +664,7 @@ import numpy as np
 
 from cuetrack.camera import Camera
 from cuetrack.correspondences import Correspondences
+from cuetrack.cues.colour_occlusion import ColourOcclusion
 from cuetrack.cues.contour_lines import line_agreement, solve_without_outlier_lines
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
@@ -794,6 +828,8 @@ class Tracker:
         self._renders: list[TrackingRender] | None = None
         self._segment_flow_groups: np.ndarray | None = None
         self._occluded_vertices: list[np.ndarray] | None = None
+        self._colour_occlusion: ColourOcclusion | None = None
+        self._colour_fractions: list[float] = []
         self._keep_maps: list[np.ndarray | None] = [None] * len(self.cameras)
         self._sift_caches = None
         if "sift" in self.config.cues:
@@ -926,6 +962,13 @@ class Tracker:
         self._keyframes = self._keyframe_features(self._renders) if self._use_keyframes else None
         self._track_boxes(self._renders, restart=True)
         self._last_motion = None
+        self._colour_occlusion = None
+        if "occlusion" in self._cues and self.config.occlusion_by_colour and not self.model.is_articulated:
+            # the object's colours as the given pose shows them (the first frame is unoccluded)
+            self._colour_occlusion = ColourOcclusion(self.config.colour_occlusion)
+            for c, render in enumerate(self._renders):
+                if render.mask.any():
+                    self._colour_occlusion.learn(c, images[c], render.mask, render.roi)
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             compared = self._appearance_inputs(images, self._previous_grey)
@@ -967,7 +1010,7 @@ class Tracker:
         grey = [to_grey(im) for im in images]
         self._learn_region_densities(renders, images, grey)
         if "occlusion" in self._cues:
-            self._update_appearance(renders, self._appearance_inputs(images, grey))
+            self._update_appearance(renders, self._appearance_inputs(images, grey), images)
         self.frame = frame
         self.pose = pose
         self._renders = renders
@@ -993,12 +1036,15 @@ class Tracker:
         ``occlusion.colour``, else the grey values."""
         return images if self.config.occlusion.colour else grey
 
-    def _update_appearance(self, renders: list[TrackingRender], images) -> list[float]:
+    def _update_appearance(self, renders: list[TrackingRender], images, colour_images) -> list[float]:
         """Occlusion test at ``renders``' pose, appearance update where unoccluded (Eqs. 9-10)
         and r(x) for the next frame; returns the occluded fraction of the visible vertices per
-        camera. ``images``: per camera, what :meth:`_appearance_inputs` gives."""
+        camera. ``images``: per camera, what :meth:`_appearance_inputs` gives;
+        ``colour_images``: the frame's images, for the colour test (``occlusion_by_colour``),
+        which adds its finds to r(x) and learns the object's colours where r(x) = 1."""
         appearance = self._cues["occlusion"]
         fractions = []
+        self._colour_fractions = []
         for c, render in enumerate(renders):
             tested = self._modelled_visible(render)
             occluded, _ = appearance.detect_and_update(c, images[c], render.vertices_pixels, tested,
@@ -1006,6 +1052,15 @@ class Tracker:
             fractions.append(float((occluded & tested).sum()) / max(int(tested.sum()), 1))
             # r(x) of Eq. (7) for the next frame's flow and SIFT, computed once.
             keep_map = self._occlusion_weights(render, occluded) if occluded.any() else None
+            colour, found = self._colour_occlusion, 0
+            if colour is not None and render.mask.any():
+                by_colour = colour.detect(c, colour_images[c], render.mask, render.roi)
+                if by_colour is not None and by_colour.any():
+                    keep_map = (~by_colour).astype(np.float32) if keep_map is None else keep_map * ~by_colour
+                    found = int(by_colour.sum())
+                colour.learn(c, colour_images[c], render.mask, render.roi,
+                             None if keep_map is None else keep_map == 0)
+            self._colour_fractions.append(round(found / max(int(render.mask.sum()), 1), 4))
             self._keep_maps[c] = keep_map
             self._occluded_vertices[c] = self._vertex_decisions(render, occluded, keep_map)
         return fractions
@@ -1140,7 +1195,21 @@ class Tracker:
             else:
                 renders = self._render_all(pose)
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
-            occluded_full = self._occluded_pixels(renders, self._appearance_inputs(images, grey))
+            occluded_full = self._occluded_pixels(renders, self._appearance_inputs(images, grey), images)
+            masks_motion = cfg.occlusion_masks_motion and not self.model.is_articulated
+            if masks_motion and occluded_full is not None and (flow_corrs or sift_corrs):
+                # flow and SIFT matches that land on the occluder in the new frame follow it:
+                # left out, and the prediction solved again from itself without them
+                count = sum(len(c) for c in flow_corrs + sift_corrs)
+                flow_corrs = _outside_masks(flow_corrs, occluded_full)
+                sift_corrs = _outside_masks(sift_corrs, occluded_full)
+                dropped = count - sum(len(c) for c in flow_corrs + sift_corrs)
+                diagnostics["motion_masked"] = dropped
+                if dropped and pose is not previous_pose and (flow_corrs or sift_corrs):
+                    again, _ = self._robust_solve([], flow_corrs, sift_corrs, pose)
+                    if again is not None and again.pose_estimated:
+                        pose = again.pose
+                        renders = self._render_all(pose)
         timings["contour_occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Step 5: refinement with region cues.
@@ -1227,7 +1296,7 @@ class Tracker:
             diagnostics["pose_reverted"] = True
         occluded_fraction = []
         if "occlusion" in self._cues:
-            occluded_fraction = self._update_appearance(renders, self._appearance_inputs(images, grey))
+            occluded_fraction = self._update_appearance(renders, self._appearance_inputs(images, grey), images)
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Lost-track detector: agreement of the segmentation with the projected model.
@@ -1252,6 +1321,7 @@ class Tracker:
                 },
                 "region": {str(k): v for k, v in region_diag.items()},
                 "occluded_fraction": occluded_fraction,
+                **({"occluded_by_colour": self._colour_fractions} if self._colour_occlusion is not None else {}),
                 "lost_measure": lost_measure,
                 "timings_ms": {k: round(v, 3) for k, v in timings.items()},
             }
@@ -1682,9 +1752,11 @@ class Tracker:
             region = replace(region, num_iter_previous=0)
         return region
 
-    def _occluded_pixels(self, renders: list[TrackingRender], images) -> list[np.ndarray | None]:
-        """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9),
-        grown by a few pixels; None where nothing is occluded. The appearance model is not updated."""
+    def _occluded_pixels(self, renders: list[TrackingRender], images, colour_images) -> list[np.ndarray | None]:
+        """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9,
+        and by colour with ``occlusion_by_colour``), grown by a few pixels; None where nothing is
+        occluded. Neither model is updated. ``images``, ``colour_images``: as for
+        :meth:`_update_appearance`."""
         appearance = self._cues["occlusion"]
         out = []
         for c, render in enumerate(renders):
@@ -1693,10 +1765,15 @@ class Tracker:
                 continue
             occluded, _ = appearance.detect(c, images[c], render.vertices_pixels,
                                             self._modelled_visible(render), mask=render.mask, roi=render.roi)
-            if not occluded.any():
+            local = self._occlusion_weights(render, occluded) == 0 if occluded.any() else None
+            colour = self._colour_occlusion
+            if colour is not None:
+                by_colour = colour.detect(c, colour_images[c], render.mask, render.roi)
+                if by_colour is not None and by_colour.any():
+                    local = by_colour if local is None else local | by_colour
+            if local is None or not local.any():
                 out.append(None)
                 continue
-            local = self._occlusion_weights(render, occluded) == 0
             grow = 2 * int(self.config.occlusion_contour_margin_px) + 1
             local = cv2.dilate(local.astype(np.uint8), np.ones((grow, grow), np.uint8)) > 0
             out.append(render.paste(local, fill=False))
@@ -1929,6 +2006,25 @@ def _motion_between(a: Pose, b: Pose) -> tuple[np.ndarray, np.ndarray]:
 
 def _counts(corrs: list[Correspondences]) -> dict:
     return {"count": int(sum(len(c) for c in corrs)), "weight": float(sum(c.total_weight for c in corrs))}
+
+
+def _outside_masks(corrs: list[Correspondences], masks) -> list[Correspondences]:
+    """The correspondences whose pixels lie outside ``masks[camera]`` (full-image bool maps,
+    None: keep all); empty sets are dropped."""
+    out = []
+    for corr in corrs:
+        mask = masks[corr.camera_index] if corr.camera_index < len(masks) else None
+        if mask is not None and len(corr):
+            pixels = np.rint(corr.pixels).astype(np.int64)
+            height, width = mask.shape
+            inside = (pixels[:, 0] >= 0) & (pixels[:, 1] >= 0) & (pixels[:, 0] < width) & (pixels[:, 1] < height)
+            hidden = np.zeros(len(corr), bool)
+            hidden[inside] = mask[pixels[inside, 1], pixels[inside, 0]]
+            if hidden.any():
+                corr = corr.subset(np.flatnonzero(~hidden))
+        if len(corr):
+            out.append(corr)
+    return out
 
 
 def _solver_summary(result) -> dict | None:
