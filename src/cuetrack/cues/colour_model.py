@@ -22,10 +22,10 @@ import numpy as np
 
 from cuetrack.errors import InputError, ShapeError
 
-__all__ = ["ColourHistograms", "silhouette_log_likelihood"]
+__all__ = ["ColourHistograms", "joint_bin_index", "silhouette_log_likelihood"]
 
 
-def _bin_index(image: np.ndarray, bins: int) -> np.ndarray:
+def joint_bin_index(image: np.ndarray, bins: int) -> np.ndarray:
     """Joint bin of every pixel, (h, w) int64: ``bins`` per channel over 0-255."""
     values = np.asarray(image)
     if values.ndim == 2:
@@ -88,7 +88,7 @@ class ColourHistograms:
         if not mask.any() or mask.all():
             return None
         channels = 1 if crop.ndim == 2 else crop.shape[2]
-        index = _bin_index(crop, int(bins))
+        index = joint_bin_index(crop, int(bins))
         size = int(bins) ** channels
         hists = []
         for pixels in (index[mask], index[~mask]):
@@ -132,6 +132,6 @@ def silhouette_log_likelihood(image, histograms: ColourHistograms, mask, roi, re
     ax0, ay0, ax1, ay1 = max(x0, gx0), max(y0, gy0), min(x1, gx1), min(y1, gy1)
     if ax1 > ax0 and ay1 > ay0:
         inside[ay0 - gy0 : ay1 - gy0, ax0 - gx0 : ax1 - gx0] = mask[ay0 - y0 : ay1 - y0, ax0 - x0 : ax1 - x0]
-    index = _bin_index(crop, histograms.bins)
+    index = joint_bin_index(crop, histograms.bins)
     likelihood = np.where(inside, histograms.foreground[index], histograms.background[index])
     return float(np.log(likelihood).sum())

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from cuetrack.cues.colour_model import _bin_index
+from cuetrack.cues.colour_model import joint_bin_index
 from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.errors import ConfigError
 
@@ -128,7 +128,7 @@ class ColourOcclusion:
         x0, y0, x1, y1 = (int(v) for v in roi)
         crop = np.asarray(image)[y0:y1, x0:x1]
         channels = 1 if crop.ndim == 2 else crop.shape[2]
-        return _bin_index(crop, self.config.bins), channels
+        return joint_bin_index(crop, self.config.bins), channels
 
     def learn(self, camera: int, image, mask: np.ndarray, roi, occluded: np.ndarray | None = None) -> None:
         """Blend the colours of ``mask`` (ROI-sized silhouette) less ``occluded`` into the
