@@ -615,7 +615,10 @@ solving it again a second time, from a new detection at the new prediction, 85. 
 the appearance model alone (the config entry has their numbers). Cost, frames alternated in
 one process (one camera, 640x480): all cues on teabox-fast 92.7 -> 94.9 ms per frame (median
 ratio 1.08; the occlusion stages 6.7 -> 14.0 ms: the test twice, the prediction solved and
-rendered again); region only on stereo-noise 46.2 -> 46.7 ms (ratio 0.99).
+rendered again); region only on stereo-noise 46.2 -> 46.7 ms (ratio 0.99). Tracked without
+resets (the occlusion scenes written as BOP, ``--suite bop``), the four objects' ADD AUC is
+36.8-96.5 %, 70.8 % on average; the code before this and before the flow's smaller clean-frame
+smoothness weight had 33.5-79.6 %, 46.9 %.
 
 Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
 640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
