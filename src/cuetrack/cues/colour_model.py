@@ -22,7 +22,7 @@ import numpy as np
 
 from cuetrack.errors import InputError, ShapeError
 
-__all__ = ["ColourHistograms", "joint_bin_index", "silhouette_log_likelihood"]
+__all__ = ["ColourHistograms", "floored_histogram", "joint_bin_index", "silhouette_log_likelihood"]
 
 
 def joint_bin_index(image: np.ndarray, bins: int) -> np.ndarray:
@@ -37,6 +37,13 @@ def joint_bin_index(image: np.ndarray, bins: int) -> np.ndarray:
     for c in range(1, quantised.shape[2]):
         index = index * bins + quantised[..., c]
     return index
+
+
+def floored_histogram(index: np.ndarray, size: int) -> np.ndarray:
+    """Normalised counts of the bin indices over ``size`` bins, with a uniform floor of 1 % of
+    the sample: colours not seen are unlikely, not impossible."""
+    counts = np.bincount(index, minlength=size).astype(np.float64) + 0.01 * max(index.size, 1) / size
+    return counts / counts.sum()
 
 
 @dataclass(frozen=True)
@@ -90,12 +97,8 @@ class ColourHistograms:
         channels = 1 if crop.ndim == 2 else crop.shape[2]
         index = joint_bin_index(crop, int(bins))
         size = int(bins) ** channels
-        hists = []
-        for pixels in (index[mask], index[~mask]):
-            # a uniform floor of 1 % of the sample: colours not seen are unlikely, not impossible
-            counts = np.bincount(pixels, minlength=size).astype(np.float64) + 0.01 * pixels.size / size
-            hists.append(counts / counts.sum())
-        return cls(hists[0], hists[1], int(bins), channels)
+        inside, outside = floored_histogram(index[mask], size), floored_histogram(index[~mask], size)
+        return cls(inside, outside, int(bins), channels)
 
 
 def silhouette_log_likelihood(image, histograms: ColourHistograms, mask, roi, region) -> float:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from cuetrack.cues.colour_model import joint_bin_index
+from cuetrack.cues.colour_model import floored_histogram, joint_bin_index
 from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.errors import ConfigError
 
@@ -106,12 +106,6 @@ class ColourOcclusionConfig:
             raise ConfigError(f"expected a non-negative number for `min_log_ratio`, got {self.min_log_ratio!r}")
 
 
-def _histogram(index: np.ndarray, size: int) -> np.ndarray:
-    """Normalised counts with a floor of 1 % of the sample spread over the cells."""
-    counts = np.bincount(index, minlength=size).astype(np.float64) + 0.01 * max(index.size, 1) / size
-    return counts / counts.sum()
-
-
 class ColourOcclusion:
     """Per camera, the object's colour histogram and the occlusion test against it."""
 
@@ -119,10 +113,6 @@ class ColourOcclusion:
         self.config = config or ColourOcclusionConfig()
         self._object: dict[int, np.ndarray] = {}
         self._channels: dict[int, int] = {}
-
-    def reset(self) -> None:
-        self._object.clear()
-        self._channels.clear()
 
     def _crop_index(self, image, roi) -> tuple[np.ndarray, int]:
         x0, y0, x1, y1 = (int(v) for v in roi)
@@ -138,7 +128,7 @@ class ColourOcclusion:
         if not visible.any():
             return
         size = self.config.bins ** channels
-        current = _histogram(index[visible], size)
+        current = floored_histogram(index[visible], size)
         old = self._object.get(camera)
         if old is None or self._channels.get(camera) != channels:
             self._object[camera] = current
@@ -154,12 +144,12 @@ class ColourOcclusion:
         object_hist = self._object.get(camera)
         if object_hist is None or not mask.any() or mask.all():
             return None
+        if estimate_noise_level(image, roi) > self.config.max_noise_level:
+            return None
         index, channels = self._crop_index(image, roi)
         if channels != self._channels[camera]:
             return None
-        if estimate_noise_level(image, roi) > self.config.max_noise_level:
-            return None
-        surroundings = _histogram(index[~mask], self.config.bins ** channels)
+        surroundings = floored_histogram(index[~mask], self.config.bins ** channels)
         ratio = np.log(object_hist[index] / surroundings[index]).astype(np.float32)
         size = self.config.window_px
         if size > 1:
