@@ -116,3 +116,17 @@ def test_min_width_keeps_a_misaligned_rim_and_finds_an_occluder():
         assert ((found & rim).sum() > 0.5 * rim.sum()) == rim_found
         found = detector.detect(0, occluded, mask, ROI)
         assert (found & hidden).sum() > 0.9 * hidden.sum()
+
+
+def test_detect_and_learn_equals_detect_then_learn():
+    image, mask, _ = _scene(0)
+    occluded, _, hidden = _scene(2, occluder=(30, 0, 70, 75))
+    apart, together = ColourOcclusion(), ColourOcclusion()
+    for detector in (apart, together):
+        detector.learn(0, image, mask, ROI)
+    extra = np.zeros_like(mask)
+    extra[80:, :] = True  # found occluded by another detector
+    found = apart.detect(0, occluded, mask, ROI)
+    apart.learn(0, occluded, mask, ROI, occluded=found | extra)
+    np.testing.assert_array_equal(together.detect_and_learn(0, occluded, mask, ROI, extra), found)
+    np.testing.assert_array_equal(together._object[0], apart._object[0])

@@ -123,7 +123,9 @@ class ColourOcclusion:
     def learn(self, camera: int, image, mask: np.ndarray, roi, occluded: np.ndarray | None = None) -> None:
         """Blend the colours of ``mask`` (ROI-sized silhouette) less ``occluded`` into the
         object histogram (the first call takes them as they are)."""
-        index, channels = self._crop_index(image, roi)
+        self._learn(camera, *self._crop_index(image, roi), mask, occluded)
+
+    def _learn(self, camera, index, channels, mask, occluded) -> None:
         visible = mask if occluded is None else mask & ~occluded
         if not visible.any():
             return
@@ -137,16 +139,29 @@ class ColourOcclusion:
             self._object[camera] = (1.0 - rate) * old + rate * current
         self._channels[camera] = channels
 
+    def detect_and_learn(self, camera: int, image, mask: np.ndarray, roi, hidden: np.ndarray | None = None):
+        """:meth:`detect`, then :meth:`learn` from the pixels neither ``hidden`` (found occluded
+        otherwise) nor found here; the image is binned once. Returns what :meth:`detect` does."""
+        index, channels = self._crop_index(image, roi)
+        found = self._detect(camera, image, mask, roi, index, channels)
+        occluded = hidden if found is None else (found if hidden is None else hidden | found)
+        self._learn(camera, index, channels, mask, occluded)
+        return found
+
     def detect(self, camera: int, image, mask: np.ndarray, roi) -> np.ndarray | None:
         """ROI-sized bool map of the silhouette pixels whose colour is the surroundings', or
         None before the first :meth:`learn`, where the ROI has no surroundings, and where the
         ROI's noise level is above ``max_noise_level``."""
+        return self._detect(camera, image, mask, roi)
+
+    def _detect(self, camera, image, mask, roi, index=None, channels=None):
         object_hist = self._object.get(camera)
         if object_hist is None or not mask.any() or mask.all():
             return None
         if estimate_noise_level(image, roi) > self.config.max_noise_level:
             return None
-        index, channels = self._crop_index(image, roi)
+        if index is None:
+            index, channels = self._crop_index(image, roi)
         if channels != self._channels[camera]:
             return None
         surroundings = floored_histogram(index[~mask], self.config.bins ** channels)

@@ -1057,12 +1057,11 @@ class Tracker:
             keep_map = self._occlusion_weights(render, occluded) if occluded.any() else None
             colour, found = self._colour_occlusion, 0
             if colour is not None and render.mask.any():
-                by_colour = colour.detect(c, colour_images[c], render.mask, render.roi)
+                hidden = None if keep_map is None else keep_map == 0
+                by_colour = colour.detect_and_learn(c, colour_images[c], render.mask, render.roi, hidden)
                 if by_colour is not None and by_colour.any():
                     keep_map = (~by_colour).astype(np.float32) if keep_map is None else keep_map * ~by_colour
                     found = int(by_colour.sum())
-                colour.learn(c, colour_images[c], render.mask, render.roi,
-                             None if keep_map is None else keep_map == 0)
             self._colour_fractions.append(round(found / max(int(render.mask.sum()), 1), 4))
             self._keep_maps[c] = keep_map
             self._occluded_vertices[c] = self._vertex_decisions(render, occluded, keep_map)
