@@ -43,6 +43,7 @@ import cuetrack.cues.flow as flow_module
 import cuetrack.cues.sift as sift_module
 import cuetrack.tracking.tracker as tracker_module
 from cuetrack.cues.region import RegionCue
+from cuetrack.errors import CuetrackError
 from cuetrack.io.sequence import open_sequence
 from cuetrack.synth import write_preset
 from cuetrack.tracking.run import build_config, track_sequence
@@ -209,7 +210,10 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=15)
     parser.add_argument("--presets", default="teabox-fast,stereo-noise")
-    parser.add_argument("--cues", default="region;region,flow,sift")
+    parser.add_argument(
+        "--cues", default="region;region,flow,sift",
+        help="cue sets separated by ';', each a comma list of region, flow, sift",
+    )
     parser.add_argument("--cameras", default="1,2", help="camera counts to run, e.g. 1,2")
     parser.add_argument("--data", default=None, help="folder for the synthesised sequences")
     parser.add_argument("--json", default=None, help="write the results (and poses) here")
@@ -227,6 +231,11 @@ def main(argv=None) -> None:
     data.mkdir(parents=True, exist_ok=True)
     presets = [p.strip() for p in args.presets.split(",") if p.strip()]
     cue_sets = [c.strip() for c in args.cues.split(";") if c.strip()]
+    for cues in cue_sets:
+        try:
+            build_config(None, args.set, cues)
+        except CuetrackError as exc:
+            parser.error(str(exc))
     camera_counts = [int(c) for c in args.cameras.split(",") if c.strip()]
     paths = {p: synthesise(p, data, args.frames) for p in presets}
 

@@ -272,7 +272,9 @@ class TrackerConfig:
         (0.025: 0.84 / 1.05 at sigma 60 / 80); sigma 20 (estimate below 20) unchanged. RBOT-style
         set, noisy variant (sigma 25 after a 1 px blur: estimate 23, 0.34 px), success at S = 1 /
         2 / 3 / 4: 99.7 / 98.0 / 93.2 / 84.4 -> 99.5 / 98.0 / 93.2 / 84.4 %; the clean variants
-        are unchanged.
+        are unchanged. Measured again after the colour occlusion test, noisy variant, failed
+        frames over S = 1-4 (development set / held-out objects): 17 / 85 at 0.015, 15 / 87 at
+        0.04 (the banana 30 -> 18, the bottle 39 -> 54), 19 / 104 at 0.07.
     region_previous_densities : str
         What the refinement's region steps do with the previous frame's densities, whose
         ``region.num_iter_previous`` level-set iterations begin a new frame (Section IV-A: they
@@ -538,13 +540,20 @@ class TrackerConfig:
         stereo-noise sigma 0, all cues 0.50 -> 0.52 deg; teabox-fast, flow alone 2.55 -> 2.77
         deg (region + flow 0.28 -> 0.29); the other experiments within 0.02 deg. M3T's
         real frames: the bottle moves 0.3 deg / 2.4 mm from its start instead of 1.0 / 5.4, the
-        static scene's prism ends 64 instead of 93 mm off.
+        static scene's prism ends 64 instead of 93 mm off. Measured again after the colour
+        occlusion test (failed frames over S = 1-4, development set / held-out objects, 63 /
+        186 with the defaults): alpha = 400 on noisy frames (``smoothness_weight=400``), 72 /
+        202. It helps the thin, weakly textured banana and hurts the textured bottle, whose
+        rotation about its axis only the flow sees: their noisy variants 30 -> 20 and 39 -> 52
+        failed frames (alpha = 800: 12 and 61; 800 for the first flow and 200 for the second
+        pass: 14 and 52). Stronger pre-smoothing (``denoise_per_grey_level=0.1``): 24 and 48.
     sift : SiftConfig
         SIFT matching and filtering, Section III-D (ratio 0.6).
     occlusion : OcclusionConfig
         Appearance-model occlusion detection, Eqs. (9)-(10).
     fusion : FusionConfig
-        Cue weights, Section V.
+        Cue weights, Section V (the paper's). Twice the flow's weight in the refinement
+        (``flow_weight_factor=2``): development set 63 -> 69 failed frames.
     solver : SolverConfig
         Weighted Gauss-Newton, Eqs. (4)-(5).
     chain_search : ChainSearchConfig

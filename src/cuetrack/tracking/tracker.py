@@ -620,28 +620,58 @@ resets (the occlusion scenes written as BOP, ``--suite bop``), the four objects'
 36.8-96.5 %, 70.8 % on average; the code before this and before the flow's smaller clean-frame
 smoothness weight had 33.5-79.6 %, 46.9 %.
 
+What the remaining RBOT-style failures are (development set 63, held-out objects 186 failed
+frames over S = 1-4, after the colour test). Occlusion: the spot's 21 of the development set's
+45 lie in frames 28-45 and 92-96, where the tea box hides 15-82 % of its silhouette (more than
+half in 8 of those 14 frames); the bottle's frames 32-40 (held-out) have 60-91 % of it hidden,
+and the part left visible, its dark red base, has the background's colours. Noise (sigma 25
+after a 1 px blur): SIFT finds no match on the bottle (25 per frame on the clean variant) and
+the flow's confidence falls to a seventh, so the rotation about the bottle's axis, which only
+texture shows, drifts by about 0.3 deg per frame (most failures are 4-6 deg about that axis); a
+1-3 px blur before SIFT gave fewer consistent matches, not more. On the thin banana the
+prediction is off in depth: one step from the true pose (frames 20-35 of the noisy variant, S =
+1) it starts the refinement 6.5 mm nearer the camera on average (1.2 mm on the clean variant)
+while the object moves 2.8 mm away per frame (tracked, the refinement runs 8.9 rounds per frame
+on that variant at S = 1, 4.6 on the clean one, all 16 in 16 of 99 frames); the flow's
+smoothness shrinks the flow's divergence, the image of a depth motion, as it shrinks the
+rotation (alpha = 800: 2.8 mm; the data term kept up to the mask's edge: 9.9 mm; samples kept 3
+px from the contour instead of 6: 4.3 mm). Motion blur (every 4th frame, shutter half open, S =
+1): of 79 failed frames in 384, 6 are regular, 13 dynamic light, 21 noisy and 39 occlusion
+frames, so blur alone costs little; the failed frames start a median 5.6 px off (1.8 px for the
+others), 32 of them more than 10 px. Tried and not adopted (failed frames, development set /
+held-out objects): arbitrating every prediction against the last pose, not only one the motion
+cues disagree with, 63 / 180; a second refinement from the last pose with the region cue alone,
+keeping the pose whose silhouettes explain the image better, 74 on the development set; other
+weights and smoothness in the config entries of ``flow``, ``fusion`` and ``region``.
+
 Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
 640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
 2.3 before its back faces were culled), runs the region step (8 ms: the level set's 5 + 10
 iterations with three re-initialisations 4.3 ms, the densities 1.0, the regularised matching
-2.0, Phi0 1.1) and solves (0.9 ms, 2.3 before). Two of those costs were overhead, not work.
-(1) The solver's general loop spent about a millisecond per solve in small array calls around
-its compiled pass over the points; a rigid solve without priors is now one compiled call
+2.0, Phi0 1.1) and solves (0.9 ms, 2.3 before). Two of those costs were overhead, not work. (1)
+The solver's general loop spent about a millisecond per solve in small array calls around its
+compiled pass over the points; a rigid solve without priors is now one compiled call
 (:func:`cuetrack.solver._rigid_gauss_newton`; ``bench_solver.py``, 600 correspondences: 0.99 ->
 0.23 ms per solve, the same iterations, poses equal within 1e-15). (2) The rasteriser drew every
 triangle and let the z-buffer throw the far half away; a closed rigid mesh now skips its back
 faces (``Model.back_face_sign``; the 5 856-face spot covering 14 000 pixels: 1.70 -> 0.55 ms per
 raster pass, the same pixels). The two versions side by side in one process, frames alternated:
 region only 0.90 of the time per frame on stereo-noise (54 -> 43 ms median) and 0.92 on
-teabox-fast, all cues 0.95 and 0.98, the contour lines (``region.method="lines"``, 10 solves
-per frame) 0.75 on stereo-noise; the same poses (within 7e-16; the lines within 1e-7), and on
-the RBOT-style set the same failed frames per object. The rest is the paper's own work per
-round; 15 ms would need about 1.3 rounds per frame. Tried again and not adopted: later rounds
-of a frame reusing the first round's densities, as in (3) above (RBOT-style set: 98 -> 123
-failed frames; stereo-noise 1.51 -> 1.32 deg mean); leaving out only their iterations at the
-previous densities (98 -> 103 failed frames); more level-set iterations per round so that fewer
-rounds are needed (15 or 20 instead of 10: still 2.6 rounds, 1.51 -> 1.66 / 1.84 deg mean on
-stereo-noise).
+teabox-fast, all cues 0.95 and 0.98, the contour lines (``region.method="lines"``, 10 solves per
+frame) 0.75 on stereo-noise; the same poses (within 7e-16; the lines within 1e-7), and on the
+RBOT-style set the same failed frames per object. The rest is the paper's own work per round; 15
+ms would need about 1.3 rounds per frame. Tried again and not adopted: later rounds of a frame
+reusing the first round's densities, as in (3) above (RBOT-style set: 98 -> 123 failed frames;
+stereo-noise 1.51 -> 1.32 deg mean); leaving out only their iterations at the previous densities
+(98 -> 103 failed frames); more level-set iterations per round so that fewer rounds are needed
+(15 or 20 instead of 10: still 2.6 rounds, 1.51 -> 1.66 / 1.84 deg mean on stereo-noise).
+Measured again after the colour occlusion test (development set 63 failed frames with the
+defaults; stereo-noise region only 27.6 ms per frame on a quiet machine): later rounds keeping
+the last round's densities for their 10 iterations, 79 failed frames, 0.86 of the time per frame
+(frames alternated in one process), teabox-fast with all cues 0.24 -> 0.32 deg mean (one camera,
+30 frames); later rounds without the iterations at the previous densities, 72 failed frames,
+24.5 ms; ``refinement_tol`` 0.004, 2.62 -> 2.10 rounds and 0.91 of the time, stereo-noise 1.51
+-> 1.66 deg and teabox-fast 0.24 -> 0.27 deg; ``refinement_extrapolate``, 73 failed frames.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
