@@ -57,6 +57,8 @@ class TrackerConfig:
         prediction left the pose far off. Default 16: against 8, the RBOT-style set (4 objects
         x 4 variants, 640x512, 40 frames) went from 95.8 / 92.4 / 88.5 / 78.5 % to
         95.4 / 92.4 / 88.9 / 81.9 % at S = 1 / 2 / 3 / 4 (noisy variant at S = 4: 69 -> 81 %).
+        24 against 16 (100 frames, after the colour occlusion test): 65 against 63 failed frames
+        over S = 1-4 on the development set, 186 against 186 on the held-out objects.
     refinement_tol : float
         Stop refining when the vertex motion of one round is below this fraction of the
         model's diameter: the mean over the vertices of a rigid model; for an articulated model
