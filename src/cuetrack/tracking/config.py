@@ -608,7 +608,8 @@ class TrackerConfig:
         ``max_refinement_iter``). With the clean smoothness weight, against 0: the RBOT-style
         development set identical (99 failed frames; 153 settled refinements ran that long),
         the held-out objects 238 -> 241 failed frames (the bottle's noisy variant 39 -> 42);
-        the tracker's Notes, "Smoothness on clean frames".
+        the tracker's Notes, "Smoothness on clean frames". After the colour occlusion test, 4
+        against 8: 63 against 63 (development set) and 185 against 186 (held-out objects).
     """
 
     cues: tuple = CUES
