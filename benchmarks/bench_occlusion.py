@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -47,6 +48,8 @@ def detector_counts(sequence, config, frames: int) -> np.ndarray:
     gt = sequence.gt_poses
     folder = Path(sequence.path)
     camera = sequence.cameras[0].name
+    # the detector's maps are compared with the true masks in the given cameras' pixels
+    config = replace(config, small_object_size_px=0.0)
     tracker = Tracker(sequence.model, list(sequence.cameras), config)
     counts = np.zeros(4, np.int64)
     try:

@@ -532,6 +532,34 @@ def test_bench_objects_option_is_checked_before_anything_runs(tmp_path, capsys):
     assert not (out / "runs").exists()
 
 
+def test_bench_size_option_sets_the_synthetic_set_size(tmp_path, capsys, monkeypatch):
+    from cuetrack.cli import main
+    from cuetrack.eval import bench as bench_module
+
+    seen = {}
+
+    def fake_run_bench(suite, out, *, scale, **kwargs):
+        seen["experiment"] = rbot_experiments(scale)[0]
+        raise SystemExit(0)
+
+    monkeypatch.setattr(bench_module, "run_bench", fake_run_bench)
+    with pytest.raises(SystemExit):
+        main(["bench", "--suite", "rbot", "--size", "320x256", "--out", str(tmp_path / "b")])
+    experiment = seen["experiment"]
+    assert all(r.synth["size"] == "320x256" for r in experiment.runs)
+    assert "at 320x256" in experiment.paper
+    out = tmp_path / "bench"
+    for bad, message in (
+        (["--size", "4x4"], ">= 8"),
+        (["--size", "320x256", "--data", str(tmp_path)], "--size with --suite rbot"),
+    ):
+        assert main(["bench", "--suite", "rbot", "--out", str(out), *bad]) == 2
+        assert message in capsys.readouterr().err
+    assert main(["bench", "--suite", "paper", "--size", "320x256", "--out", str(out)]) == 2
+    assert "--size with --suite rbot" in capsys.readouterr().err
+    assert not (out / "runs").exists()
+
+
 def test_bench_degrade_option_writes_the_synthetic_set_degraded(tmp_path, capsys):
     from cuetrack.cli import main
     from cuetrack.eval.bench import parse_rbot_synth

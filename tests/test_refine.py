@@ -126,7 +126,9 @@ def test_search_turns_and_shifts_the_start_along_the_camera_axes_and_keeps_the_b
 
 def test_tracker_start_refines_a_rough_pose_and_reports_it(teabox):
     start = perturbed_pose(teabox.gt_poses[0], 5, teabox.model)
-    tracker = Tracker(teabox.model, teabox.cameras, TrackerConfig(initial_refinement=True))
+    # the cameras as given (the 320x240 box would be upsampled, with one more pyramid scale)
+    config = TrackerConfig(initial_refinement=True, small_object_size_px=0.0)
+    tracker = Tracker(teabox.model, teabox.cameras, config)
     result = tracker.start(teabox.images(0), start)
     assert _error_percent(teabox, result.pose) < 2.5 < _error_percent(teabox, start)
     info = result.diagnostics["initial_refinement"]
@@ -137,9 +139,7 @@ def test_tracker_start_refines_a_rough_pose_and_reports_it(teabox):
     step = tracker.step(teabox.images(1))
     assert pose_error(step.pose, teabox.gt_poses[1])[1] < 0.01
     # refine=False (a resumed run) keeps the given pose
-    kept = Tracker(teabox.model, teabox.cameras, TrackerConfig(initial_refinement=True)).start(
-        teabox.images(0), start, refine=False
-    )
+    kept = Tracker(teabox.model, teabox.cameras, config).start(teabox.images(0), start, refine=False)
     assert kept.pose is start and "initial_refinement" not in kept.diagnostics
 
 

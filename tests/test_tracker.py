@@ -20,6 +20,11 @@ from cuetrack.tracking.config_io import dump_config
 from cuetrack.tracking.run import build_config, track_sequence
 from cuetrack.tracking.tracker import Tracker, pose_error, to_grey
 
+#: Tests that read the tracker's per-camera internals or measured its behaviour in the given
+#: cameras' pixels keep them as given (the 320x240 fixtures' objects are small enough to be
+#: upsampled by default, ``small_object_size_px``).
+AS_GIVEN = {"small_object_size_px": 0.0}
+
 
 @pytest.fixture(scope="module")
 def teabox(tmp_path_factory):
@@ -72,7 +77,7 @@ def test_translation_search_extends_flow_reach_without_sift(teabox, tmp_path):
     # flow alone, no SIFT pose to seed it: the template-matched translation does, so the
     # ~14-26 px motions of this sequence are followed; without it the flow loses the box
     sequence = open_sequence(teabox)
-    config = TrackerConfig().with_cues("flow")
+    config = dataclasses.replace(TrackerConfig().with_cues("flow"), **AS_GIVEN)
     track_sequence(sequence, tmp_path / "search", config, overlays=False, progress=False)
     rot, trans = _errors(tmp_path / "search")
     # measured 3.7 deg / 2.6 mm at most
@@ -95,7 +100,7 @@ def test_second_flow_pass_smoothed_about_the_prediction_reduces_the_rotation_lag
     # so does a smaller smoothness weight on clean frames (``FlowConfig.clean_smoothness_weight``)
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
-    base = TrackerConfig().with_cues("flow")
+    base = dataclasses.replace(TrackerConfig().with_cues("flow"), **AS_GIVEN)
     assert base.flow.clean_smoothness_weight < base.flow.smoothness_weight
 
     def rotation_errors(second_pass, clean_weight):
@@ -172,6 +177,47 @@ def test_streaming_api_and_bad_input(teabox):
     rot, trans = pose_error(result.pose, sequence.gt_poses[1])
     assert result.status == "ok" and rot < 3.0 and trans < 0.005
     assert result.diagnostics["cues"]["sift"]["count"] > 10
+
+
+def test_a_small_object_is_tracked_on_upsampled_images(teabox):
+    import cv2
+
+    from cuetrack.render.tracking import render_tracking
+
+    sequence = open_sequence(teabox)
+    cameras, model, gt = list(sequence.cameras), sequence.model, sequence.gt_poses
+    sizes = [np.sqrt(render_tracking(model, gt[0], c).mask.sum()) for c in cameras]  # ~68 px
+    size = sizes[0]
+    config = dataclasses.replace(TrackerConfig(), small_object_size_px=2 * size)
+    tracker = Tracker(model, cameras, config)
+    first = tracker.start(sequence.images(0), sequence.initial_pose)
+    widths = [round(c.width * 2 * size / s) for c, s in zip(cameras, sizes)]
+    assert [c.width for c in tracker.cameras] == widths and widths[0] == 640
+    assert first.diagnostics["working_scale"] == pytest.approx([w / c.width for w, c in zip(widths, cameras)], abs=1e-4)
+    for c, camera in enumerate(cameras):
+        # the result's renders are in the given cameras' pixels (overlays draw them)
+        expected = render_tracking(model, first.pose, camera, margin=config.roi_margin_px)
+        assert first.renders[c].roi == expected.roi and first.renders[c].mask.shape == expected.mask.shape
+    for frame in (1, 2):
+        result = tracker.step(sequence.images(frame))
+        rot, trans = pose_error(result.pose, gt[frame])
+        # measured 0.48 / 0.41 deg, 0.3 / 1.7 mm (as given: 0.47 / 0.35 deg, 0.9 / 0.3 mm)
+        assert result.status == "ok" and rot < 2.0 and trans < 0.003
+    with pytest.raises(InputError, match="320x240"):  # sizes are checked against the given cameras
+        tracker.step([cv2.resize(im, None, fx=2.0, fy=2.0) for im in sequence.images(3)])
+    # a larger object than the threshold, or switched off: the cameras as given
+    for kept in (
+        dataclasses.replace(config, small_object_size_px=0.5 * min(sizes)),
+        dataclasses.replace(config, small_object_max_upsample=1.0),
+    ):
+        tracker = Tracker(model, cameras, kept)
+        assert "working_scale" not in tracker.start(sequence.images(0), sequence.initial_pose).diagnostics
+        assert all(a is b for a, b in zip(tracker.cameras, cameras))
+    # noisy images are not upsampled (the cues' noise-adaptive smoothing reads the given pixels)
+    rng = np.random.default_rng(0)
+    noisy = [np.clip(im + rng.normal(0, 20, im.shape), 0, 255).astype(np.uint8) for im in sequence.images(0)]
+    tracker = Tracker(model, cameras, config)
+    assert "working_scale" not in tracker.start(noisy, sequence.initial_pose).diagnostics
 
 
 def test_missing_frame_mid_sequence_warns_and_keeps_run(teabox, tmp_path, capsys):
@@ -336,7 +382,8 @@ def test_printed_config_documents_every_key_and_round_trips(tmp_path):
 def test_first_frame_sift_anchors_agree_with_ground_truth(teabox):
     sequence = open_sequence(teabox)
     gt = sequence.gt_poses
-    tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig().with_cues("sift"))
+    config = dataclasses.replace(TrackerConfig().with_cues("sift"), **AS_GIVEN)
+    tracker = Tracker(sequence.model, list(sequence.cameras), config)
     tracker.start(sequence.images(0), gt[0])
     tracker.step(sequence.images(1))
     # The features of frame 1 are cached under key 1; ask for the anchors of that frame.
@@ -520,7 +567,9 @@ def test_predicted_frames_do_not_start_from_densities_left_behind_by_the_motion(
     gt = sequence.gt_poses
     mean_iou = {}
     for mode in ("always", "moved", "unmoved"):
-        config = dataclasses.replace(TrackerConfig(), region_previous_densities=mode, max_refinement_iter=1)
+        config = dataclasses.replace(
+            TrackerConfig(), region_previous_densities=mode, max_refinement_iter=1, **AS_GIVEN
+        )
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), gt[0])
         ious = []
@@ -640,7 +689,7 @@ def test_refinement_under_occlusion_keeps_the_pose_the_image_explains_best(teabo
         config = dataclasses.replace(
             TrackerConfig().with_cues(cues), max_refinement_iter=8,
             refinement_keep_best_min_rounds=min_rounds, refinement_keep_best_unsettled=unsettled,
-            refinement_keep_best_long_rounds=long_rounds,
+            refinement_keep_best_long_rounds=long_rounds, **AS_GIVEN,
         )
         settle_after[0] = None
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
@@ -699,7 +748,7 @@ def test_a_settled_refinement_is_not_second_guessed(teabox):
     sequence = open_sequence(teabox)
     poses = {}
     for unsettled in (False, True):
-        config = dataclasses.replace(TrackerConfig(), refinement_keep_best_unsettled=unsettled)
+        config = dataclasses.replace(TrackerConfig(), refinement_keep_best_unsettled=unsettled, **AS_GIVEN)
         tracker = Tracker(sequence.model, list(sequence.cameras), config)
         tracker.start(sequence.images(0), sequence.gt_poses[0])
         results = [tracker.step(sequence.images(i)) for i in (1, 2, 3)]
@@ -735,14 +784,22 @@ def test_a_real_object_partly_hidden_at_the_start_does_not_slide_away():
     camera = Camera("color", 960, 540, np.array([[698.128, 0, 478.459], [0, 698.617, 274.426], [0, 0, 1.0]]))
     images = [read_image(M3T_REAL / f"color_camera_image_{i}.png") for i in (200, 201)]
     reference = Pose(m3t_pose("tracker_test_triangle_pose.txt"))
-    tracker = Tracker(model, [camera], TrackerConfig())
-    tracker.start([images[0]], Pose(m3t_pose("detector_test_triangle_pose.txt")))
+    start = Pose(m3t_pose("detector_test_triangle_pose.txt"))
+    tracker = Tracker(model, [camera], TrackerConfig(**AS_GIVEN))
+    tracker.start([images[0]], start)
     result = tracker.step([images[1]])
     tracker.close()
     rotation, translation = pose_error(result.pose, reference)
     assert result.diagnostics["refinement_kept_round"] == 0
     assert result.diagnostics["refinement_iterations"] >= TrackerConfig().refinement_keep_best_long_rounds
     assert rotation < 3.0 and translation < 0.010, (rotation, translation)
+    # by default the prism (46 px, the square root of its area) is tracked on the images upsampled,
+    # where the rounds settle nearer still (measured 0.47 deg / 2.1 mm, against 1.9 deg / 5.0 mm)
+    tracker = Tracker(model, [camera], TrackerConfig())
+    assert tracker.start([images[0]], start).diagnostics["working_scale"][0] > 2.0
+    rotation, translation = pose_error(tracker.step([images[1]]).pose, reference)
+    tracker.close()
+    assert rotation < 1.5 and translation < 0.005, (rotation, translation)
 
 
 def test_a_dense_mesh_is_tracked_with_its_simplified_copy(teabox, tmp_path, capsys):

@@ -185,6 +185,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="rbot suite on the synthetic set: write it with this image degradation or "
                        "option (repeatable): motion_blur (shutter fraction), motion_blur_samples, "
                        "jpeg_quality, noise, uniform_noise, blur, every")
+    bench.add_argument("--size", type=_size, default=None, metavar="WxH",
+                       help="rbot suite on the synthetic set: its image size (default 640x512; "
+                       "320x256 shows the objects at half their size)")
     bench.add_argument(
         "--set",
         action="append",

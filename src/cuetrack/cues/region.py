@@ -189,7 +189,9 @@ class RegionConfig:
     synthetic textured objects with image noise σ = 20-60 (``benchmarks/bench_region.py``)
     the overlap with the true silhouette is flat for ν in [0.5, 2], best at 2, and drops for
     ν ≥ 4 (the curvature of a pixelated contour then erodes corners); drift on featureless
-    images is the same for all ν ≤ 4.
+    images is the same for all ν ≤ 4. In tracking (RBOT-style set, the tracker's defaults,
+    failed frames over S = 1-4, 63 with ν = 2 and λ = 0.05): ν = 1, 67; λ = 0.1, 76; λ =
+    0.025, 69 (held-out objects 186 -> 193).
 
     Matching: with a model 8 px and 4° off, a 2D region-only tracker reaches 0.4 px / 0.4°
     with the regularised matching against 1.3 px / 3.1° with closest point (σ = 20), and a

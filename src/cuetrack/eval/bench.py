@@ -48,6 +48,7 @@ from cuetrack.eval.experiments import (
 )
 from cuetrack.eval.html import Document
 from cuetrack.synth.objects import check_object_name
+from cuetrack.synth.presets import parse_size
 
 #: Table I of the paper: frame where tracking failed (None: tracked to the end, 196 frames).
 PAPER_TABLE1 = {
@@ -535,6 +536,12 @@ def bench_command(args) -> int:
                 "expected --degrade with --suite rbot on the synthetic set (no --data)"
             )
         scale = replace(scale, rbot_synth=parse_rbot_synth(degrade))
+    size = getattr(args, "size", None)
+    if size is not None:
+        if not synthetic_rbot:
+            raise ConfigError("expected --size with --suite rbot on the synthetic set (no --data)")
+        width, height = parse_size(tuple(size))  # raises for sizes no preset can render
+        scale = replace(scale, rbot_size=f"{width}x{height}")
     result = run_bench(
         getattr(args, "suite", "paper"),
         getattr(args, "out", Path("cuetrack-bench")),

@@ -882,6 +882,8 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                         )
                     )
         source = "the synthetic rbot-style set (cuetrack.synth preset)"
+        if scale.rbot_size:
+            source += f" at {scale.rbot_size}"
         if scale.rbot_synth:
             source += ", written with " + ", ".join(f"{k} = {v}" for k, v in scale.rbot_synth)
     return [

@@ -36,6 +36,7 @@ _LOWER_BOUNDS = {
     "outlier_threshold_px": 0.0, "region_window_relative": 0.0,
     "occlusion_contour_margin_px": 0.0, "num_threads": 0, "lost_agreement_threshold": 0.0,
     "refinement_keep_best_min_rounds": 0, "refinement_keep_best_long_rounds": 0, "max_faces": 0,
+    "small_object_size_px": 0.0, "small_object_max_upsample": 1.0, "small_object_max_noise": 0.0,
 }
 _EXCLUSIVE_BOUNDS = ("refinement_tol", "outlier_threshold_px")
 _UPPER_BOUNDS = {"lost_agreement_threshold": 1.0}
@@ -319,7 +320,12 @@ class TrackerConfig:
         frame 8 instead of 10. RBOT-style set, 40 frames, success at S = 1 / 2 / 3 / 4:
         95.2 / 92.4 / 87.0 / 84.0 -> 96.0 / 92.4 / 90.4 / 83.3 %. CIELAB with 0.09 gave
         95.7 / 92.8 / 90.4 / 85.4 % there but 1.95 deg on the teapot and 16.3 deg with noise; RGB
-        with 0.05 gave 81.2 % at S = 4.
+        with 0.05 gave 81.2 % at S = 4. Smaller windows are more accurate where they hold and
+        lose the object more often: 0.035 (with ``region_window_range_px`` (2, 24)) against
+        0.05, stereo-noise at 640x480 (one camera, 30 frames) all cues 1.00 -> 0.54 deg mean,
+        region only 1.51 -> 0.76 (0.025: 0.50 and 0.73), teabox-fast 0.24 -> 0.22 deg but 0.76
+        -> 1.03 mm; RBOT-style set (100 frames, after the colour occlusion test), failed frames
+        over S = 1-4, 63 -> 76 (development) and 186 -> 212 (held-out objects).
     region_window_range_px : tuple
         Bounds (low, high) of the scaled rho in pixels.
     occlusion_masks_contour : bool
@@ -487,6 +493,52 @@ class TrackerConfig:
     num_threads : int
         Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
         number of cores; 1: sequential).
+    small_object_size_px : float
+        Rigid models: a camera in which the object at the start pose is smaller than this
+        (square root of its silhouette's area, pixels) is tracked on its images upsampled
+        (bicubic) by ``small_object_size_px / size``, at most ``small_object_max_upsample``,
+        its intrinsics scaled to match (:meth:`Tracker.start`; the scale stays for the run, the
+        poses and the result's renders are the given cameras'; pixel quantities in the
+        diagnostics are the working cameras', whose scales the start frame's diagnostics list
+        as ``working_scale``). 0 switches it off. Not in the paper. Default 100: a small
+        silhouette loses accuracy faster than its pixels alone explain (the level set's
+        one-pixel steps and smoothed step, the matching on a quarter-resolution grid, the
+        flow's and SIFT's pixel scales), and tracking the same object on upsampled images
+        gets much of it back. Stereo-noise at 320x240 (one camera, 30 frames, the spot about
+        68 px across), mean rotation error as given -> 100 px (-> 140): all cues 4.54 -> 1.87
+        (1.51) deg, region only 15.4 -> 5.5 deg; at 640x480, as given, 1.00 and 1.51 deg. The
+        RBOT-style sets at half size (``cuetrack bench --suite rbot --size 320x256``, objects
+        36-95 px across), failed frames over S = 1-4, as given -> 100 px: development objects
+        191 -> 135 (occlusion variant 126 -> 82, regular and dynamic light 21 -> 9, the teapot
+        112 -> 74; the 95 px tea box, below the smallest factor, as given), held-out objects
+        461 -> 361 (the banana 174 -> 132, the bottle 203 -> 161); the noisy variants, not
+        upsampled (``small_object_max_noise``), unchanged. At full size (640x512, only the 72
+        px banana is upsampled): development set unchanged, 63, held-out objects 186 -> 183.
+        Factors below 1.25 are not applied: they only resample the images, and the 99.8 px
+        teapot, upsampled by 1.002, lost 13 more frames (63 -> 76). M3T's real frames
+        (``bench_real_m3t.py``, the 46 px prism): all cues 1.9 deg / 5.0 mm -> 0.47 deg / 2.1
+        mm from M3T's result, region only 17.2 deg / 117 mm -> 3.9 deg / 36.5 mm. A threshold
+        of 140 px did as well at half size (131 failed frames, the noisy variants and the tea
+        box upsampled too) but upsampled the 100 px teapot at full size, 63 -> 70 failed
+        frames (its occlusion variant 13 -> 18). Without it, nothing
+        that only changes the pixel parameters at the given size helped at half size (failed
+        frames of the development set, 191 as given): ``region_window_range_px`` (2, 24), so
+        that rho follows the silhouette below 80 px, 192; ``flow_boundary_margin_px`` and
+        ``flow.boundary_confidence_px`` 3, 179; ``region.matching_finest_level`` 1, 184;
+        ``region.curvature_weight`` 1, 185; ``region.prior_relative_curvature``, 194. The cost
+        is about that of an object of the threshold's size: median ms per frame of the
+        half-size runs (all cues, one camera, two runs at a time) 75 -> 93-107 (development) and
+        74 -> 106 (held-out objects), 129 at 140 px. Bodies keep their cameras as given (not
+        measured).
+    small_object_max_upsample : float
+        Largest upsampling factor of ``small_object_size_px``; default 3.
+    small_object_max_noise : float
+        Images whose noise level at the start (in the object's region, grey values;
+        :func:`~cuetrack.cues.noise_level.estimate_noise_level`) is above this are not
+        upsampled: interpolation
+        smooths the noise, and the region and flow cues, which smooth their input in
+        proportion to the noise they measure, would then see a clean image. Default 5 (clean
+        renders read 0.2-0.7; the RBOT-style noisy variant 22).
     impulse_noise : ImpulseNoiseConfig
         Not in the paper: frames whose noise is impulse-like (a fraction of the pixels replaced
         by random values, paper Figs. 10-11) are median-filtered before every cue
@@ -665,6 +717,9 @@ class TrackerConfig:
     arbitrate_predictions: bool = True
     flow_second_pass: str = "unseeded"
     num_threads: int = 0
+    small_object_size_px: float = 100.0
+    small_object_max_upsample: float = 3.0
+    small_object_max_noise: float = 5.0
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
     refinement_keep_best_min_rounds: int = 3

@@ -673,6 +673,22 @@ the last round's densities for their 10 iterations, 79 failed frames, 0.86 of th
 24.5 ms; ``refinement_tol`` 0.004, 2.62 -> 2.10 rounds and 0.91 of the time, stereo-noise 1.51
 -> 1.66 deg and teabox-fast 0.24 -> 0.27 deg; ``refinement_extrapolate``, 73 failed frames.
 
+Small objects (``small_object_size_px``). The same RBOT-style objects rendered at half size
+(``cuetrack bench --suite rbot --size 320x256``, 36-95 px across) fail three times as often as
+at full size: 191 failed frames over S = 1-4 against 63 on the development objects, 461 against
+186 on the held-out ones, most of them from a prediction already outside the limits; the errors
+of the frames kept grow more than twofold (the tea box's median translation error 0.77 -> 4.07
+mm, a 3 mm bias away from the camera that builds up over the run, though one step from the
+true pose the refinement ends 0.0 mm off in depth). Tracking the half-size images upsampled
+back to full size recovers much of it, so the loss is in the pixel scale of the cues rather than
+in the images' information; cameras that see the object smaller than 100 px at the start are
+therefore upsampled (bicubic), noisy ones excepted. The config entry has the numbers; nothing
+tried at the given size came near (it lists what). Why the solver's objective was not the
+cause of the banana's depth lag under noise either: solving the prediction for the pixel
+reprojection error instead of Eq. (4)'s point-to-line distance, whose residuals shrink as a
+point nears the camera, left it as it was (6.5 -> 6.6 mm nearer the camera one step from the
+true pose); so did solving it without SIFT (6.4 mm): the lag is in the flow.
+
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
 cameras), when the refinement used every allowed round without settling
@@ -699,6 +715,7 @@ from cuetrack.camera import Camera
 from cuetrack.correspondences import Correspondences
 from cuetrack.cues.colour_occlusion import ColourOcclusion
 from cuetrack.cues.contour_lines import line_agreement, solve_without_outlier_lines
+from cuetrack.cues.noise_level import estimate_noise_level
 from cuetrack.errors import ConfigError, InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
@@ -736,7 +753,8 @@ class FrameResult:
         occluders masking the contour), ``refinement``, ``occlusion`` (final render, appearance
         update).
     renders : list of TrackingRender
-        Tracking renders at the final pose (for overlays).
+        Tracking renders at the final pose in the given cameras (for overlays; the cues may
+        work in upsampled ones, ``small_object_size_px``).
     """
 
     frame: int
@@ -747,6 +765,9 @@ class FrameResult:
 
 
 _MIN_FLOW_GROUP_PIXELS = 20  # smaller groups (a hand at the image border) give no flow
+# ``small_object_size_px``: smaller factors only resample the images (the 99.8 px teapot of the
+# RBOT-style set, upsampled by 1.002: 63 -> 76 failed frames over S = 1-4)
+_MIN_UPSAMPLE = 1.25
 
 
 @dataclass
@@ -849,6 +870,9 @@ class Tracker:
         self.cameras = list(cameras)
         if not self.cameras:
             raise InputError("expected at least one camera, got none")
+        # the cameras as given (the images' sizes); ``cameras`` are those the cues work in,
+        # scaled up where the object is small (``small_object_size_px``, set in start())
+        self.input_cameras = list(self.cameras)
         self.config = config or TrackerConfig()
         self.source_model = model
         self.model = simplified_model(model, self.config.max_faces) if isinstance(model, Model) else model
@@ -916,18 +940,51 @@ class Tracker:
         return cues
 
     def _check_images(self, images) -> list[np.ndarray]:
+        """The images checked against the given cameras and resized to the working ones."""
         if len(images) != len(self.cameras):
             raise InputError(f"expected {len(self.cameras)} images (one per camera), got {len(images)}")
         out = []
-        for camera, image in zip(self.cameras, images):
+        for camera, working, image in zip(self.input_cameras, self.cameras, images):
             image = np.asarray(image)
             if image.ndim not in (2, 3) or image.shape[:2] != (camera.height, camera.width):
                 raise InputError(
                     f"expected a {camera.width}x{camera.height} image for camera `{camera.name}`, "
                     f"got shape {image.shape}"
                 )
+            if (working.width, working.height) != (camera.width, camera.height):
+                image = cv2.resize(image, (working.width, working.height), interpolation=cv2.INTER_CUBIC)
             out.append(image)
         return out
+
+    def _choose_working_cameras(self, images, pose: Pose) -> list[float]:
+        """``small_object_size_px``: each camera scaled up where the object at ``pose`` is
+        smaller than that and its image is not noisy; returns the scales (1 where a camera is
+        kept as given)."""
+        cfg = self.config
+        self.cameras = list(self.input_cameras)
+        scales = [1.0] * len(self.cameras)
+        if cfg.small_object_size_px <= 0 or cfg.small_object_max_upsample <= 1 or self.model.is_articulated:
+            return scales
+        for c, camera in enumerate(self.input_cameras):
+            render = render_tracking(self.model, pose, camera, compute_sdf=False)
+            size = math.sqrt(np.count_nonzero(render.mask))
+            scale = min(cfg.small_object_size_px / size, cfg.small_object_max_upsample) if size else 1.0
+            if scale >= _MIN_UPSAMPLE and (
+                estimate_noise_level(images[c], render.roi) <= cfg.small_object_max_noise
+            ):
+                width, height = round(camera.width * scale), round(camera.height * scale)
+                self.cameras[c] = camera.with_size(width, height)
+                scales[c] = round(width / camera.width, 4)
+        return scales
+
+    def _renders_for_result(self, pose: Pose, renders: list[TrackingRender]) -> list[TrackingRender]:
+        """A result's renders in the given cameras' pixels (overlays draw them on the images)."""
+        if all(a is b for a, b in zip(self.cameras, self.input_cameras)):
+            return renders
+        margin = self.config.roi_margin_px
+        return self._map(
+            lambda camera: render_tracking(self.model, pose, camera, margin=margin), self.input_cameras
+        )
 
     def _condition(self, images: list[np.ndarray], diagnostics: dict | None) -> list[np.ndarray]:
         """Clean frames whose noise is impulse-like (:mod:`cuetrack.cues.impulse_noise`); the
@@ -974,9 +1031,17 @@ class Tracker:
         what the refinement did. A refinement that loses the object from every view keeps the
         given pose.
         """
+        if not isinstance(pose, Pose):
+            raise InputError(f"expected a Pose, got {type(pose).__name__}")
+        self.model.tree.check_angles(pose.joint_angles)
+        self.cameras = list(self.input_cameras)
+        images = self._check_images(images)  # as given
+        scales = self._choose_working_cameras(images, pose)
         images = self._condition(self._check_images(images), None)
         self._renders = self._check_pose(pose)
         diagnostics: dict = {"frame": frame}
+        if any(scale != 1 for scale in scales):
+            diagnostics["working_scale"] = scales
         if self.model is not self.source_model:
             diagnostics["model_simplified"] = {
                 "faces": len(self.model.faces), "vertices": len(self.model.vertices),
@@ -1008,7 +1073,7 @@ class Tracker:
             for c, render in enumerate(self._renders):
                 appearance.initialise(c, compared[c], render.vertices_pixels,
                                       self._modelled_visible(render), mask=render.mask, roi=render.roi)
-        return FrameResult(frame, pose, "initial", diagnostics, self._renders)
+        return FrameResult(frame, pose, "initial", diagnostics, self._renders_for_result(pose, self._renders))
 
     def _refine_initial_pose(self, images, pose: Pose) -> tuple[Pose, dict]:
         """:func:`refine_initial_pose` of ``pose``: the pose to start from (the given one if the
@@ -1052,7 +1117,9 @@ class Tracker:
         self._previous_images = images
         self._previous_grey = grey
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]
-        return FrameResult(frame, pose, "initial", {"frame": frame, "status": "reset"}, renders)
+        return FrameResult(
+            frame, pose, "initial", {"frame": frame, "status": "reset"}, self._renders_for_result(pose, renders)
+        )
 
     def _learn_region_densities(self, renders: list[TrackingRender], images, grey) -> None:
         """Forget the region cues' densities and learn them anew at a known pose's silhouettes,
@@ -1367,7 +1434,7 @@ class Tracker:
         self._previous_u8 = grey_u8
         self._renders = renders
         self._track_boxes(renders)
-        return FrameResult(self.frame, pose, status, diagnostics, renders)
+        return FrameResult(self.frame, pose, status, diagnostics, self._renders_for_result(pose, renders))
 
     def _refinement_rounds(
         self, pose, renders, flow_corrs, sift_corrs, region_step, occluded_full, region_diag, diagnostics,
@@ -1611,7 +1678,8 @@ class Tracker:
         """Account for an unusable frame: keep the pose, flag it (the next step uses the last good images)."""
         self.frame += 1
         self._last_motion = None
-        return FrameResult(self.frame, self.pose, "bad_frame", {"frame": self.frame, "status": "bad_frame", "reason": reason}, self._renders or [])
+        renders = self._renders_for_result(self.pose, self._renders) if self._renders else []
+        return FrameResult(self.frame, self.pose, "bad_frame", {"frame": self.frame, "status": "bad_frame", "reason": reason}, renders)
 
     # -- cues -----------------------------------------------------------------------------
     def _vertex_arrays(self):
