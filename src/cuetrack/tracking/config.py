@@ -520,7 +520,13 @@ class TrackerConfig:
         mm from M3T's result, region only 17.2 deg / 117 mm -> 3.9 deg / 36.5 mm. A threshold
         of 140 px did as well at half size (131 failed frames, the noisy variants and the tea
         box upsampled too) but upsampled the 100 px teapot at full size, 63 -> 70 failed
-        frames (its occlusion variant 13 -> 18). Without it, nothing
+        frames (its occlusion variant 13 -> 18). ``cuetrack bench --suite paper --quick``
+        (320x240, 12-20 frames, rigid experiments; the noisy ones not upsampled), as given ->
+        100 px: Table I sigma = 0, region only lost at frame 15 -> tracked (1.16 deg), all cues
+        0.52 / 1.32 -> 0.49 deg / 1.23 mm; occluders with detection 1.45 deg / 1.79 mm -> 0.94
+        / 0.46, without 2.07 / 2.26 -> 1.21 / 0.79; Fig. 5 (teabox-fast), all cues 0.36 / 0.74
+        -> 0.39 / 1.28, SIFT alone 1.09 / 1.37 -> 0.34 / 0.48; the turntables mixed, teapot
+        1.18 / 1.06 -> 1.32 / 1.59 and car 0.66 / 1.76 -> 0.55 / 2.67. Without it, nothing
         that only changes the pixel parameters at the given size helped at half size (failed
         frames of the development set, 191 as given): ``region_window_range_px`` (2, 24), so
         that rho follows the silhouette below 80 px, 192; ``flow_boundary_margin_px`` and
