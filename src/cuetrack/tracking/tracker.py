@@ -978,13 +978,16 @@ class Tracker:
         return scales
 
     def _renders_for_result(self, pose: Pose, renders: list[TrackingRender]) -> list[TrackingRender]:
-        """A result's renders in the given cameras' pixels (overlays draw them on the images)."""
+        """A result's renders in the given cameras' pixels (overlays draw them on the images):
+        the working renders where a camera is kept as given, rendered again where it is not."""
         if all(a is b for a, b in zip(self.cameras, self.input_cameras)):
             return renders
         margin = self.config.roi_margin_px
-        return self._map(
-            lambda camera: render_tracking(self.model, pose, camera, margin=margin), self.input_cameras
-        )
+
+        def given(camera, working, render):
+            return render if working is camera else render_tracking(self.model, pose, camera, margin=margin)
+
+        return self._map(given, self.input_cameras, self.cameras, renders)
 
     def _condition(self, images: list[np.ndarray], diagnostics: dict | None) -> list[np.ndarray]:
         """Clean frames whose noise is impulse-like (:mod:`cuetrack.cues.impulse_noise`); the
@@ -1000,11 +1003,14 @@ class Tracker:
         margin = self.config.roi_margin_px
         return self._map(lambda camera: render_tracking(self.model, pose, camera, margin=margin), self.cameras)
 
-    def _check_pose(self, pose: Pose) -> list[TrackingRender]:
-        """Validate an initial pose; returns its renders."""
+    def _check_pose_value(self, pose) -> None:
         if not isinstance(pose, Pose):
             raise InputError(f"expected a Pose, got {type(pose).__name__}")
         self.model.tree.check_angles(pose.joint_angles)
+
+    def _check_pose(self, pose: Pose) -> list[TrackingRender]:
+        """Validate an initial pose; returns its renders."""
+        self._check_pose_value(pose)
         world2object = np.linalg.inv(pose.object2world)
         low, high = self.model.vertices.min(axis=0), self.model.vertices.max(axis=0)
         for camera in self.cameras:
@@ -1031,9 +1037,7 @@ class Tracker:
         what the refinement did. A refinement that loses the object from every view keeps the
         given pose.
         """
-        if not isinstance(pose, Pose):
-            raise InputError(f"expected a Pose, got {type(pose).__name__}")
-        self.model.tree.check_angles(pose.joint_angles)
+        self._check_pose_value(pose)
         self.cameras = list(self.input_cameras)
         images = self._check_images(images)  # as given
         scales = self._choose_working_cameras(images, pose)
