@@ -539,10 +539,10 @@ def test_articulated_defaults_apply_to_bodies_only(running_track):
     rigid = Tracker(occluder_box(), [camera], config)
     render = render_tracking(scene.target.model, scene.target.poses[0], camera, compute_sdf=False)
     assert body._motion_factor() == 0.75 and rigid._motion_factor() == 0.25
-    assert body._region_config(render).prior_relative_curvature
-    assert not rigid._region_config(render).prior_relative_curvature
-    assert body._region_config(render).min_part_width_px == config.articulated_min_part_width_px > 0
-    assert rigid._region_config(render).min_part_width_px == config.region.min_part_width_px == 0
+    assert body._region_config(0, render).prior_relative_curvature
+    assert not rigid._region_config(0, render).prior_relative_curvature
+    assert body._region_config(0, render).min_part_width_px == config.articulated_min_part_width_px > 0
+    assert rigid._region_config(0, render).min_part_width_px == config.region.min_part_width_px == 0
     # bodies keep the level set whatever region.method says, unless asked
     lines = dataclasses.replace(config, region=dataclasses.replace(config.region, method="lines"))
     assert TrackerConfig().region_for_silhouette(900, True).method == "level_set"

@@ -56,6 +56,10 @@ def test_finds_an_occluder_of_the_surroundings_colours_and_nothing_without_it():
     noisy = np.clip(occluded + 50 * np.random.default_rng(3).standard_normal(occluded.shape), 0, 255)
     assert detector.detect(0, noisy, mask, ROI) is None
     assert detector.detect(0, noisy.astype(np.float32), mask, ROI) is None
+    # a known noise level replaces the estimate (an enlarged image hides its noise from it)
+    assert detector.detect(0, occluded, mask, ROI, noise_level=50.0) is None
+    assert detector.detect(0, occluded, mask, ROI, noise_level=1.0).sum() == found.sum()
+    assert detector.detect_and_learn(0, occluded, mask, ROI, noise_level=50.0) is None
 
 
 def test_thin_object_is_not_taken_for_its_surroundings():

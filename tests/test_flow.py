@@ -838,5 +838,23 @@ def test_smoothness_weight_ramps_with_the_noise_level(translation_pair):
     assert shrunk.smoothness_weight == pytest.approx(expected, rel=0.02)
     with pytest.raises(ConfigError, match="clean_smoothness_weight"):
         FlowConfig(clean_smoothness_weight=0.0)
+
+
+def test_a_known_noise_level_sets_the_presmoothing_and_the_weight(translation_pair):
+    # frames enlarged by interpolation hide their noise from the estimate: a known level is
+    # taken instead, for α and the pre-smoothing
+    image0, image1, _ = translation_pair
+    mask = disc(40)
+    ramp = FlowConfig(smoothness_weight=200.0, clean_smoothness_weight=100.0, denoise_per_grey_level=0.07)
+    known = compute_flow(image0, image1, mask=mask, config=replace(ramp, noise_level=20.0))
+    assert known.smoothness_weight == 200.0
+    same = compute_flow(image0, image1, mask=mask,
+                        config=FlowConfig(smoothness_weight=200.0, presmoothing_sigma=0.07 * 20.0))
+    np.testing.assert_allclose(known.flow, same.flow, atol=1e-9)
+    shrunk = compute_flow(image0, image1, mask=mask, config=replace(ramp, noise_level=20.0, max_mask_pixels=1000))
+    assert shrunk.smoothness_weight == 200.0
+    for bad in (-1.0, float("inf")):
+        with pytest.raises(ConfigError, match="noise_level"):
+            FlowConfig(noise_level=bad)
     with pytest.raises(ConfigError, match="smoothness_noise_level"):
         FlowConfig(clean_smoothness_weight=100.0, smoothness_noise_level=-1.0)

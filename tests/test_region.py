@@ -683,6 +683,30 @@ def test_denoised_features_of_a_region_are_those_of_a_larger_region(rng):
         RegionConfig(denoise_per_grey_level=-0.1)
 
 
+def test_a_known_noise_level_replaces_the_estimate(rng):
+    # an image enlarged by interpolation hides its noise from the estimate; a known level is
+    # used instead, for the pre-smoothing as for an image that shows it
+    from cuetrack.cues.region import denoise_sigma
+
+    noisy = np.clip(128 + rng.normal(0, 30, (60, 80)), 0, 255).astype(np.float32)
+    enlarged = cv2.resize(noisy, None, fx=2.5, fy=2.5, interpolation=cv2.INTER_CUBIC)
+    assert estimate_noise_level(enlarged) < 0.5 * estimate_noise_level(noisy)
+    config = RegionConfig(denoise_per_grey_level=0.02, max_denoise_sigma=2.5)
+    roi = (20, 20, 180, 130)
+    assert denoise_sigma(enlarged, roi, config) < 0.6
+    known = dataclasses.replace(config, noise_level=30.0)
+    assert denoise_sigma(enlarged, roi, known) == pytest.approx(0.6)
+    assert denoise_sigma(enlarged, roi, dataclasses.replace(known, noise_level=500.0)) == 2.5
+    blurred = cv2.GaussianBlur(enlarged, (0, 0), 0.6)
+    plain = dataclasses.replace(config, denoise_per_grey_level=0.0)
+    np.testing.assert_allclose(
+        image_features(enlarged, roi, known), image_features(blurred, roi, plain), rtol=0, atol=1e-3
+    )
+    for bad in (-1.0, float("nan"), "loud"):
+        with pytest.raises(ConfigError, match="noise_level"):
+            RegionConfig(noise_level=bad)
+
+
 # --------------------------------------------------------------------------- contour lines
 
 

@@ -213,11 +213,48 @@ def test_a_small_object_is_tracked_on_upsampled_images(teabox):
         tracker = Tracker(model, cameras, kept)
         assert "working_scale" not in tracker.start(sequence.images(0), sequence.initial_pose).diagnostics
         assert all(a is b for a, b in zip(tracker.cameras, cameras))
-    # noisy images are not upsampled (the cues' noise-adaptive smoothing reads the given pixels)
+    from cuetrack.cues.noise_level import estimate_noise_level
+
+    # noisy images: upsampled, the noise level measured as given (interpolation hides it from
+    # the cues' estimate) and the cues' smoothing radii scaled to the working pixels
     rng = np.random.default_rng(0)
-    noisy = [np.clip(im + rng.normal(0, 20, im.shape), 0, 255).astype(np.uint8) for im in sequence.images(0)]
+
+    def noisy(frame, sigma=20.0):
+        return [np.clip(im + rng.normal(0, sigma, im.shape), 0, 255).astype(np.uint8) for im in sequence.images(frame)]
+
     tracker = Tracker(model, cameras, config)
-    assert "working_scale" not in tracker.start(noisy, sequence.initial_pose).diagnostics
+    first = noisy(0)
+    tracker.start(first, sequence.initial_pose)
+    scale = tracker._scales[0]
+    assert scale == pytest.approx(2 * size / sizes[0], abs=1e-3)
+    for frame in (1, 2):
+        result = tracker.step(noisy(frame))
+        rot, trans = pose_error(result.pose, gt[frame])
+        # measured 0.24 / 0.26 deg, 1.0 / 0.2 mm (as given: 0.80 / 1.25 deg, 2.2 / 0.9 mm)
+        assert result.status == "ok" and rot < 1.0 and trans < 0.003
+    assert tracker._input_noise[0] == pytest.approx(20.0, rel=0.15)
+    render = tracker._renders[0]
+    working = tracker._working_images(noisy(3), tracker._renders, None)[0]
+    assert estimate_noise_level(working, render.roi) < 0.6 * tracker._input_noise[0]
+    region = tracker._region_config(0, render)
+    assert region.noise_level == tracker._input_noise[0]
+    assert region.denoise_per_grey_level == pytest.approx(scale * config.region.denoise_per_grey_level)
+    assert region.max_denoise_sigma == pytest.approx(scale * config.region.max_denoise_sigma)
+    flow = tracker._in_working_pixels(0, config.flow)
+    assert flow.noise_level == tracker._input_noise[0]
+    assert flow.max_denoise_sigma == pytest.approx(scale * config.flow.max_denoise_sigma)
+    # impulse noise, median-filtered at the given size, is not (teapot turntable at 320x240 with
+    # half the pixels replaced, 60 frames: 11.3 deg as given, 22.5 deg upsampled)
+    impulses = []
+    for im in sequence.images(0):
+        im = im.copy()
+        hit = rng.random(im.shape[:2]) < 0.3
+        im[hit] = rng.integers(0, 256, (int(hit.sum()),) + im.shape[2:])
+        impulses.append(im)
+    tracker = Tracker(model, cameras, config)
+    assert "working_scale" not in tracker.start(impulses, sequence.initial_pose).diagnostics
+    assert tracker._input_noise == [None] * len(cameras)
+    assert tracker._in_working_pixels(0, config.flow) is config.flow
 
 
 def test_missing_frame_mid_sequence_warns_and_keeps_run(teabox, tmp_path, capsys):
@@ -403,10 +440,10 @@ def test_arbitration_prefers_the_pose_the_new_image_shows(teabox):
     gt = sequence.gt_poses
     tracker = Tracker(sequence.model, list(sequence.cameras), TrackerConfig())
     tracker.start(sequence.images(0), gt[0])
-    moved = tracker._check_images(sequence.images(1))
+    moved = tracker._working_images(sequence.images(1), tracker._renders, None)
     assert tracker._explains_image_better(gt[1], moved, [to_grey(im) for im in moved])
     # the object did not move (frame 0 again): the same candidate is worse than the last pose
-    still = tracker._check_images(sequence.images(0))
+    still = tracker._working_images(sequence.images(0), tracker._renders, None)
     assert not tracker._explains_image_better(gt[1], still, [to_grey(im) for im in still])
 
 

@@ -139,26 +139,30 @@ class ColourOcclusion:
             self._object[camera] = (1.0 - rate) * old + rate * current
         self._channels[camera] = channels
 
-    def detect_and_learn(self, camera: int, image, mask: np.ndarray, roi, hidden: np.ndarray | None = None):
+    def detect_and_learn(self, camera: int, image, mask: np.ndarray, roi, hidden: np.ndarray | None = None,
+                         noise_level: float | None = None):
         """:meth:`detect`, then :meth:`learn` from the pixels neither ``hidden`` (found occluded
         otherwise) nor found here; the image is binned once. Returns what :meth:`detect` does."""
         index, channels = self._crop_index(image, roi)
-        found = self._detect(camera, image, mask, roi, index, channels)
+        found = self._detect(camera, image, mask, roi, index, channels, noise_level)
         occluded = hidden if found is None else (found if hidden is None else hidden | found)
         self._learn(camera, index, channels, mask, occluded)
         return found
 
-    def detect(self, camera: int, image, mask: np.ndarray, roi) -> np.ndarray | None:
+    def detect(self, camera: int, image, mask: np.ndarray, roi, noise_level: float | None = None) -> np.ndarray | None:
         """ROI-sized bool map of the silhouette pixels whose colour is the surroundings', or
         None before the first :meth:`learn`, where the ROI has no surroundings, and where the
-        ROI's noise level is above ``max_noise_level``."""
-        return self._detect(camera, image, mask, roi)
+        ROI's noise level (``noise_level`` where known, as for an image enlarged by
+        interpolation, which hides its noise from the estimate) is above ``max_noise_level``."""
+        return self._detect(camera, image, mask, roi, noise_level=noise_level)
 
-    def _detect(self, camera, image, mask, roi, index=None, channels=None):
+    def _detect(self, camera, image, mask, roi, index=None, channels=None, noise_level=None):
         object_hist = self._object.get(camera)
         if object_hist is None or not mask.any() or mask.all():
             return None
-        if estimate_noise_level(image, roi) > self.config.max_noise_level:
+        if noise_level is None:
+            noise_level = estimate_noise_level(image, roi)
+        if noise_level > self.config.max_noise_level:
             return None
         if index is None:
             index, channels = self._crop_index(image, roi)

@@ -152,6 +152,10 @@ class FlowConfig:
         in :class:`~cuetrack.tracking.config.TrackerConfig`). Not in the paper.
     max_denoise_sigma : float
         Upper bound of that noise-adaptive pre-smoothing, pixels; default 3.
+    noise_level : float or None
+        The frames' noise level, grey values, where it is known; it then replaces the estimate
+        for the pre-smoothing and α (an image enlarged by interpolation hides its noise from
+        the estimate). None, the default, measures it. Not in the paper.
     interpolation : {"bicubic", "bilinear"}
         Interpolation of the backward warp of the second image and its derivatives. Default
         "bicubic" (Catmull-Rom); bilinear doubles the error of a sub-pixel translation.
@@ -312,6 +316,7 @@ class FlowConfig:
     presmoothing_sigma: float = 0.8
     denoise_per_grey_level: float = 0.0
     max_denoise_sigma: float = 3.0
+    noise_level: float | None = None
     interpolation: str = "bicubic"
     warp_second_derivatives: bool = False
     roi_margin: int = 4
@@ -367,6 +372,11 @@ class FlowConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a finite value >= 0 for `{name}`, got {value!r}")
+        if self.noise_level is not None and not (
+            isinstance(self.noise_level, (int, float)) and math.isfinite(self.noise_level)
+            and self.noise_level >= 0
+        ):
+            raise ConfigError(f"expected None or a finite value >= 0 for `noise_level`, got {self.noise_level!r}")
         value = self.texture_weight_sigma
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
             raise ConfigError(f"expected a finite value > 0 for `texture_weight_sigma`, got {value!r}")
@@ -827,8 +837,10 @@ def compute_flow(
     grey0 = to_grey(np.asarray(image0)[sy0:sy1, sx0:sx1], "image0")
     grey1 = to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1")
     # noise level of the whole search window: a thin part's region of interest is mostly edges
-    noise = 0.0
-    if config.denoise_per_grey_level > 0 or config.clean_smoothness_weight is not None:
+    noise = 0.0 if config.noise_level is None else float(config.noise_level)
+    if config.noise_level is None and (
+        config.denoise_per_grey_level > 0 or config.clean_smoothness_weight is not None
+    ):
         noise = estimate_noise_level(grey0)
     alpha = config.smoothness_for_noise(noise)
     adaptive = min(config.denoise_per_grey_level * noise, config.max_denoise_sigma)
@@ -1032,7 +1044,8 @@ def _compute_flow_shrunk(
     # estimate would take for noise
     alpha = config.smoothness_weight
     if config.clean_smoothness_weight is not None:
-        alpha = config.smoothness_for_noise(estimate_noise_level(grey0_full))
+        noise = config.noise_level
+        alpha = config.smoothness_for_noise(estimate_noise_level(grey0_full) if noise is None else noise)
     grey0 = shrink(grey0_full)
     grey1 = shrink(to_grey(np.asarray(image1)[sy0:sy1, sx0:sx1], "image1"))
     mask_crop = np.zeros((crop_h, crop_w), np.uint8)
@@ -1065,6 +1078,7 @@ def _compute_flow_shrunk(
             max_mask_pixels=0,
             smoothness_weight=alpha,
             clean_smoothness_weight=None,
+            noise_level=None,  # shrinking averages the noise: measure the shrunk frames
             # κ is in (grey value / pixel)²: the shrunk frames' gradients are steeper
             texture_weight_scale=config.texture_weight_scale / (fx * fy),
         ),

@@ -6,6 +6,12 @@ Eq. 12 scatter the segmented contour, and the data terms of Eq. 6 the flow. Both
 smooth their input in proportion to the noise level measured here
 (``RegionConfig.denoise_per_grey_level``, ``FlowConfig.denoise_per_grey_level``); clean images,
 whose level is about the quantisation step, are left as they are.
+
+An image enlarged by interpolation has its noise smoothed away in the estimate (bicubic
+upsampling by 2.8 takes σ = 22.5 to 0.7) though it still carries it, spread over several pixels.
+Both cues therefore take a known noise level in place of the estimate (``RegionConfig.noise_level``,
+``FlowConfig.noise_level``); the tracker measures it on the images as given and scales the
+smoothing radii by the upsampling (``TrackerConfig.small_object_size_px``).
 """
 
 from __future__ import annotations
@@ -52,11 +58,14 @@ def estimate_noise_level(image: np.ndarray, roi=None) -> float:
 
 
 def noise_adaptive_sigma(
-    image: np.ndarray, per_grey_level: float, max_sigma: float, roi=None
+    image: np.ndarray, per_grey_level: float, max_sigma: float, roi=None,
+    noise_level: float | None = None,
 ) -> float:
     """Pixels of Gaussian smoothing for an image: ``per_grey_level`` times its noise level
-    (:func:`estimate_noise_level` of ``roi``), at most ``max_sigma``; 0 when ``per_grey_level``
-    is 0 (no estimate is computed then)."""
+    (``noise_level`` where given, else :func:`estimate_noise_level` of ``roi``), at most
+    ``max_sigma``; 0 when ``per_grey_level`` is 0 (no estimate is computed then)."""
     if per_grey_level <= 0:
         return 0.0
-    return min(per_grey_level * estimate_noise_level(image, roi), max_sigma)
+    if noise_level is None:
+        noise_level = estimate_noise_level(image, roi)
+    return min(per_grey_level * noise_level, max_sigma)

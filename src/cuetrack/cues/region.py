@@ -131,6 +131,10 @@ class RegionConfig:
         default 0 (the tracker's default is in :class:`~cuetrack.tracking.config.TrackerConfig`).
     max_denoise_sigma : float
         Upper bound of that smoothing, pixels; default 2.5.
+    noise_level : float or None
+        The images' noise level, grey values, where it is known; it then replaces the estimate
+        (an image enlarged by interpolation hides its noise from the estimate). None, the
+        default, measures it. Not in the paper.
     matching : {"closest", "regularised"}
         Contour matching of Section IV-B: closest point (Eq. 14) or regularised (Eq. 15);
         default "regularised" (better on every measured case, see Notes).
@@ -218,6 +222,7 @@ class RegionConfig:
     initial_density_margin: float = 0.0
     denoise_per_grey_level: float = 0.0
     max_denoise_sigma: float = 2.5
+    noise_level: float | None = None
     matching: str = "regularised"
     max_match_distance: float = 20.0
     min_part_width_px: float = 0.0
@@ -257,6 +262,11 @@ class RegionConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ConfigError(f"expected a finite number >= 0 for `{name}`, got {value!r}")
+        if self.noise_level is not None and not (
+            isinstance(self.noise_level, (int, float)) and math.isfinite(self.noise_level)
+            and self.noise_level >= 0
+        ):
+            raise ConfigError(f"expected None or a finite number >= 0 for `noise_level`, got {self.noise_level!r}")
         for name, low in (
             ("num_iter", 0),
             ("num_iter_previous", 0),
@@ -378,7 +388,7 @@ def image_features(image: np.ndarray, roi, config: RegionConfig) -> np.ndarray:
         ``(x0, y0, x1, y1)``, end exclusive, inside the image.
     config : RegionConfig
         Uses ``color_space``, ``texture``, ``texture_sigma``, ``denoise_per_grey_level``
-        (the noise level is that of ``roi``) and ``max_denoise_sigma``.
+        (the noise level is ``noise_level``, or that of ``roi``) and ``max_denoise_sigma``.
 
     Returns
     -------
@@ -434,7 +444,7 @@ def denoise_sigma(image: np.ndarray, roi, config: RegionConfig) -> float:
     """Pixels of Gaussian pre-smoothing for the features of ``roi`` (0: none), from
     ``config.denoise_per_grey_level`` and the noise level of the region."""
     sigma = noise_adaptive_sigma(
-        image, config.denoise_per_grey_level, config.max_denoise_sigma, roi
+        image, config.denoise_per_grey_level, config.max_denoise_sigma, roi, config.noise_level
     )
     return sigma if sigma >= _MIN_DENOISE_SIGMA else 0.0
 

@@ -36,7 +36,8 @@ _LOWER_BOUNDS = {
     "outlier_threshold_px": 0.0, "region_window_relative": 0.0,
     "occlusion_contour_margin_px": 0.0, "num_threads": 0, "lost_agreement_threshold": 0.0,
     "refinement_keep_best_min_rounds": 0, "refinement_keep_best_long_rounds": 0, "max_faces": 0,
-    "small_object_size_px": 0.0, "small_object_max_upsample": 1.0, "small_object_max_noise": 0.0,
+    "small_object_size_px": 0.0, "small_object_max_upsample": 1.0,
+    "small_object_max_noise": 0.0,
 }
 _EXCLUSIVE_BOUNDS = ("refinement_tol", "outlier_threshold_px")
 _UPPER_BOUNDS = {"lost_agreement_threshold": 1.0}
@@ -511,9 +512,10 @@ class TrackerConfig:
         36-95 px across), failed frames over S = 1-4, as given -> 100 px: development objects
         191 -> 135 (occlusion variant 126 -> 82, regular and dynamic light 21 -> 9, the teapot
         112 -> 74; the 95 px tea box, below the smallest factor, as given), held-out objects
-        461 -> 361 (the banana 174 -> 132, the bottle 203 -> 161); the noisy variants, not
-        upsampled (``small_object_max_noise``), unchanged. At full size (640x512, only the 72
-        px banana is upsampled): development set unchanged, 63, held-out objects 186 -> 183.
+        461 -> 361 (the banana 174 -> 132, the bottle 203 -> 161), both with the noisy variants
+        kept as given; upsampled too (``small_object_max_noise``), 119 and 295. At full size
+        (640x512, only the 72 px banana is upsampled): development set unchanged, 63, held-out
+        objects 186 -> 183, 170 with the noisy variant.
         Factors below 1.25 are not applied: they only resample the images, and the 99.8 px
         teapot, upsampled by 1.002, lost 13 more frames (63 -> 76). M3T's real frames
         (``bench_real_m3t.py``, the 46 px prism): all cues 1.9 deg / 5.0 mm -> 0.47 deg / 2.1
@@ -521,7 +523,7 @@ class TrackerConfig:
         of 140 px did as well at half size (131 failed frames, the noisy variants and the tea
         box upsampled too) but upsampled the 100 px teapot at full size, 63 -> 70 failed
         frames (its occlusion variant 13 -> 18). ``cuetrack bench --suite paper --quick``
-        (320x240, 12-20 frames, rigid experiments; the noisy ones not upsampled), as given ->
+        (320x240, 12-20 frames, rigid experiments, the noisy ones kept as given), as given ->
         100 px: Table I sigma = 0, region only lost at frame 15 -> tracked (1.16 deg), all cues
         0.52 / 1.32 -> 0.49 deg / 1.23 mm; occluders with detection 1.45 deg / 1.79 mm -> 0.94
         / 0.46, without 2.07 / 2.26 -> 1.21 / 0.79; Fig. 5 (teabox-fast), all cues 0.36 / 0.74
@@ -535,16 +537,35 @@ class TrackerConfig:
         is about that of an object of the threshold's size: median ms per frame of the
         half-size runs (all cues, one camera, two runs at a time) 75 -> 93-107 (development) and
         74 -> 106 (held-out objects), 129 at 140 px. Bodies keep their cameras as given (not
-        measured).
+        measured). Interpolation hides an image's noise from the cues' own estimates (bicubic
+        by 2.8: 22.5 -> 0.7 grey values), so on an upsampled camera the region and flow cues
+        and the colour occlusion test take the noise level measured on the image as given, in
+        the last frame's region of interest scaled back (``RegionConfig.noise_level``,
+        ``FlowConfig.noise_level``), and the noise-adaptive smoothing radii are scaled by the
+        factor; frames with impulse noise, median-filtered at the given size, are never
+        upsampled (teapot turntable at 320x240, half the pixels replaced, 60 frames, all cues:
+        11.3 deg as given, 22.5 deg upsampled).
     small_object_max_upsample : float
         Largest upsampling factor of ``small_object_size_px``; default 3.
     small_object_max_noise : float
         Images whose noise level at the start (in the object's region, grey values;
         :func:`~cuetrack.cues.noise_level.estimate_noise_level`) is above this are not
-        upsampled: interpolation
-        smooths the noise, and the region and flow cues, which smooth their input in
-        proportion to the noise they measure, would then see a clean image. Default 5 (clean
-        renders read 0.2-0.7; the RBOT-style noisy variant 22).
+        upsampled. Default 40: up to it upsampling helped everywhere measured, beyond it the
+        results are mixed. RBOT-style noisy variant (the noise reads 22.5) at half size, failed
+        frames over S = 1-4, as given -> upsampled: development objects 44 -> 22, held-out
+        objects 209 -> 133 (at full size the 72 px banana 30 -> 13); puncher-noise (Fig. 7)
+        at 320x240 with noise σ = 30 (reads 29.4), region + flow, 19 frames: 3.40 -> 1.78 deg
+        mean. Beyond: the same with σ = 45 (reads 43.0) 2.97 deg / 2.35 mm -> 7.25 deg / 33.7
+        mm, with σ = 60 3.99 / 3.54 -> 4.04 / 17.2; ``cuetrack bench --suite paper --quick``,
+        Table I (stereo-noise, the noise reads 17.5 / 32.6 / 46.7 / 58.6 at σ = 20 / 40 /
+        60 / 80), all cues, mean rotation error 0.50 / 0.66 / 1.03 / 1.14 -> 0.29 / 0.56 /
+        0.70 / 1.79 deg, region only 1.70 / 1.74 / 1.84 / 2.42 -> 0.53 / 0.71 / 0.77 / 0.99.
+        Tried at σ = 45-60 and not adopted: rho's bounds (``region_window_range_px``) and the
+        translation search's template (``flow_translation_search``) in the given pixels
+        (puncher σ = 45 -> 1.88 deg / 2.0 mm, σ = 60 -> 2.34 / 3.05, Table I all cues 0.80 /
+        1.07 deg at σ = 60 / 80), which cost the RBOT-style noisy variants more (half size,
+        held-out objects 295 -> 327 failed frames, the bottle's noisy variant 75 -> 104;
+        either alone 323 and 309).
     impulse_noise : ImpulseNoiseConfig
         Not in the paper: frames whose noise is impulse-like (a fraction of the pixels replaced
         by random values, paper Figs. 10-11) are median-filtered before every cue
@@ -725,7 +746,7 @@ class TrackerConfig:
     num_threads: int = 0
     small_object_size_px: float = 100.0
     small_object_max_upsample: float = 3.0
-    small_object_max_noise: float = 5.0
+    small_object_max_noise: float = 40.0
     lost_agreement_threshold: float = 0.9
     lost_if_unconverged: bool = True
     refinement_keep_best_min_rounds: int = 3

@@ -682,8 +682,11 @@ mm, a 3 mm bias away from the camera that builds up over the run, though one ste
 true pose the refinement ends 0.0 mm off in depth). Tracking the half-size images upsampled
 back to full size recovers much of it, so the loss is in the pixel scale of the cues rather than
 in the images' information; cameras that see the object smaller than 100 px at the start are
-therefore upsampled (bicubic), noisy ones excepted. The config entry has the numbers; nothing
-tried at the given size came near (it lists what). Why the solver's objective was not the
+therefore upsampled (bicubic), except under heavy or impulse noise. Interpolation hides the
+noise from the cues' own estimates, so they take the level measured on the images as given and
+smooth by radii scaled to the working pixels (:meth:`_in_working_pixels`); with that the noisy
+variants gain too (half size: 44 -> 22 and 209 -> 133 failed frames). The config entries have the numbers; nothing tried at the
+given size came near (they list what). Why the solver's objective was not the
 cause of the banana's depth lag under noise either: solving the prediction for the pixel
 reprojection error instead of Eq. (4)'s point-to-line distance, whose residuals shrink as a
 point nears the camera, left it as it was (6.5 -> 6.6 mm nearer the camera one step from the
@@ -873,6 +876,10 @@ class Tracker:
         # the cameras as given (the images' sizes); ``cameras`` are those the cues work in,
         # scaled up where the object is small (``small_object_size_px``, set in start())
         self.input_cameras = list(self.cameras)
+        # per camera: working pixels per given pixel, and the noise level of the frame as given
+        # where the working image is enlarged (None where it is not: the cues measure it)
+        self._scales = [1.0] * len(self.cameras)
+        self._input_noise: list[float | None] = [None] * len(self.cameras)
         self.config = config or TrackerConfig()
         self.source_model = model
         self.model = simplified_model(model, self.config.max_faces) if isinstance(model, Model) else model
@@ -940,37 +947,73 @@ class Tracker:
         return cues
 
     def _check_images(self, images) -> list[np.ndarray]:
-        """The images checked against the given cameras and resized to the working ones."""
+        """The images as arrays, checked against the given cameras."""
         if len(images) != len(self.cameras):
             raise InputError(f"expected {len(self.cameras)} images (one per camera), got {len(images)}")
         out = []
-        for camera, working, image in zip(self.input_cameras, self.cameras, images):
+        for camera, image in zip(self.input_cameras, images):
             image = np.asarray(image)
             if image.ndim not in (2, 3) or image.shape[:2] != (camera.height, camera.width):
                 raise InputError(
                     f"expected a {camera.width}x{camera.height} image for camera `{camera.name}`, "
                     f"got shape {image.shape}"
                 )
-            if (working.width, working.height) != (camera.width, camera.height):
+            out.append(image)
+        return out
+
+    def _working_images(self, images, renders, diagnostics: dict | None) -> list[np.ndarray]:
+        """Checked images as the cues take them: cleaned of impulse noise (:meth:`_condition`)
+        and resized to the working cameras, each enlarged one's noise level first measured as
+        given, in ``renders``' region of interest (working pixels) scaled back."""
+        images = self._condition(self._check_images(images), diagnostics)
+        out = []
+        for c, (working, image) in enumerate(zip(self.cameras, images)):
+            scale = self._scales[c]
+            self._input_noise[c] = None
+            if scale != 1:
+                roi = None
+                if renders[c].mask.any():
+                    x0, y0, x1, y1 = renders[c].roi
+                    roi = (math.floor(x0 / scale), math.floor(y0 / scale),
+                           math.ceil(x1 / scale), math.ceil(y1 / scale))
+                self._input_noise[c] = estimate_noise_level(image, roi)
                 image = cv2.resize(image, (working.width, working.height), interpolation=cv2.INTER_CUBIC)
             out.append(image)
         return out
 
+    def _in_working_pixels(self, c: int, config):
+        """A region or flow config for camera ``c``'s working images: where they are enlarged,
+        with the noise level measured as given and the noise-adaptive smoothing's radii scaled
+        by the enlargement (the noise is spread over that many more pixels)."""
+        scale = self._scales[c]
+        if scale == 1:
+            return config
+        noise = self._input_noise[c] if config.noise_level is None else config.noise_level
+        return replace(
+            config, noise_level=noise, denoise_per_grey_level=config.denoise_per_grey_level * scale,
+            max_denoise_sigma=config.max_denoise_sigma * scale,
+        )
+
     def _choose_working_cameras(self, images, pose: Pose) -> list[float]:
         """``small_object_size_px``: each camera scaled up where the object at ``pose`` is
-        smaller than that and its image is not noisy; returns the scales (1 where a camera is
-        kept as given)."""
+        smaller than that and its image has neither impulse noise nor more noise than
+        ``small_object_max_noise``; returns the scales (1 where a camera is kept as given), also
+        kept in ``_scales``."""
+        from cuetrack.cues.impulse_noise import median_kernel
+
         cfg = self.config
         self.cameras = list(self.input_cameras)
-        scales = [1.0] * len(self.cameras)
+        scales = self._scales = [1.0] * len(self.cameras)
         if cfg.small_object_size_px <= 0 or cfg.small_object_max_upsample <= 1 or self.model.is_articulated:
             return scales
         for c, camera in enumerate(self.input_cameras):
             render = render_tracking(self.model, pose, camera, compute_sdf=False)
             size = math.sqrt(np.count_nonzero(render.mask))
             scale = min(cfg.small_object_size_px / size, cfg.small_object_max_upsample) if size else 1.0
-            if scale >= _MIN_UPSAMPLE and (
-                estimate_noise_level(images[c], render.roi) <= cfg.small_object_max_noise
+            if (
+                scale >= _MIN_UPSAMPLE
+                and not median_kernel(images[c], cfg.impulse_noise)
+                and estimate_noise_level(images[c], render.roi) <= cfg.small_object_max_noise
             ):
                 width, height = round(camera.width * scale), round(camera.height * scale)
                 self.cameras[c] = camera.with_size(width, height)
@@ -1041,8 +1084,8 @@ class Tracker:
         self.cameras = list(self.input_cameras)
         images = self._check_images(images)  # as given
         scales = self._choose_working_cameras(images, pose)
-        images = self._condition(self._check_images(images), None)
         self._renders = self._check_pose(pose)
+        images = self._working_images(images, self._renders, None)
         diagnostics: dict = {"frame": frame}
         if any(scale != 1 for scale in scales):
             diagnostics["working_scale"] = scales
@@ -1107,8 +1150,8 @@ class Tracker:
         """
         if self.pose is None or self._occluded_vertices is None:
             return self.start(images, pose, frame)
-        images = self._condition(self._check_images(images), None)
         renders = self._check_pose(pose)
+        images = self._working_images(images, renders, None)
         grey = [to_grey(im) for im in images]
         self._learn_region_densities(renders, images, grey)
         if "occlusion" in self._cues:
@@ -1132,7 +1175,7 @@ class Tracker:
         for c, region in enumerate(self._cues.get("region", [])):
             region.reset()
             if renders[c].mask.any():
-                region.config = self._region_config(renders[c])
+                region.config = self._region_config(c, renders[c])
                 region.learn(c, region_images[c], renders[c])
 
     def _appearance_inputs(self, images, grey) -> list[np.ndarray]:
@@ -1159,7 +1202,8 @@ class Tracker:
             colour, found = self._colour_occlusion, 0
             if colour is not None and render.mask.any():
                 hidden = None if keep_map is None else keep_map == 0
-                by_colour = colour.detect_and_learn(c, colour_images[c], render.mask, render.roi, hidden)
+                by_colour = colour.detect_and_learn(c, colour_images[c], render.mask, render.roi, hidden,
+                                                    self._input_noise[c])
                 if by_colour is not None and by_colour.any():
                     keep_map = (~by_colour).astype(np.float32) if keep_map is None else keep_map * ~by_colour
                     found = int(by_colour.sum())
@@ -1194,7 +1238,7 @@ class Tracker:
         timings: dict[str, float] = {}
         diagnostics: dict = {"frame": self.frame + 1}
         t0 = time.perf_counter()
-        images = self._condition(self._check_images(images), diagnostics)
+        images = self._working_images(images, self._renders, diagnostics)
         grey = [to_grey(im) for im in images]
         grey_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in grey]  # SIFT now, frame t next time
         timings["input"] = 1e3 * (time.perf_counter() - t0)
@@ -1339,7 +1383,7 @@ class Tracker:
             def region_step(c, render):
                 if not render.mask.any():
                     return None
-                regions[c].config = self._region_config(render, moved)
+                regions[c].config = self._region_config(c, render, moved)
                 hidden = None
                 if cfg.occlusion_masks_segmentation and occluded_full is not None and occluded_full[c] is not None:
                     x0, y0, x1, y1 = render.roi
@@ -1721,6 +1765,7 @@ class Tracker:
                     flow_config = replace(flow_config, smoothness_weight=cfg.articulated_flow_smoothness)
             if about_start:
                 flow_config = replace(flow_config, smooth_about_initial=True)
+            flow_config = self._in_working_pixels(c, flow_config)
             if initial_flow is not None:
                 # Only the residual motion is left: a shallow pyramid keeps the coarse levels, where
                 # object and background mix, from pulling the good start away.
@@ -1846,15 +1891,15 @@ class Tracker:
         dx, dy = centroids[1] - centroids[0]
         return float(dx), float(dy)
 
-    def _region_config(self, render: TrackingRender, moved: bool = False):
-        """The region config for one render (window rho scaled to its silhouette); ``moved``:
-        the refinement starts at a pose the motion cues predicted, where
-        ``region_previous_densities="unmoved"`` leaves out the iterations with the previous
-        frame's densities."""
+    def _region_config(self, c: int, render: TrackingRender, moved: bool = False):
+        """The region config for camera ``c``'s render (window rho scaled to its silhouette, in
+        its working pixels); ``moved``: the refinement starts at a pose the motion cues
+        predicted, where ``region_previous_densities="unmoved"`` leaves out the iterations with
+        the previous frame's densities."""
         region = self.config.region_for_silhouette(int(np.count_nonzero(render.mask)), self.model.is_articulated)
         if moved and self.config.region_previous_densities == "unmoved" and region.num_iter_previous:
             region = replace(region, num_iter_previous=0)
-        return region
+        return self._in_working_pixels(c, region)
 
     def _occluded_pixels(self, renders: list[TrackingRender], images, colour_images) -> list[np.ndarray | None]:
         """Per camera, a full-image bool map of object pixels found occluded in ``renders`` (Eq. 9,
@@ -1872,7 +1917,7 @@ class Tracker:
             local = self._occlusion_weights(render, occluded) == 0 if occluded.any() else None
             colour = self._colour_occlusion
             if colour is not None:
-                by_colour = colour.detect(c, colour_images[c], render.mask, render.roi)
+                by_colour = colour.detect(c, colour_images[c], render.mask, render.roi, self._input_noise[c])
                 if by_colour is not None and by_colour.any():
                     local = by_colour if local is None else local | by_colour
             if local is None or not local.any():
