@@ -37,6 +37,10 @@ from cuetrack.tracking.tracker import Tracker, flow_groups, segment_parents
 SIZE = (160, 120)
 FRAMES = 7
 
+# tests that read the tracker's per-camera internals, or measure in the fixtures' own pixels,
+# keep the cameras as given (``small_object_size_px`` would upsample these small bodies)
+AS_GIVEN = {"small_object_size_px": 0.0}
+
 
 @pytest.fixture(scope="module")
 def running_folder(tmp_path_factory):
@@ -456,7 +460,7 @@ def test_grouped_flow_smooths_within_each_group(running_track, monkeypatch):
     monkeypatch.setattr(flow_module, "compute_flow", recording)
     scene, _ = running_track
     model, camera = scene.target.model, next(iter(scene.cameras))
-    config = dataclasses.replace(TrackerConfig().with_cues("flow"), articulated_flow_groups="chains")
+    config = dataclasses.replace(TrackerConfig().with_cues("flow"), articulated_flow_groups="chains", **AS_GIVEN)
     tracker = Tracker(model, [camera], config)
     tracker.start(render_frame(scene, 0).images[:1], scene.target.poses[0])
     result = tracker.step(render_frame(scene, 1).images[:1])
@@ -521,7 +525,7 @@ def test_seeded_group_flows_reach_a_fast_arm(running_fast_step):
     """Five 120 fps frames in one step (24 fps): an arm's own flow pyramid, cut short by its
     small ROI, misses most of the swing; started from the whole silhouette's flow it does not."""
     scene = running_fast_step
-    config = TrackerConfig().with_cues("flow")
+    config = dataclasses.replace(TrackerConfig().with_cues("flow"), **AS_GIVEN)
     seeded, motion = _arm_flow_error(scene, config, 5)
     alone, _ = _arm_flow_error(scene, dataclasses.replace(config, articulated_flow_group_seed=False), 5)
     # measured: true motion 14.5 px, seeded 3.5 px, alone 17.5 px
@@ -745,7 +749,7 @@ def test_tracker_chain_search_recovers_fast_limbs(running_fast_step):
     frame0, frame5 = render_frame(scene, 0).images[:2], render_frame(scene, 5).images[:2]
     errors, reports = {}, {}
     for search in (True, False):
-        config = dataclasses.replace(TrackerConfig(), articulated_chain_search=search)
+        config = dataclasses.replace(TrackerConfig(), articulated_chain_search=search, **AS_GIVEN)
         tracker = Tracker(model, cameras, config)
         tracker.start(frame0, truth[0])
         result = tracker.step(frame5)

@@ -495,7 +495,7 @@ class TrackerConfig:
         Threads over cameras for rendering, region, flow and SIFT (0: one per camera up to the
         number of cores; 1: sequential).
     small_object_size_px : float
-        Rigid models: a camera in which the object at the start pose is smaller than this
+        A camera in which the object at the start pose is smaller than this
         (square root of its silhouette's area, pixels) is tracked on its images upsampled
         (bicubic) by ``small_object_size_px / size``, at most ``small_object_max_upsample``,
         its intrinsics scaled to match (:meth:`Tracker.start`; the scale stays for the run, the
@@ -536,8 +536,12 @@ class TrackerConfig:
         ``region.curvature_weight`` 1, 185; ``region.prior_relative_curvature``, 194. The cost
         is about that of an object of the threshold's size: median ms per frame of the
         half-size runs (all cues, one camera, two runs at a time) 75 -> 93-107 (development) and
-        74 -> 106 (held-out objects), 129 at 140 px. Bodies keep their cameras as given (not
-        measured). Interpolation hides an image's noise from the cues' own estimates (bicubic
+        74 -> 106 (held-out objects), 129 at 140 px. Bodies too (``bench_table2.py --size
+        320x240 --frames 60``, all cues, the body 62-65 px in each of the 4 views, upsampled
+        1.6 times; mean knee and elbow error at 120 / 24 fps): running-4cam 1.34 / 1.37 ->
+        1.03 / 1.18 deg, joints 5.6 / 6.5 -> 4.9 / 5.4 mm, 0.9 -> 1.8 s per frame at 120 fps;
+        running-4cam-dark, a limb lost at frame 7 / 6 -> 54 / 5. At 640x480 the bodies are
+        123-135 px and kept as given. Interpolation hides an image's noise from the cues' own estimates (bicubic
         by 2.8: 22.5 -> 0.7 grey values), so on an upsampled camera the region and flow cues
         and the colour occlusion test take the noise level measured on the image as given, in
         the last frame's region of interest scaled back (``RegionConfig.noise_level``,

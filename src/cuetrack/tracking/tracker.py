@@ -1004,7 +1004,7 @@ class Tracker:
         cfg = self.config
         self.cameras = list(self.input_cameras)
         scales = self._scales = [1.0] * len(self.cameras)
-        if cfg.small_object_size_px <= 0 or cfg.small_object_max_upsample <= 1 or self.model.is_articulated:
+        if cfg.small_object_size_px <= 0 or cfg.small_object_max_upsample <= 1:
             return scales
         for c, camera in enumerate(self.input_cameras):
             render = render_tracking(self.model, pose, camera, compute_sdf=False)
