@@ -257,6 +257,17 @@ def test_a_small_object_is_tracked_on_upsampled_images(teabox):
     assert tracker._in_working_pixels(0, config.flow) is config.flow
 
 
+def test_a_run_says_when_it_tracks_on_upsampled_images(teabox, tmp_path, capsys):
+    sequence = open_sequence(teabox)  # the tea box is about 68 px across at 320x240
+    config = TrackerConfig().with_cues("region")
+    track_sequence(sequence, tmp_path / "run", config, frames=(0, 2), overlays=False, progress=True)
+    message = capsys.readouterr().err
+    assert "upsampled images (`cam0` 1.4" in message and "small_object_size_px=0" in message
+    as_given = dataclasses.replace(config, **AS_GIVEN)
+    track_sequence(sequence, tmp_path / "given", as_given, frames=(0, 2), overlays=False, progress=True)
+    assert "upsampled" not in capsys.readouterr().err
+
+
 def test_missing_frame_mid_sequence_warns_and_keeps_run(teabox, tmp_path, capsys):
     import shutil
 

@@ -188,6 +188,13 @@ def track_sequence(
         initial = gt[first] if first > 0 and gt and first in gt else sequence.initial_pose
         first_images = sequence.images(first)
         result = tracker.start(first_images, initial, frame=first)
+        scales = result.diagnostics.get("working_scale")
+        if progress and scales:
+            upsampled = ", ".join(
+                f"`{camera.name}` {scale:.2f}x" for camera, scale in zip(tracker.input_cameras, scales) if scale != 1
+            )
+            print(f"cuetrack: the object is under {tracker.config.small_object_size_px:g} px across; tracking on "
+                  f"upsampled images ({upsampled}; small_object_size_px=0 keeps them as given)", file=sys.stderr)
         _json_line(poses_file, pose_record(first, result.pose, joint_names))
         _json_line(diag_file, {"frame": first, "status": "initial"} | result.diagnostics)
         _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt,
