@@ -255,6 +255,9 @@ def test_a_small_object_is_tracked_on_upsampled_images(teabox):
     assert "working_scale" not in tracker.start(impulses, sequence.initial_pose).diagnostics
     assert tracker._input_noise == [None] * len(cameras)
     assert tracker._in_working_pixels(0, config.flow) is config.flow
+    # nor is noise above small_object_max_noise
+    louder = noisy(0, sigma=1.5 * config.small_object_max_noise)
+    assert "working_scale" not in Tracker(model, cameras, config).start(louder, sequence.initial_pose).diagnostics
 
 
 def test_a_run_says_when_it_tracks_on_upsampled_images(teabox, tmp_path, capsys):

@@ -36,8 +36,7 @@ _LOWER_BOUNDS = {
     "outlier_threshold_px": 0.0, "region_window_relative": 0.0,
     "occlusion_contour_margin_px": 0.0, "num_threads": 0, "lost_agreement_threshold": 0.0,
     "refinement_keep_best_min_rounds": 0, "refinement_keep_best_long_rounds": 0, "max_faces": 0,
-    "small_object_size_px": 0.0, "small_object_max_upsample": 1.0,
-    "small_object_max_noise": 0.0,
+    "small_object_size_px": 0.0, "small_object_max_upsample": 1.0, "small_object_max_noise": 0.0,
 }
 _EXCLUSIVE_BOUNDS = ("refinement_tol", "outlier_threshold_px")
 _UPPER_BOUNDS = {"lost_agreement_threshold": 1.0}
@@ -541,14 +540,14 @@ class TrackerConfig:
         1.6 times; mean knee and elbow error at 120 / 24 fps): running-4cam 1.34 / 1.37 ->
         1.03 / 1.18 deg, joints 5.6 / 6.5 -> 4.9 / 5.4 mm, 0.9 -> 1.8 s per frame at 120 fps;
         running-4cam-dark, a limb lost at frame 7 / 6 -> 54 / 5. At 640x480 the bodies are
-        123-135 px and kept as given. Interpolation hides an image's noise from the cues' own estimates (bicubic
-        by 2.8: 22.5 -> 0.7 grey values), so on an upsampled camera the region and flow cues
-        and the colour occlusion test take the noise level measured on the image as given, in
-        the last frame's region of interest scaled back (``RegionConfig.noise_level``,
-        ``FlowConfig.noise_level``), and the noise-adaptive smoothing radii are scaled by the
-        factor; frames with impulse noise, median-filtered at the given size, are never
-        upsampled (teapot turntable at 320x240, half the pixels replaced, 60 frames, all cues:
-        11.3 deg as given, 22.5 deg upsampled).
+        123-135 px and kept as given. Interpolation hides an image's noise from the cues' own
+        estimates (bicubic by 2.8: 22.5 -> 0.7 grey values), so on an upsampled camera the
+        region and flow cues and the colour occlusion test take the noise level measured on the
+        image as given, in the last frame's region of interest scaled back
+        (``RegionConfig.noise_level``, ``FlowConfig.noise_level``), and the noise-adaptive
+        smoothing radii are scaled by the factor; frames with impulse noise, median-filtered at
+        the given size, are never upsampled (teapot turntable at 320x240, half the pixels
+        replaced, 60 frames, all cues: 11.3 deg as given, 22.5 deg upsampled).
     small_object_max_upsample : float
         Largest upsampling factor of ``small_object_size_px``; default 3.
     small_object_max_noise : float
