@@ -685,12 +685,12 @@ in the images' information; cameras that see the object smaller than 100 px at t
 therefore upsampled (bicubic), except under heavy or impulse noise. Interpolation hides the
 noise from the cues' own estimates, so they take the level measured on the images as given and
 smooth by radii scaled to the working pixels (:meth:`_in_working_pixels`); with that the noisy
-variants gain too (half size: 44 -> 22 and 209 -> 133 failed frames). The config entries have the numbers; nothing tried at the
-given size came near (they list what). Why the solver's objective was not the
-cause of the banana's depth lag under noise either: solving the prediction for the pixel
-reprojection error instead of Eq. (4)'s point-to-line distance, whose residuals shrink as a
-point nears the camera, left it as it was (6.5 -> 6.6 mm nearer the camera one step from the
-true pose); so did solving it without SIFT (6.4 mm): the lag is in the flow.
+variants gain too (half size: 44 -> 22 and 209 -> 133 failed frames). The config entries have
+the numbers; nothing tried at the given size came near (they list what). Why the solver's
+objective was not the cause of the banana's depth lag under noise either: solving the prediction
+for the pixel reprojection error instead of Eq. (4)'s point-to-line distance, whose residuals
+shrink as a point nears the camera, left it as it was (6.5 -> 6.6 mm nearer the camera one step
+from the true pose); so did solving it without SIFT (6.4 mm): the lag is in the flow.
 
 Lost-track detector: a frame is flagged ``"lost"`` when the segmentation agrees with the
 projected silhouette by less than ``lost_agreement_threshold`` (IoU, the lowest over the
