@@ -494,3 +494,53 @@ def test_cache_serves_a_region_slightly_beyond_the_searched_one(scene):
     mask_far[y0 + 12 : y1 - 12, x0 + 40 : min(x1 + 40, SIZE)] = True
     fresh = cue.match(scene["image_t1"], image_t2, mask_far, key_t=1, key_t1=2)
     assert not fresh.stats["cache_hit"]
+
+
+def test_a_low_contrast_object_keeps_its_keypoints(scene):
+    # Lowe's contrast threshold is absolute: a dark, dull object (here its texture at a quarter
+    # of the contrast, grey spread 7) loses most keypoints to it. Scaled by the object's own
+    # spread below ``contrast_reference_std`` the dull object keeps most of its correct matches;
+    # objects of ordinary contrast keep the absolute threshold. Measured correct matches,
+    # absolute / relative: dull 0 / 208, as given (spread 28) 261 / 261.
+    from cuetrack.cues.sift import object_contrast_threshold
+
+    mask = scene["mask_t"]
+    mask_t1 = cv2.warpAffine(mask.astype(np.float32), scene["affine"], (SIZE, SIZE)) > 0.5
+    mean = float(scene["texture"].mean())
+
+    def pair(gain, level):
+        # the object's texture at `gain` times its contrast about grey `level`
+        t, t1 = scene["image_t"], scene["image_t1"]
+        a = np.where(mask, np.clip(level + gain * (t - mean), 0, 255), t)
+        b = np.where(mask_t1, np.clip(level + gain * (t1 - mean), 0, 255), t1)
+        return a.astype(np.float32), b.astype(np.float32)
+
+    absolute = SiftConfig(contrast_reference_std=0.0)
+    counts = {}
+    for contrast, (gain, level) in {"dull": (0.25, 40.0), "full": (1.0, mean)}.items():
+        a, b = pair(gain, level)
+        for name, config in (("absolute", absolute), ("relative", SiftConfig())):
+            matches = match_sift(a, b, mask, config=config)
+            moved = _apply(scene["affine"], matches.points_t)
+            error = np.linalg.norm(moved - matches.points_t1, axis=1)
+            counts[name, contrast] = int(np.count_nonzero(error < 1.0))
+    assert counts["absolute", "dull"] < 0.5 * counts["absolute", "full"]
+    assert counts["relative", "dull"] > 0.7 * counts["absolute", "full"]
+    assert counts["relative", "full"] == counts["absolute", "full"]
+    # the threshold itself: scaled by spread / 25 below a spread of 25, at least a quarter of it
+    roi = (0, 0, SIZE, SIZE)
+    full, _ = pair(1.0, mean)
+    half, _ = pair(0.5, mean)
+    assert 25 < float(full[mask].std()) < 40
+    assert object_contrast_threshold(full, roi, mask, SiftConfig()) == 0.04
+    spread = float(half[mask].std())
+    assert 10 < spread < 20
+    threshold = object_contrast_threshold(half, roi, mask, SiftConfig())
+    assert threshold == pytest.approx(0.04 * spread / 25.0)
+    flat = np.full((SIZE, SIZE), 30.0)
+    assert object_contrast_threshold(flat, roi, mask, SiftConfig()) == pytest.approx(0.01)
+    assert object_contrast_threshold(flat, roi, mask, absolute) == 0.04
+    for bad in ({"contrast_reference_std": -1.0}, {"contrast_reference_std": float("nan")},
+                {"min_contrast_factor": 0.0}, {"min_contrast_factor": 1.5}):
+        with pytest.raises(ConfigError):
+            SiftConfig(**bad)

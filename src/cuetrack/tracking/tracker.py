@@ -628,7 +628,18 @@ and the part left visible, its dark red base, has the background's colours. Nois
 after a 1 px blur): SIFT finds no match on the bottle (25 per frame on the clean variant) and
 the flow's confidence falls to a seventh, so the rotation about the bottle's axis, which only
 texture shows, drifts by about 0.3 deg per frame (most failures are 4-6 deg about that axis); a
-1-3 px blur before SIFT gave fewer consistent matches, not more. On the thin banana the
+1-3 px blur before SIFT gave fewer consistent matches, not more. One step from the true pose at
+S = 4 that rotation grows 1.3-1.6 deg per step (about 0 on clean frames): the flow falls short
+of the motion over the dark bottle (its x component 0.6 of 1.2 px short inside the true
+silhouette; 0.28 px on clean frames; unbiased on a textured synthetic disc), and so do KLT
+features (0.45 / 0.83 px short, clean / noisy). Not changed by the flow's alpha (100, 800), its
+denoising, boundary fade, gradient weight or epsilon, more warps, NLM denoising or a high-pass
+input; eroding the flow's domain halved the lag of a flow-only pair (2.02 -> 0.72 deg per
+frame) but tracked worse (23 -> 42 deg drift). On clean frames the bottle, whose grey values
+spread 15 levels (the other seven objects 37-60), lost every SIFT match in steps 24-36 at S =
+4: the detector's contrast threshold now scales with a dull object's spread
+(``SiftConfig.contrast_reference_std``; held-out objects 170 -> 154 failed frames, the bottle
+alone changing). On the thin banana the
 prediction is off in depth: one step from the true pose (frames 20-35 of the noisy variant, S =
 1) it starts the refinement 6.5 mm nearer the camera on average (1.2 mm on the clean variant)
 while the object moves 2.8 mm away per frame (tracked, the refinement runs 8.9 rounds per frame
