@@ -634,7 +634,7 @@ of the motion over the dark bottle (its x component 0.6 of 1.2 px short inside t
 silhouette; 0.28 px on clean frames; unbiased on a textured synthetic disc), and so do KLT
 features (0.45 / 0.83 px short, clean / noisy). Not changed by the flow's alpha (100, 800), its
 denoising, boundary fade, gradient weight or epsilon, more warps, NLM denoising or a high-pass
-input; eroding the flow's domain halved the lag of a flow-only pair (2.02 -> 0.72 deg per
+input; eroding the flow's domain cut the lag of a flow-only pair to a third (2.02 -> 0.72 deg per
 frame) but tracked worse (23 -> 42 deg drift). On clean frames the bottle, whose grey values
 spread 15 levels (the other seven objects 37-60), lost every SIFT match in steps 24-36 at S =
 4: the detector's contrast threshold now scales with a dull object's spread
