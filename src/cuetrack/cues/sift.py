@@ -125,19 +125,20 @@ class SiftConfig:
         pair at frame ``t``'s threshold (cached features of frame ``t`` at the pair before's).
         Defaults 25 grey levels and 0.25; 0 keeps the absolute threshold. The Fuze bottle of the
         RBOT-style held-out objects spreads 15 grey levels, the other seven objects 37-60: at
-        S=4 (regular variant, one step from the true pose) it lost every match in steps 24-36
-        and 2 of 24 steps failed (mean error 3.35 deg; absolute thresholds 0.02 / 0.01: 1 / 0
-        failed, 0.85 / 0.54 deg; this rule at reference 50, 0.012 there: 0 failed, 0.58 deg).
-        RBOT-style set, failed frames over S = 1-4: held-out objects 170 -> 154 (only the bottle
-        changes: 94.5 / 92.4 / 85.6 / 71.9 -> 95.9 / 93.4 / 87.1 / 78.2 % at S = 1-4),
-        development objects 63 -> 64; at half size 295 -> 272 and 119 -> 121. Reference 50
-        (Lowe's threshold for a typical natural image's spread) measured 156 / 64 at full size
-        and 260 / 116 at half size, but lowers the threshold on most of the paper suite's
-        objects (spread 30-45), where it was mixed (quick paper suite: waving-2cam 1.07 -> 1.18
-        deg, occluders 0.95 -> 0.88 deg); at 25 only the occluders' run without occlusion
-        detection changes there. On M3T's real shampoo bottle (spread about 20) all cues move it
-        0.28 deg / 2.4 mm -> 1.18 deg / 5.8 mm over frames 200 -> 201 (no reference pose); the
-        static scene of those frames keeps it within 7.7 mm of the start (6.4 before).
+        S = 4 (regular variant, one step from the true pose) it lost every match in steps 24-36
+        and 2 of 24 steps failed (mean error 3.35 deg); with this rule (0.024 there) still 2,
+        1.52 deg (absolute thresholds 0.02 / 0.01: 1 / 0 failed, 0.85 / 0.54 deg; this rule at
+        reference 50, 0.012 there: 0 failed, 0.58 deg). RBOT-style set, failed frames over S =
+        1-4: held-out objects 170 -> 154 (only the bottle changes: 94.5 / 92.4 / 85.6 / 71.9 ->
+        95.9 / 93.4 / 87.1 / 78.2 % at S = 1-4), development objects 63 -> 64; at half size 295
+        -> 272 and 119 -> 121. Reference 50 (Lowe's threshold for a typical natural image's
+        spread) measured 156 / 64 at full size and 260 / 116 at half size, but lowers the
+        threshold on most of the paper suite's objects (spread 30-45), where it was mixed (quick
+        paper suite: waving-2cam 1.07 -> 1.18 deg, occluders 0.95 -> 0.88 deg); at 25 only the
+        occluders' run without occlusion detection changes there. On M3T's real shampoo bottle
+        (spread about 20) all cues move it 0.28 deg / 2.4 mm -> 1.18 deg / 5.8 mm over frames
+        200 -> 201 (no reference pose); the static scene of those frames keeps it within 7.7 mm
+        of the start (6.4 before).
     num_octave_layers : int
         OpenCV SIFT layers per octave (3).
     ransac_max_iter : int
