@@ -543,6 +543,13 @@ def test_articulated_defaults_apply_to_bodies_only(running_track):
     rigid = Tracker(occluder_box(), [camera], config)
     render = render_tracking(scene.target.model, scene.target.poses[0], camera, compute_sdf=False)
     assert body._motion_factor() == 0.75 and rigid._motion_factor() == 0.25
+    # a rigid model tracked without a motion cue takes region_only_motion_model; a body does not
+    region_only = dataclasses.replace(config.with_cues("region"), region_only_motion_model=0.5)
+    rigid_region = Tracker(occluder_box(), [camera], region_only)
+    body_region = Tracker(scene.target.model, [camera], region_only)
+    assert rigid_region._motion_factor() == 0.5 and body_region._motion_factor() == 0.75
+    rigid_region.close()
+    body_region.close()
     assert body._region_config(0, render).prior_relative_curvature
     assert not rigid._region_config(0, render).prior_relative_curvature
     assert body._region_config(0, render).min_part_width_px == config.articulated_min_part_width_px > 0
@@ -559,6 +566,8 @@ def test_articulated_defaults_apply_to_bodies_only(running_track):
         TrackerConfig(articulated_region_method="snake")
     with pytest.raises(ConfigError, match="articulated_motion_model"):
         TrackerConfig(articulated_motion_model=1.5)
+    with pytest.raises(ConfigError, match="region_only_motion_model"):
+        TrackerConfig(region_only_motion_model=-0.5)
     with pytest.raises(ConfigError, match="articulated_min_part_width_px"):
         TrackerConfig(articulated_min_part_width_px=float("nan"))
 

@@ -63,11 +63,27 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     assert not (_statuses(tmp_path / "all") == "lost").any()
     lost_frames = trans_region > 21.0  # 10 % of the box's diameter
     assert (_statuses(tmp_path / "region")[lost_frames] == "lost").any()
-    # Each frame records the pose its refinement started from: region alone, the last pose;
-    # the evaluation sorts the frames by it (all cues: every final pose is within the limits)
+    # Each frame records the pose its refinement started from. Region alone: the last pose moved
+    # on by the last frame's motion (``region_only_motion_model``), the last pose itself where
+    # that motion is unknown (the first frame, after a lost one); the evaluation sorts the frames
+    # by it (all cues: every final pose is within the limits)
     rows = _tracked_rows(tmp_path / "region")
     poses = [json.loads(line) for line in (tmp_path / "region" / "poses.jsonl").read_text().splitlines()]
-    for row, last in zip(rows, poses):
+    statuses = ["initial"] + [row["status"] for row in rows]
+    for k, row in enumerate(rows, start=1):
+        last = np.array(poses[k - 1]["T_world_object"])
+        expected = last
+        if k >= 2 and statuses[k - 1] != "lost":
+            expected = last @ np.linalg.solve(np.array(poses[k - 2]["T_world_object"]), last)
+        np.testing.assert_allclose(row["refinement_start"]["T_world_object"], expected, atol=1e-6)
+    track_sequence(
+        sequence, tmp_path / "region_paper", dataclasses.replace(TrackerConfig().with_cues("region"),
+                                                                 region_only_motion_model=0.0),
+        overlays=False, progress=False,
+    )
+    # as in the paper: the last pose
+    for row, last in zip(_tracked_rows(tmp_path / "region_paper"),
+                         [json.loads(line) for line in (tmp_path / "region_paper" / "poses.jsonl").read_text().splitlines()]):
         np.testing.assert_allclose(row["refinement_start"]["T_world_object"], last["T_world_object"])
     start = evaluate_run(tmp_path / "all", teabox, compute_iou=False).summary["refinement_start"]
     assert start["frames"] == 6 and start["kept"] + start["rescued"] == 6

@@ -388,8 +388,24 @@ class TrackerConfig:
         start, the smoothed flow and SIFT blobs lag on thin fast parts), so starting near the new
         pose leaves them only the change of velocity. Not in the paper; the velocity is forgotten
         after a (re)start, a skipped frame and a lost frame. Rigid models only (articulated ones
-        use ``articulated_motion_model``). Default 0: it cost the RBOT-style set at large frame
+        use ``articulated_motion_model``; rigid ones tracked by the region cue alone
+        ``region_only_motion_model``). Default 0: it cost the RBOT-style set at large frame
         steps (see the tracker's Notes).
+    region_only_motion_model : float
+        ``motion_model`` for a rigid model tracked without a motion cue (no flow, no SIFT),
+        whose refinement would otherwise start at the last pose and have to find the whole
+        motion with the level set, a pixel or so per iteration. Not in the paper (which starts
+        region-only tracking at the last pose). Default 1. Measured, region alone, 0 -> 1:
+        Table I (stereo-noise, 2 cameras, 196 frames) at σ = 0 / 20 / 40 / 60 / 80 failed at
+        - / 190 / 188 / 146 / 145, now tracked to the end at every σ; mean rotation error
+        0.92 / 1.39 / 1.74 / 1.85 / 11.0 -> 0.63 / 0.47 / 0.67 / 0.86 / 1.04 deg; refinement
+        rounds per frame 3.8 / 6.3 / 7.0 / 7.1 / 6.7 -> 2.0 / 2.0 / 2.1 / 2.3 / 2.5. RBOT-style
+        development set (4 objects x 4 variants, S = 1-4, restarted after failures) 1164 -> 834
+        failed frames (no variant and step worse by more than 2), rounds 11.6 -> 8.1 per frame;
+        teabox-fast and puncher-noise (Figs. 5, 7) still fail at frame 1, where no velocity is
+        known yet. Time, one camera, frames alternated in one process: stereo-noise's first 30
+        frames 33.9 -> 29.1 ms per frame (2.62 -> 2.00 rounds; the extrapolated pose needs a
+        render the last pose had), its first 60 frames 40.0 -> 30.5 ms.
     articulated_motion_model : float
         ``motion_model`` for articulated models. Default 1: every cue lags a limb's swing by a
         similar fraction from frame to frame (one step from the true pose, the right shoulder's
@@ -736,6 +752,7 @@ class TrackerConfig:
     occlusion_by_colour: bool = True
     occlusion_masks_motion: bool = True
     motion_model: float = 0.0
+    region_only_motion_model: float = 1.0
     articulated_motion_model: float = 1.0
     articulated_flow_groups: str = "chains"
     articulated_flow_group_seed: bool = True
@@ -841,7 +858,7 @@ class TrackerConfig:
                 "expected 'none', 'chains' or 'segments' for `articulated_flow_groups`, got "
                 f"{self.articulated_flow_groups!r}"
             )
-        for name in ("motion_model", "articulated_motion_model"):
+        for name in ("motion_model", "region_only_motion_model", "articulated_motion_model"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"expected a number in [0, 1] for `{name}`, got {value!r}")

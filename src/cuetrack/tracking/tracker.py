@@ -40,7 +40,7 @@ For each new frame t+1, given the pose at t (and tracking renders of it in every
 
 Deviations from the paper (the impulse-noise filter, SIFT seeding the flow, first-frame SIFT anchors, a motion-sized SIFT search region, outlier rejection
 for flow too, the second flow pass, arbitration of rejected predictions, pixel sampling, occlusion-aware contour, a
-size-scaled density window, the optional initial refinement) are measured and documented
+size-scaled density window, the optional initial refinement, region alone started at constant velocity) are measured and documented
 on the fields of :class:`~cuetrack.tracking.config.TrackerConfig`; the flow confidence's energy
 window, texture factor and boundary factor on :class:`~cuetrack.cues.flow.FlowConfig`.
 
@@ -683,6 +683,16 @@ the last round's densities for their 10 iterations, 79 failed frames, 0.86 of th
 30 frames); later rounds without the iterations at the previous densities, 72 failed frames,
 24.5 ms; ``refinement_tol`` 0.004, 2.62 -> 2.10 rounds and 0.91 of the time, stereo-noise 1.51
 -> 1.66 deg and teabox-fast 0.24 -> 0.27 deg; ``refinement_extrapolate``, 73 failed frames.
+
+Region alone at constant velocity (``region_only_motion_model``; not in the paper). With motion
+cues the motion model cost the RBOT-style set (``motion_model`` above), but region alone has no
+prediction: every frame began at the last pose, and the level set, moving the contour about a
+pixel per iteration, had to find the whole motion in up to 16 rounds. Starting at the last pose
+moved on by the last frame's motion leaves it the change of velocity: on Table I's stereo-noise
+region alone now tracks to the end at every σ (it failed at frames 190 / 188 / 146 / 145 at σ =
+20-80), the RBOT-style development set fails in 834 instead of 1164 frames, and a frame takes
+2.0 instead of 2.6 rounds on stereo-noise's first 30 frames (0.86 of the time, one camera; the
+config entry has the numbers). The 15 ms of issue 4 are still not reached.
 
 Small objects (``small_object_size_px``). The same RBOT-style objects rendered at half size
 (``cuetrack bench --suite rbot --size 320x256``, 36-95 px across) fail three times as often as
@@ -1699,10 +1709,14 @@ class Tracker:
         return replace(corr, pixels=pixels).subset(keep)
 
     def _motion_factor(self) -> float:
-        """``motion_model``, or ``articulated_motion_model`` for an articulated model."""
+        """``motion_model``; ``articulated_motion_model`` for an articulated model,
+        ``region_only_motion_model`` for a rigid one tracked without a motion cue."""
         cfg = self.config
-        articulated = self.model.is_articulated
-        return float(cfg.articulated_motion_model if articulated else cfg.motion_model)
+        if self.model.is_articulated:
+            return float(cfg.articulated_motion_model)
+        if not {"flow", "sift"} & set(cfg.cues):
+            return float(cfg.region_only_motion_model)
+        return float(cfg.motion_model)
 
     def _extrapolated(self, pose: Pose) -> Pose:
         """``pose`` moved on by :meth:`_motion_factor` times the last frame's motion (itself
