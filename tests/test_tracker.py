@@ -67,15 +67,31 @@ def test_all_cues_track_large_motion_region_alone_does_not(teabox, tmp_path):
     # on by the last frame's motion (``region_only_motion_model``), the last pose itself where
     # that motion is unknown (the first frame, after a lost one); the evaluation sorts the frames
     # by it (all cues: every final pose is within the limits)
-    rows = _tracked_rows(tmp_path / "region")
-    poses = [json.loads(line) for line in (tmp_path / "region" / "poses.jsonl").read_text().splitlines()]
-    statuses = ["initial"] + [row["status"] for row in rows]
-    for k, row in enumerate(rows, start=1):
-        last = np.array(poses[k - 1]["T_world_object"])
-        expected = last
-        if k >= 2 and statuses[k - 1] != "lost":
-            expected = last @ np.linalg.solve(np.array(poses[k - 2]["T_world_object"]), last)
-        np.testing.assert_allclose(row["refinement_start"]["T_world_object"], expected, atol=1e-6)
+    # (with ``region_only_motion_smoothing`` below 1, the velocity an average of the motions)
+    from cuetrack.geometry.twist import exp_twist, log_transform
+
+    def check_starts(run, weight):
+        rows = _tracked_rows(run)
+        poses = [np.array(json.loads(line)["T_world_object"]) for line in (run / "poses.jsonl").read_text().splitlines()]
+        statuses = ["initial"] + [row["status"] for row in rows]
+        velocity, averaged = None, 0
+        for k, row in enumerate(rows, start=1):
+            expected = poses[k - 1] if velocity is None else poses[k - 1] @ velocity
+            np.testing.assert_allclose(row["refinement_start"]["T_world_object"], expected, atol=1e-6)
+            motion = np.linalg.solve(poses[k - 1], poses[k])
+            if statuses[k] == "lost":
+                velocity = None
+            elif velocity is None:
+                velocity = motion
+            else:
+                velocity = exp_twist(weight * log_transform(motion) + (1 - weight) * log_transform(velocity))
+                averaged += 1
+        return averaged
+
+    check_starts(tmp_path / "region", TrackerConfig().region_only_motion_smoothing)
+    smoothed = dataclasses.replace(TrackerConfig().with_cues("region"), region_only_motion_smoothing=0.5)
+    track_sequence(sequence, tmp_path / "region_smoothed", smoothed, overlays=False, progress=False)
+    assert check_starts(tmp_path / "region_smoothed", 0.5) > 0
     track_sequence(
         sequence, tmp_path / "region_paper", dataclasses.replace(TrackerConfig().with_cues("region"),
                                                                  region_only_motion_model=0.0),

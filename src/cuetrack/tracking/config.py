@@ -397,15 +397,31 @@ class TrackerConfig:
         motion with the level set, a pixel or so per iteration. Not in the paper (which starts
         region-only tracking at the last pose). Default 1. Measured, region alone, 0 -> 1:
         Table I (stereo-noise, 2 cameras, 196 frames) at σ = 0 / 20 / 40 / 60 / 80 failed at
-        - / 190 / 188 / 146 / 145, now tracked to the end at every σ; mean rotation error
-        0.92 / 1.39 / 1.74 / 1.85 / 11.0 -> 0.63 / 0.47 / 0.67 / 0.86 / 1.04 deg; refinement
-        rounds per frame 3.8 / 6.3 / 7.0 / 7.1 / 6.7 -> 2.0 / 2.0 / 2.1 / 2.3 / 2.5. RBOT-style
+        - / 190 / 188 / 146 / 145, now tracked to the end at every σ; mean rotation error 0.92
+        / 1.39 / 1.74 / 1.85 / 11.0 -> 0.63 / 0.47 / 0.67 / 0.86 / 1.04 deg; refinement rounds
+        per frame 3.8 / 6.3 / 7.0 / 7.1 / 6.7 -> 2.0 / 2.0 / 2.1 / 2.3 / 2.5. RBOT-style
         development set (4 objects x 4 variants, S = 1-4, restarted after failures) 1164 -> 834
         failed frames (no variant and step worse by more than 2), rounds 11.6 -> 8.1 per frame;
         teabox-fast and puncher-noise (Figs. 5, 7) still fail at frame 1, where no velocity is
         known yet. Time, one camera, frames alternated in one process: stereo-noise's first 30
         frames 33.9 -> 29.1 ms per frame (2.62 -> 2.00 rounds; the extrapolated pose needs a
-        render the last pose had), its first 60 frames 40.0 -> 30.5 ms.
+        render the last pose had), its first 60 frames 40.0 -> 30.5 ms. What it costs: the
+        noise of a velocity estimate and a drift of the region cue's own are carried on as
+        well. On stereo-noise at 320x240 (the first 16 frames, as in ``cuetrack bench --suite
+        paper --quick``) σ = 60 / 80 gave 1.84 / 2.42 deg before and 2.22 deg / lost at frame
+        13 now. In ``bench_real_m3t.py``'s static scene (two real frames alternated, 12 steps)
+        region alone slid the shampoo bottle up to 7.7 mm from its start before and up to 11.8
+        mm now (6.1 -> 1.6 mm at the end); a gate that skipped the extrapolation where the last
+        motion turned back on the one before did not catch it (the slide keeps its direction)
+        and was dropped; ``region_only_motion_smoothing`` has a remedy that costs more.
+    region_only_motion_smoothing : float
+        The velocity ``region_only_motion_model`` extrapolates: an exponential average of the
+        frames' motions (twist coordinates), the newest weighted by this; 1 takes the last
+        frame's motion alone. Default 1. Measured with 0.5: stereo-noise at 320x240 (above) σ
+        = 60 / 80 2.09 / 2.45 deg, tracked to the end; Table I at 640x480 within 0.02 deg of
+        1 (0.63 / 0.49 / 0.68 / 0.85 / 1.04 deg, 2.1-2.6 rounds); the static M3T scene up to
+        10.1 mm (3.0 at the end); but the RBOT-style development set, whose motion turns within
+        a few frames, 834 -> 944 failed frames (9.2 rounds per frame instead of 8.1).
     articulated_motion_model : float
         ``motion_model`` for articulated models. Default 1: every cue lags a limb's swing by a
         similar fraction from frame to frame (one step from the true pose, the right shoulder's
@@ -753,6 +769,7 @@ class TrackerConfig:
     occlusion_masks_motion: bool = True
     motion_model: float = 0.0
     region_only_motion_model: float = 1.0
+    region_only_motion_smoothing: float = 1.0
     articulated_motion_model: float = 1.0
     articulated_flow_groups: str = "chains"
     articulated_flow_group_seed: bool = True
@@ -857,6 +874,12 @@ class TrackerConfig:
             raise ConfigError(
                 "expected 'none', 'chains' or 'segments' for `articulated_flow_groups`, got "
                 f"{self.articulated_flow_groups!r}"
+            )
+        if not (isinstance(self.region_only_motion_smoothing, (int, float))
+                and 0.0 < self.region_only_motion_smoothing <= 1.0):
+            raise ConfigError(
+                "expected a number in (0, 1] for `region_only_motion_smoothing`, got "
+                f"{self.region_only_motion_smoothing!r}"
             )
         for name in ("motion_model", "region_only_motion_model", "articulated_motion_model"):
             value = getattr(self, name)

@@ -684,15 +684,15 @@ the last round's densities for their 10 iterations, 79 failed frames, 0.86 of th
 24.5 ms; ``refinement_tol`` 0.004, 2.62 -> 2.10 rounds and 0.91 of the time, stereo-noise 1.51
 -> 1.66 deg and teabox-fast 0.24 -> 0.27 deg; ``refinement_extrapolate``, 73 failed frames.
 
-Region alone at constant velocity (``region_only_motion_model``; not in the paper). With motion
-cues the motion model cost the RBOT-style set (``motion_model`` above), but region alone has no
-prediction: every frame began at the last pose, and the level set, moving the contour about a
-pixel per iteration, had to find the whole motion in up to 16 rounds. Starting at the last pose
-moved on by the last frame's motion leaves it the change of velocity: on Table I's stereo-noise
-region alone now tracks to the end at every σ (it failed at frames 190 / 188 / 146 / 145 at σ =
-20-80), the RBOT-style development set fails in 834 instead of 1164 frames, and a frame takes
-2.0 instead of 2.6 rounds on stereo-noise's first 30 frames (0.86 of the time, one camera; the
-config entry has the numbers). The 15 ms of issue 4 are still not reached.
+Region alone at constant velocity (``region_only_motion_model``, ``region_only_motion_smoothing``;
+not in the paper). With motion cues the motion model cost the RBOT-style set (``motion_model``
+above), but region alone has no prediction: every frame began at the last pose, and the level set,
+moving the contour about a pixel per iteration, had to find the whole motion in up to 16 rounds.
+Starting at the last pose moved on by the last frame's motion leaves it the change of velocity: on
+Table I's stereo-noise region alone now tracks to the end at every σ (it failed at frames 190 / 188
+/ 146 / 145 at σ = 20-80), the RBOT-style development set fails in 834 instead of 1164 frames, and a
+frame takes fewer rounds (the config entry has the numbers). The 15 ms of issue 4 are still not
+reached.
 
 Small objects (``small_object_size_px``). The same RBOT-style objects rendered at half size
 (``cuetrack bench --suite rbot --size 320x256``, 36-95 px across) fail three times as often as
@@ -1496,7 +1496,13 @@ class Tracker:
         )
         self.frame += 1
         keep_motion = self._motion_factor() > 0 and status != "lost"
-        self._last_motion = _motion_between(previous_pose, pose) if keep_motion else None
+        motion = _motion_between(previous_pose, pose) if keep_motion else None
+        weight = cfg.region_only_motion_smoothing
+        if motion is not None and self._last_motion is not None and weight < 1 and self._region_only_rigid():
+            # the velocity as an exponential average of the frames' motions (twist coordinates)
+            twist = weight * log_transform(motion[0]) + (1.0 - weight) * log_transform(self._last_motion[0])
+            motion = (exp_twist(twist), motion[1])
+        self._last_motion = motion
         self.pose = pose
         self._previous_images = images
         self._previous_grey = grey
@@ -1714,9 +1720,13 @@ class Tracker:
         cfg = self.config
         if self.model.is_articulated:
             return float(cfg.articulated_motion_model)
-        if not {"flow", "sift"} & set(cfg.cues):
+        if self._region_only_rigid():
             return float(cfg.region_only_motion_model)
         return float(cfg.motion_model)
+
+    def _region_only_rigid(self) -> bool:
+        """A rigid model tracked without a motion cue (no flow, no SIFT)."""
+        return not self.model.is_articulated and not {"flow", "sift"} & set(self.config.cues)
 
     def _extrapolated(self, pose: Pose) -> Pose:
         """``pose`` moved on by :meth:`_motion_factor` times the last frame's motion (itself
