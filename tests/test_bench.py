@@ -483,11 +483,14 @@ def test_bop_suite_tracks_every_object_of_the_first_images(tmp_path):
     assert [s.group["scene"] for s in withheld.runs] == ["test/000001"] and "000002" in withheld.paper
 
 
-def test_bad_arguments_raise():
+def test_bad_arguments_raise(tmp_path):
     with pytest.raises(ConfigError):
         build_suite("nope")
     with pytest.raises(ConfigError):
         execute_runs([], ".", workers=0)
+    # a suite's runs set their own cues: an override of them would be silently ignored
+    with pytest.raises(ConfigError, match="cues"):
+        run_bench("rbot", tmp_path, config=("cues=[region]",))
     assert isinstance(RunOutcome(RunSpec("x", "y", preset="p"), "done"), RunOutcome)
 
 

@@ -424,6 +424,12 @@ def run_bench(
         from cuetrack.tracking.run import build_config
 
         build_config(None, config)  # a bad key or value fails here, before any run starts
+        fixed = [item for item in config if item.split("=", 1)[0].strip() in ("cues", "occlusion_detection")]
+        if fixed:
+            raise ConfigError(
+                "expected overrides other than `cues` and `occlusion_detection`, which every run of a "
+                f"suite sets itself (its experiment's cue combinations), got {fixed}"
+            )
         experiments = [
             replace(e, runs=[replace(spec, config=config) for spec in e.runs]) for e in experiments
         ]

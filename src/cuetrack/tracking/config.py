@@ -402,10 +402,14 @@ class TrackerConfig:
         per frame 3.8 / 6.3 / 7.0 / 7.1 / 6.7 -> 2.0 / 2.0 / 2.1 / 2.3 / 2.5. RBOT-style
         development set (4 objects x 4 variants, S = 1-4, restarted after failures) 1164 -> 834
         failed frames (no variant and step worse by more than 2), rounds 11.6 -> 8.1 per frame;
+        the held-out objects (duck, fuze bottle, banana, squirrel) 1479 -> 1103 (12.1 -> 9.0
+        rounds; only the occlusion variant at S = 1 worse, 143 -> 149);
         teabox-fast and puncher-noise (Figs. 5, 7) still fail at frame 1, where no velocity is
-        known yet. Time, one camera, frames alternated in one process: stereo-noise's first 30
-        frames 33.9 -> 29.1 ms per frame (2.62 -> 2.00 rounds; the extrapolated pose needs a
-        render the last pose had), its first 60 frames 40.0 -> 30.5 ms. What it costs: the
+        known yet. Time, one camera, runs alternated in one process on a quiet machine:
+        stereo-noise's first 30 frames 26.2 / 26.5 -> 22.4 / 21.5 ms per frame median (2.62 ->
+        2.00 rounds; the extrapolated pose needs a render the last pose had), its first 60
+        frames 35.3 -> 22.5 ms median and 87-92 -> 36-38 ms of CPU per frame on average (6.45
+        -> 2.55 rounds: the motion grows). What it costs: the
         noise of a velocity estimate and a drift of the region cue's own are carried on as
         well. On stereo-noise at 320x240 (the first 16 frames, as in ``cuetrack bench --suite
         paper --quick``) σ = 60 / 80 gave 1.84 / 2.42 deg before and 2.22 deg / lost at frame

@@ -690,9 +690,9 @@ above), but region alone has no prediction: every frame began at the last pose, 
 moving the contour about a pixel per iteration, had to find the whole motion in up to 16 rounds.
 Starting at the last pose moved on by the last frame's motion leaves it the change of velocity: on
 Table I's stereo-noise region alone now tracks to the end at every σ (it failed at frames 190 / 188
-/ 146 / 145 at σ = 20-80), the RBOT-style development set fails in 834 instead of 1164 frames, and a
-frame takes fewer rounds (the config entry has the numbers). The 15 ms of issue 4 are still not
-reached.
+/ 146 / 145 at σ = 20-80), the RBOT-style development set fails in 834 instead of 1164 frames (the
+held-out objects in 1103 instead of 1479), and a frame takes fewer rounds (the config entry has the
+numbers). The 15 ms of issue 4 are still not reached.
 
 Small objects (``small_object_size_px``). The same RBOT-style objects rendered at half size
 (``cuetrack bench --suite rbot --size 320x256``, 36-95 px across) fail three times as often as
