@@ -931,7 +931,8 @@ class Tracker:
         self._sift_counts: list = [None] * len(self.cameras)
         self._sift_margins: list = [None] * len(self.cameras)
         # the last frame's motion (root in the object's frame, joint-angle change) for
-        # ``motion_model`` (kept only when it is on); None after a (re)start, a skipped or a lost frame
+        # ``motion_model`` (kept only when it is on; averaged over the frames with
+        # ``region_only_motion_smoothing``); None after a (re)start, a skipped or a lost frame
         self._last_motion: tuple[np.ndarray, np.ndarray] | None = None
         threads = self.config.num_threads or min(len(self.cameras), os.cpu_count() or 1)
         self._pool = ThreadPoolExecutor(max_workers=threads) if threads > 1 and len(self.cameras) > 1 else None
@@ -1729,8 +1730,8 @@ class Tracker:
         return not self.model.is_articulated and not {"flow", "sift"} & set(self.config.cues)
 
     def _extrapolated(self, pose: Pose) -> Pose:
-        """``pose`` moved on by :meth:`_motion_factor` times the last frame's motion (itself
-        where there is none)."""
+        """``pose`` moved on by :meth:`_motion_factor` times the kept motion (``_last_motion``;
+        itself where there is none)."""
         factor = self._motion_factor()
         if factor <= 0 or self._last_motion is None:
             return pose
