@@ -401,12 +401,15 @@ def test_rbot_suite_on_synthetic_and_rbot_layout_data(tmp_path):
         "b_dynamiclight",
         "c_noisy",
         "d_occlusion",
+        "d_occlusion_modelled",  # the same images, the occluder tracked alongside
     }
     assert all(s.reset_on_failure for s in experiment.runs)
+    assert {s.variant for s in experiment.runs if s.known_objects} == {"d_occlusion"}
     picked = [
         s
         for s in experiment.runs
-        if (s.group["variant"], s.group["step"]) in {("a_regular", 1), ("d_occlusion", 2)}
+        if (s.group["variant"], s.group["step"])
+        in {("a_regular", 1), ("d_occlusion", 2), ("d_occlusion_modelled", 2)}
     ]
     synthetic = run_bench(
         "rbot",
@@ -427,6 +430,12 @@ def test_rbot_suite_on_synthetic_and_rbot_layout_data(tmp_path):
     assert start["frames"] == 2
     assert start["kept"] + start["rescued"] + start["lost_by_refinement"] + start["not_rescued"] == 2
     assert "Where the failures come from" in report and "| d_occlusion | 2 |" in report
+    # the modelled run tracks the occluder too and reports its errors per frame
+    modelled = synthetic.outcomes[picked[2].run_id].result
+    assert modelled["sequence_dir"] == stepped["sequence_dir"] and "| d_occlusion_modelled |" in report
+    rows = [json.loads(line) for line in (tmp_path / "synthetic" / "runs" / picked[2].run_id / "diagnostics.jsonl")
+            .read_text().splitlines()][1:]
+    assert all(len(r["known_objects"]) == 1 and r["known_objects"][0]["rotation_error_deg"] < 5 for r in rows)
 
     # the same set in RBOT's own layout, read in place
     set_dir = Path(synthetic.outcomes[picked[0].run_id].result["sequence_dir"])
@@ -434,6 +443,9 @@ def test_rbot_suite_on_synthetic_and_rbot_layout_data(tmp_path):
     export_rbot(set_dir, root, object_name="spot")
     real = rbot_experiments(TINY, data=root)[0]
     assert {s.object_name for s in real.runs} == {"spot"} and all(s.data for s in real.runs)
+    # the occluder exported as RBOT's squirrel_small.obj and poses_second.txt: modelled runs too
+    assert (root / "poses_second.txt").is_file() and (root / "squirrel_small.obj").is_file()
+    assert {s.variant for s in real.runs if s.known_objects} == {"d_occlusion"}
     one = [s for s in real.runs if s.variant == "a_regular" and s.step == 1]
     outcome = execute_runs(one, tmp_path / "real", progress=False)[one[0].run_id]
     assert outcome.status == "done", outcome.error

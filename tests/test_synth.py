@@ -497,8 +497,21 @@ def test_rbot_style_set_round_trip(tmp_path):
     assert not np.array_equal(regular.image(1), dynamic.image(1))  # light differs
     np.testing.assert_array_equal(regular.mask(1), dynamic.mask(1))
     assert (folder / "d_occlusion" / "gt" / "occlusion").is_dir()
+    # the occluder's model and poses are written: it can be tracked as a known object
+    scene = build_preset("rbot-style", seed=1, frames=2, size="128x102")["d_occlusion"]
+    (known,) = open_sequence(folder / "d_occlusion").known_objects
+    assert known.role == "occluder" and sorted(known.poses) == [0, 1]
+    for f in (0, 1):
+        np.testing.assert_allclose(known.poses[f].object2world, scene.others[0].poses[f].object2world, atol=1e-12)
+    np.testing.assert_allclose(known.model.vertices, scene.others[0].model.vertices, atol=1e-6)
+    assert regular.known_objects == []
     object_dir = export_rbot(folder, tmp_path / "RBOT")
     assert object_dir.name == "spot"
+    # in RBOT's layout it is the squirrel of d_occlusion (squirrel_small.obj, poses_second.txt)
+    (squirrel,) = import_rbot(tmp_path / "RBOT", variant="d_occlusion").known_objects
+    to_camera = open_sequence(folder / "d_occlusion").cameras[0].world2camera  # RBOT: the camera frame
+    np.testing.assert_allclose(squirrel.poses[1].object2world, to_camera @ known.poses[1].object2world, atol=1e-9)
+    assert import_rbot(tmp_path / "RBOT", variant="a_regular").known_objects == []
     for variant in info["variants"]:
         back = import_rbot(tmp_path / "RBOT", variant=variant)
         seq = open_sequence(folder / variant)

@@ -145,6 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--cameras", default=None, help="comma list of camera names to use")
     track.add_argument("--reset-on-failure", action="store_true",
                        help="RBOT protocol: after a frame with error > 5 cm or 5 deg, restart from ground truth")
+    track.add_argument("--known-objects", action="store_true",
+                       help="also track the sequence's known objects (occluders whose model and poses "
+                            "sequence.json names; RBOT d_occlusion: its squirrel), each hiding what it "
+                            "covers of the others")
     track.add_argument("--resume", action="store_true", help="continue an interrupted run")
     track.add_argument("--no-overlays", action="store_true", help="do not write overlay images")
     track.add_argument("--video", action="store_true", help="also write an overlay video (mp4)")

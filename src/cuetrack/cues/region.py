@@ -1415,13 +1415,14 @@ class RegionCue:
             _check_finite_features(features)
         return features
 
-    def learn(self, camera_index: int, image: np.ndarray, render) -> bool:
+    def learn(self, camera_index: int, image: np.ndarray, render, occluded=None) -> bool:
         """Store the densities of a known silhouette (the first frame's given pose).
 
         Estimates the densities of Eq. 12 with the render's silhouette as the partition, so
         that the next frame starts, as every later one does, with a few iterations at the
-        previous frame's densities (Section IV-A). Returns False, storing nothing, when the
-        silhouette is empty.
+        previous frame's densities (Section IV-A). ``occluded`` (ROI-sized bool, optional):
+        pixels where something is known to hide the object, counted as outside, as in
+        :meth:`step`. Returns False, storing nothing, when the silhouette is empty.
         """
         camera_index = int(camera_index)
         mask, sdf, _, _, roi = _unpack_render(render)
@@ -1430,6 +1431,9 @@ class RegionCue:
         if mask.size == 0 or not mask.any():
             return False
         features, phi, roi = self._features_and_phi0(camera_index, image, mask, sdf, roi)
+        hidden = _hidden_pixels(occluded, mask.shape)
+        if hidden is not None:
+            phi = np.where(hidden, np.float32(-1.0), phi)
         self._densities[camera_index] = _estimate_densities(features, phi, self.config, roi)
         return True
 

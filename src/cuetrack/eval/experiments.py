@@ -149,6 +149,10 @@ class RunSpec:
     config : tuple of str
         Tracker config overrides ``KEY=VALUE`` (as ``cuetrack track --set``), applied before
         the run's own cues and occlusion switch; part of the run's identity only when given.
+    known_objects : bool
+        Also track the sequence's known objects (the occluder of RBOT's ``d_occlusion``), each
+        hiding what it covers of the others (``track_sequence(known_objects=True)``); part of
+        the run's identity only when set.
     """
 
     experiment: str
@@ -167,6 +171,7 @@ class RunSpec:
     params: dict = field(default_factory=dict)
     group: dict = field(default_factory=dict)
     config: tuple = ()
+    known_objects: bool = False
 
     def __post_init__(self):
         if self.kind not in ("track", "refine", "scaling"):
@@ -200,6 +205,8 @@ class RunSpec:
         out.pop("label")
         if not out["config"]:
             out.pop("config")  # runs without overrides keep the ids they had before the field
+        if not out["known_objects"]:
+            out.pop("known_objects")  # likewise
         return out
 
     def tracker_config(self):
@@ -222,7 +229,7 @@ class RunSpec:
         """Cache folder name of the synthetic sequence, None for real data."""
         if self.preset is None or self.data is not None:
             return None
-        return f"{_slug(self.preset)}-{_stable_hash({'preset': self.preset, **self.synth})}"
+        return sequence_cache_key(self.preset, self.synth)
 
     @property
     def cost(self) -> float:
@@ -813,11 +820,25 @@ def _rbot_objects_in(root: Path) -> list[str]:
     )
 
 
+#: The RBOT-protocol row of ``d_occlusion`` tracked with its occluder as a known object.
+MODELLED_OCCLUSION = "d_occlusion_modelled"
+
+
+def _rbot_runs(variants, occluder_known: bool) -> list[tuple[str, bool]]:
+    """(variant folder, known_objects) of the RBOT-protocol runs: every variant as it is, and
+    ``d_occlusion`` once more with its occluder tracked alongside where its model is known."""
+    out = [(v, False) for v in variants]
+    if occluder_known and "d_occlusion" in variants:
+        out.append(("d_occlusion", True))
+    return out
+
+
 def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experiment]:
     """The RBOT protocol on the synthetic ``rbot-style`` set, or on a real RBOT dataset at ``data``.
 
     One run per object × variant × frame step S (``scale.rbot_steps``), each tracked with all
-    cues and ``reset_on_failure=True``.
+    cues and ``reset_on_failure=True``; ``d_occlusion`` also with its occluder tracked alongside
+    (:data:`MODELLED_OCCLUSION`, where the occluder's model and poses are known).
     """
     from cuetrack.io.rbot import RBOT_VARIANTS
 
@@ -838,19 +859,25 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
         for name in objects:
             frames_dir = roots[0] / name / "frames"
             variants = [v for v in RBOT_VARIANTS if (frames_dir / f"{v}0000.png").exists()]
-            for variant in variants:
+            occluder_known = all(
+                (roots[0] / name / f).is_file() or (roots[0] / f).is_file()
+                for f in ("squirrel_small.obj", "poses_second.txt")
+            )
+            for variant, known in _rbot_runs(variants, occluder_known):
                 for step in scale.rbot_steps:
+                    group_variant = MODELLED_OCCLUSION if known else variant
                     runs.append(
                         RunSpec(
                             "rbot",
-                            f"{name} {variant} S={step}",
+                            f"{name} {group_variant} S={step}",
                             data=str(roots[0].resolve()),
                             object_name=name,
                             variant=variant,
                             max_frames=scale.rbot_frames,
                             reset_on_failure=True,
                             step=int(step),
-                            group={"object": name, "variant": variant, "step": int(step)},
+                            group={"object": name, "variant": group_variant, "step": int(step)},
+                            known_objects=known,
                         )
                     )
         source = f"the RBOT dataset at {root}"
@@ -867,18 +894,20 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
                 object_name=name,
                 **dict(scale.rbot_synth),
             )
-            for variant in RBOT_VARIANTS:
+            for variant, known in _rbot_runs(RBOT_VARIANTS, True):
                 for step in scale.rbot_steps:
+                    group_variant = MODELLED_OCCLUSION if known else variant
                     runs.append(
                         RunSpec(
                             "rbot",
-                            f"{label} {variant} S={step}",
+                            f"{label} {group_variant} S={step}",
                             preset="rbot-style",
                             synth=synth,
                             variant=variant,
                             reset_on_failure=True,
                             step=int(step),
-                            group={"object": label, "variant": variant, "step": int(step)},
+                            group={"object": label, "variant": group_variant, "step": int(step)},
+                            known_objects=known,
                         )
                     )
         source = "the synthetic rbot-style set (cuetrack.synth preset)"
@@ -892,7 +921,10 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
             "RBOT protocol — success rate per object and variant",
             f"Data: {source}. Success: rotation error < 5° and translation error < 5 cm; after a "
             "failure the tracker restarts from the ground truth (Tjaden et al.). Frame step S: every "
-            "S-th frame is tracked. The paper itself reports no RBOT numbers.",
+            f"S-th frame is tracked. {MODELLED_OCCLUSION}: d_occlusion with its occluder tracked "
+            "alongside as a known object, started at its true pose and restarted where it fails "
+            "(RBOT's and SRT3D's 'modeled occlusion'; cuetrack.tracking.multi); the other rows find "
+            "the occluder from the object's appearance alone. The paper itself reports no RBOT numbers.",
             runs,
         )
     ]
@@ -957,7 +989,8 @@ class SteppedSequence:
     """Every ``step``-th frame of a sequence, renumbered 0, 1, 2, ... (RBOT's frame step S).
 
     Offers what :func:`cuetrack.tracking.run.track_sequence` uses: ``model``, ``cameras``,
-    ``num_frames``, ``images``, ``gt_poses``, ``initial_pose``, ``name``, ``fps``, ``path``.
+    ``num_frames``, ``images``, ``gt_poses``, ``initial_pose``, ``name``, ``fps``, ``path``,
+    ``known_objects``.
     """
 
     def __init__(self, base, step: int):
@@ -996,6 +1029,17 @@ class SteppedSequence:
     def initial_pose(self):
         return self.base.initial_pose
 
+    @property
+    def known_objects(self):
+        """The base's known objects with their poses renumbered like the frames."""
+        from cuetrack.io.sequence import KnownObject
+
+        return [
+            KnownObject(o.name, o.role, o.model,
+                        {i: o.poses[i * self.step] for i in range(self.num_frames) if i * self.step in o.poses})
+            for o in getattr(self.base, "known_objects", [])
+        ]
+
 
 def _lock(path: Path):
     """An exclusive lock file (fcntl where available); returns the open handle or None."""
@@ -1008,6 +1052,17 @@ def _lock(path: Path):
     return handle
 
 
+#: Version of the written sequence folders in the cache key (2: with the occluders' models
+#: and poses, ``objects/``), so that caches written before are not reused.
+SEQUENCE_LAYOUT = 2
+
+
+def sequence_cache_key(preset: str, synth: dict) -> str:
+    """The cache folder name of a synthesised preset: its name and a hash of its options and
+    of :data:`SEQUENCE_LAYOUT`."""
+    return f"{_slug(preset)}-{_stable_hash({'preset': preset, 'layout': SEQUENCE_LAYOUT, **synth})}"
+
+
 def prepare_sequence(preset: str, synth: dict, cache_dir) -> str:
     """Synthesise a preset once into ``<cache_dir>/<key>/`` and return that folder.
 
@@ -1016,7 +1071,7 @@ def prepare_sequence(preset: str, synth: dict, cache_dir) -> str:
     """
     from cuetrack.synth import write_preset
 
-    key = f"{_slug(preset)}-{_stable_hash({'preset': preset, **synth})}"
+    key = sequence_cache_key(preset, synth)
     cache_dir = Path(cache_dir)
     cache_dir.mkdir(parents=True, exist_ok=True)
     final = cache_dir / key
@@ -1256,6 +1311,7 @@ def _track_run(spec: RunSpec, run_dir: Path, sequence_dir) -> dict:
         reset_on_failure=spec.reset_on_failure,
         overlays=False,
         progress=False,
+        known_objects=spec.known_objects,
     )
     gt = sequence.gt_poses
     model, cameras = sequence.model, list(sequence.cameras)

@@ -11,8 +11,11 @@ Layout (as distributed, and as :func:`export_rbot` writes it)::
         <object>.obj               mesh in millimetres (the poses map its coordinates directly)
         frames/<variant>NNNN.png   variants a_regular, b_dynamiclight, c_noisy, d_occlusion
 
-All variants of one object share the poses of ``poses_first.txt`` (RBOT's ``poses_second.txt``,
-the pose of its occluding squirrel in ``d_occlusion``, is not used here). RBOT images are
+All variants of one object share the poses of ``poses_first.txt``. In ``d_occlusion`` a squirrel
+(``squirrel_small.obj`` in the root, millimetres) moves in front with the poses of
+``poses_second.txt``; where both files are found (object folder first, then its parent) it is the
+sequence's known object (:attr:`RbotSequence.known_objects`), tracked alongside with
+``cuetrack track --known-objects`` as RBOT's and SRT3D's "modeled occlusion". RBOT images are
 640x512; other sizes are kept as they are (the calibration's image size is taken from the
 frames). :func:`export_rbot` also puts copies of ``camera_calibration.txt`` and
 ``poses_first.txt`` in the object folder so that the folder is self-contained; readers look in
@@ -247,6 +250,25 @@ class RbotSequence(DatasetSequence):
             )
         return Pose(self._object2camera[0])
 
+    @property
+    def known_objects(self):
+        """``d_occlusion``: the occluding squirrel (``squirrel_small.obj``, ``poses_second.txt``)
+        where both files are found; otherwise none."""
+        cached = getattr(self, "_known", None)
+        if cached is not None:
+            return cached
+        from cuetrack.io.sequence import KnownObject
+        from cuetrack.model.mesh import load_model
+
+        self._known = []
+        mesh, poses_file = _find(self.path, "squirrel_small.obj"), _find(self.path, "poses_second.txt")
+        if self.variant == "d_occlusion" and mesh is not None and poses_file is not None:
+            poses = read_rbot_poses(poses_file)
+            count = min(self.num_frames, poses.shape[0])
+            model = load_model(mesh, scale=self._model_scale)
+            self._known = [KnownObject("squirrel_small", "occluder", model, {i: Pose(poses[i]) for i in range(count)})]
+        return self._known
+
 
 def open_rbot(
     path,
@@ -365,7 +387,9 @@ def export_rbot(
         A sequence folder, or a folder with ``rbot_set.json`` and one sequence folder per variant
         (all variants must share the ground truth).
     out_dir : path-like
-        The RBOT root to write (``camera_calibration.txt``, ``poses_first.txt``, ``<object>/``).
+        The RBOT root to write (``camera_calibration.txt``, ``poses_first.txt``, ``<object>/``;
+        with a ``d_occlusion`` variant whose occluder is known, ``squirrel_small.obj`` and
+        ``poses_second.txt`` as RBOT has them).
     object_name : str or None
         Default: the model name.
     camera : int or str
@@ -445,6 +469,16 @@ def export_rbot(
                 seq.image_path(frame, seq_cam.name),
                 object_dir / "frames" / f"{variant_name}{frame:04d}.png",
             )
+        known = seq.known_objects if variant_name == "d_occlusion" else []
+        if known:
+            # the occluder as RBOT has its squirrel: squirrel_small.obj (mm) and poses_second.txt in
+            # the root (shared by the objects; the rbot-style set's occluder is the same for all)
+            occluder = known[0]
+            occluder_poses = np.stack([seq_cam.world2camera @ occluder.poses[f].object2world for f in range(seq.num_frames)])
+            save_model(out_dir, Model(occluder.model.vertices * 1e3, occluder.model.faces, uv=occluder.model.uv,
+                                         texture=occluder.model.texture, vertex_colors=occluder.model.vertex_colors,
+                                         name="squirrel_small"), "squirrel_small.obj")
+            write_rbot_poses(out_dir / "poses_second.txt", occluder_poses)
     return object_dir
 
 

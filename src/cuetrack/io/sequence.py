@@ -10,6 +10,12 @@ A sequence folder::
       gt/poses.jsonl       one JSON object a line (schema below)
       gt/masks/<camera>/000000.png        visible-object masks (0 / 255)
       gt/occlusion/<camera>/000000.png    where occluders hide the object (0 / 255)
+      objects/<k>-<name>/model.obj, poses.jsonl   known occluders (optional, see below)
+
+``sequence.json``'s ``objects`` lists the scene's objects (``name``, ``role``); an entry with
+``model`` and ``poses`` (paths relative to the folder) is a *known object*, e.g. an occluder whose
+mesh and poses are known, which ``cuetrack track --known-objects`` tracks alongside
+(:attr:`Sequence.known_objects`).
 
 Pose lines (``gt/poses.jsonl`` and a run's ``poses.jsonl``)::
 
@@ -233,6 +239,26 @@ def read_image(path, grey: bool = False) -> np.ndarray:
 
 
 # -- sequences ------------------------------------------------------------------------------
+@dataclass
+class KnownObject:
+    """Another object of a sequence whose model and poses are known (e.g. an occluder).
+
+    Attributes
+    ----------
+    name : str
+    role : str
+        ``"occluder"`` for the synthetic scenes' occluders.
+    model : Model
+    poses : dict of int -> Pose
+        Ground-truth poses by frame (object -> world, the sequence's world frame).
+    """
+
+    name: str
+    role: str
+    model: object
+    poses: dict
+
+
 class Sequence:
     """A sequence folder, opened and validated (see the module docstring).
 
@@ -402,6 +428,37 @@ class Sequence:
     @property
     def is_articulated(self) -> bool:
         return bool(self.meta.get("articulated", False))
+
+    @property
+    def known_objects(self) -> list[KnownObject]:
+        """The objects of ``sequence.json``'s ``objects`` with a ``model`` and ``poses`` file,
+        loaded on first use (empty when there are none)."""
+        cached = getattr(self, "_known", None)
+        if cached is not None:
+            return cached
+        from cuetrack.model.mesh import load_model
+
+        path = self.path / "sequence.json"
+        entries = self.meta.get("objects", [])
+        if not isinstance(entries, list):
+            raise FileFormatError(path, f"expected a list, got {type(entries).__name__}", field="objects")
+        out = []
+        for index, entry in enumerate(entries):
+            if not isinstance(entry, dict) or ("model" not in entry and "poses" not in entry):
+                continue
+            where = f"objects[{index}]"
+            for key in ("model", "poses"):
+                if not isinstance(entry.get(key), str):
+                    raise FileFormatError(path, f"expected a path relative to the sequence folder for `{key}`",
+                                          field=where)
+            model = load_model(self.path / entry["model"])
+            names = model.tree.joint_names
+            poses = {r.frame: r.to_pose(names) for r in read_poses_jsonl(self.path / entry["poses"])}
+            if not poses:
+                raise FileFormatError(self.path / entry["poses"], "expected at least one pose line, got none")
+            out.append(KnownObject(str(entry.get("name", f"object{index}")), str(entry.get("role", "")), model, poses))
+        self._known = out
+        return out
 
     def select_cameras(self, names) -> Sequence:
         """The same sequence restricted to the cameras ``names`` (names or indices), in that order."""

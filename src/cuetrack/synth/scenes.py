@@ -14,7 +14,10 @@ frame with :func:`cuetrack.render.shaded.render_shaded` and writes
 - ``gt/occlusion/<camera>/…`` when the scene has occluders: the object's full silhouette
   (rendered alone with ``render_tracking``) minus its visible mask,
 - ``model/`` (mesh in metres, ``skeleton.json`` for articulated models), ``cameras.json``,
-  ``sequence.json``.
+  ``sequence.json``,
+- ``objects/<k>-<name>/model.obj`` and ``poses.jsonl`` for each occluder (its mesh and its pose
+  per frame, named in ``sequence.json``'s ``objects``), so that it can be tracked alongside as a
+  known occluder (:class:`cuetrack.tracking.multi.MultiObjectTracker`).
 
 Moving camera: ``cameras.json`` holds the camera with identity extrinsics and the gt poses are
 object -> camera (the world frame of the written sequence is the camera frame of each frame,
@@ -25,6 +28,7 @@ as in RBOT); the true camera path is kept in ``gt/camera_poses.jsonl``
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -389,6 +393,24 @@ def render_frame(scene: Scene, frame: int, *, degrade: bool = True) -> FrameRend
     return FrameRender(images, masks, occlusions)
 
 
+def _object_entry(other: SceneObject, index: int) -> dict:
+    """``sequence.json``'s entry of a non-target object: name and role, and for an occluder the
+    files of its model and poses (``objects/<k>-<name>/``)."""
+    entry = {"name": other.model.name, "role": other.role}
+    if other.role == "occluder":
+        folder = f"objects/{index}-{re.sub(r'[^A-Za-z0-9._-]+', '-', other.model.name) or 'object'}"
+        entry.update({"model": f"{folder}/model.obj", "poses": f"{folder}/poses.jsonl"})
+    return entry
+
+
+def _object_pose(scene: Scene, other: SceneObject, frame: int) -> Pose:
+    """An object's pose at ``frame`` in the written world frame (as :meth:`Scene.gt_pose`)."""
+    pose = other.poses[frame] if len(other.poses) > 1 else other.poses[0]
+    if scene.camera_path is None:
+        return pose
+    return Pose(invert_transform(scene.camera_path[frame]) @ pose.object2world, pose.joint_angles)
+
+
 def write_scene(
     scene: Scene, out_dir, *, progress: bool = True, extra_meta: dict | None = None
 ) -> Path:
@@ -428,8 +450,7 @@ def write_scene(
         else "camera (per frame; see gt/camera_poses.jsonl)",
         "degradations": scene.degradations.to_dict(),
         "dynamic_light": scene.light_directions is not None,
-        "objects": [{"name": model.name, "role": "target"}]
-        + [{"name": o.model.name, "role": o.role} for o in scene.others],
+        "objects": [{"name": model.name, "role": "target"}] + [_object_entry(o, k) for k, o in enumerate(scene.others)],
         "has_occlusion_gt": scene.has_occluders,
         "frame_digits": 6,
         "mask_encoding": "PNG 8-bit, 255 = object visible",
@@ -447,6 +468,14 @@ def write_scene(
         initial_pose=first,
         **meta,
     )
+    for k, other in enumerate(scene.others):
+        if other.role == "occluder":
+            # known occluders: model and poses, for tracking them alongside (`known_objects`)
+            entry = _object_entry(other, k)
+            save_model(out_dir / Path(entry["model"]).parent, other.model, "model.obj")
+            with PoseWriter(out_dir / entry["poses"], other.model.tree.joint_names) as writer:
+                for frame in range(scene.num_frames):
+                    writer.write(frame, _object_pose(scene, other, frame))
     frames = range(scene.num_frames)
     if progress:
         from tqdm import tqdm

@@ -135,8 +135,16 @@ def track_sequence(
     video: bool = False,
     progress: bool = True,
     overlay_every: int = 1,
+    known_objects: bool = False,
 ) -> RunSummary:
-    """Track an opened sequence (``cuetrack.io.sequence.Sequence``) into ``run_dir``."""
+    """Track an opened sequence (``cuetrack.io.sequence.Sequence``) into ``run_dir``.
+
+    ``known_objects``: also track the sequence's known objects (``sequence.known_objects``, e.g.
+    an occluder whose model and poses the sequence holds), each hiding what it covers of the
+    others (:class:`cuetrack.tracking.multi.MultiObjectTracker`); they start at their given poses
+    and, with ``reset_on_failure``, restart from them where they fail, as the RBOT evaluation does
+    for its occluder. Their errors are in each frame's diagnostics (``known_objects``).
+    """
     config = config or TrackerConfig()
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -167,7 +175,16 @@ def track_sequence(
         _json_line(diag_file, record)
     (run_dir / "config.yaml").write_text(dump_config(config))
 
-    tracker = Tracker(model, cameras, config)
+    if known_objects:
+        known = list(getattr(sequence, "known_objects", []))
+        if not known:
+            raise InputError(
+                f"expected known objects (sequence.json `objects` with `model` and `poses`) for "
+                f"--known-objects, got none in {getattr(sequence, 'path', 'the sequence')}"
+            )
+        tracker = _WithKnownObjects(model, cameras, config, known, reset_on_failure)
+    else:
+        tracker = Tracker(model, cameras, config)
     if progress and tracker.model is not model:
         print(
             f"cuetrack: tracking a {len(tracker.model.faces)}-face simplification of the model's "
@@ -261,6 +278,61 @@ def track_sequence(
     )
 
 
+class _WithKnownObjects:
+    """The tracked object's :class:`Tracker` interface (start, step, reset, skip_frame, close)
+    over a :class:`~cuetrack.tracking.multi.MultiObjectTracker` that also tracks the sequence's
+    known objects; with ``reset_known`` each restarts from its given pose where it fails (RBOT's
+    5 deg / 5 cm). Each frame's diagnostics get ``known_objects``: per object its name, errors
+    against its given pose and whether it was restarted."""
+
+    def __init__(self, model, cameras, config, known, reset_known: bool):
+        from cuetrack.tracking.multi import MultiObjectTracker
+
+        self.known = known
+        self.reset_known = reset_known
+        self.multi = MultiObjectTracker([model] + [k.model for k in known], cameras, config)
+        self.main = self.multi.trackers[0]
+
+    def __getattr__(self, name):  # model, source_model, config, input_cameras, pose, frame ...
+        return getattr(self.main, name)
+
+    def _poses_at(self, frame: int) -> list[Pose]:
+        missing = [k.name for k in self.known if frame not in k.poses]
+        if missing:
+            raise InputError(f"expected poses of the known objects {missing} at frame {frame}, got none")
+        return [k.poses[frame] for k in self.known]
+
+    def start(self, images, pose, frame: int = 0, refine=None) -> FrameResult:
+        poses = [pose] + self._poses_at(frame)
+        return self.multi.start(images, poses, frame, refine=refine)[0]
+
+    def step(self, images) -> FrameResult:
+        results = self.multi.step(images)
+        frame = self.main.frame
+        report = []
+        for index, (known, result) in enumerate(zip(self.known, results[1:]), start=1):
+            entry = {"name": known.name, "status": result.status}
+            truth = known.poses.get(frame)
+            if truth is not None:
+                rotation, translation = pose_error(result.pose, truth)
+                entry.update(rotation_error_deg=round(rotation, 4), translation_error_mm=round(1e3 * translation, 3))
+                if self.reset_known and (rotation > RBOT_RESET_ROTATION_DEG or translation > RBOT_RESET_TRANSLATION_M):
+                    entry["failed"] = True
+                    self.multi.reset(index, images, truth, frame)
+            report.append(entry)
+        results[0].diagnostics["known_objects"] = report
+        return results[0]
+
+    def reset(self, images, pose, frame: int) -> FrameResult:
+        return self.multi.reset(0, images, pose, frame)
+
+    def skip_frame(self, reason: str) -> FrameResult:
+        return [t.skip_frame(reason) for t in self.multi.trackers][0]
+
+    def close(self) -> None:
+        self.multi.close()
+
+
 class _FramePrefetcher:
     """Reads frame ``k + 1``'s images in a background thread while frame ``k`` is tracked.
 
@@ -351,6 +423,7 @@ def track_command(args) -> int:
     summary = track_sequence(
         sequence, args.out, config, frames=args.frames, reset_on_failure=args.reset_on_failure,
         resume=args.resume, overlays=not args.no_overlays, video=args.video, progress=not args.quiet,
+        known_objects=args.known_objects,
     )
     print(f"tracked {summary.num_frames} frames into {summary.run_dir}: "
           f"{summary.median_ms_per_frame:.1f} ms/frame median, {summary.num_lost} flagged lost"

@@ -655,6 +655,25 @@ cues disagree with, 63 / 180; a second refinement from the last pose with the re
 keeping the pose whose silhouettes explain the image better, 74 on the development set; other
 weights and smoothness in the config entries of ``flow``, ``fusion`` and ``region``.
 
+Known occluders (``occluders`` of :meth:`Tracker.step`, :meth:`start` and :meth:`reset`;
+:class:`cuetrack.tracking.multi.MultiObjectTracker`; not in the paper). RBOT's occlusion variant
+is also reported with its occluding squirrel tracked alongside ("modeled occlusion", RBOT's and
+SRT3D's evaluations). Where another known object's render lies nearer the camera than the
+object's surface (outside the silhouette: than the surface's median depth), its pixels, grown by
+``occlusion_contour_margin_px``, join the occlusion detector's finds: no contour correspondences
+or region term there, flow and SIFT matches landing there dropped, and nothing learnt there by
+the region densities, the colour test or the appearance model (in the first frame too, where
+the RBOT-style occluder already hides 4-16 % of the objects). The RBOT-style set's occluder is
+now written with its mesh and poses, and ``cuetrack bench --suite rbot`` adds the row
+``d_occlusion_modelled``: the same images, the occluder tracked too from its true first pose and
+restarted where it fails (it never did). Failed frames over S = 1-4, occlusion variant:
+development set 46 -> 21 (success 96.7 / 94.9 / 92.4 / 86.5 -> 99.2 / 97.4 / 97.0 / 90.6 %),
+held-out objects 79 -> 48 (95.5 / 91.8 / 81.8 / 78.1 -> 98.0 / 95.9 / 90.2 / 80.2 %); on the
+held-out objects the occluder at its true pose instead of tracked also gave 48, tracked and
+used in the frames' steps only (not in what the first frame and the restarts learn) 52. The
+frames still failing have most of the object hidden. Two objects tracked take 1.6-1.8 times
+the single object's time per frame.
+
 Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
 640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
 2.3 before its back faces were culled), runs the region step (8 ms: the level set's 5 + 10
@@ -1092,7 +1111,9 @@ class Tracker:
         return renders
 
     # -- public API -----------------------------------------------------------------------
-    def start(self, images, pose: Pose, frame: int = 0, refine: bool | None = None) -> FrameResult:
+    def start(
+        self, images, pose: Pose, frame: int = 0, refine: bool | None = None, occluders=None
+    ) -> FrameResult:
         """Initialise on the first frame with a known pose.
 
         With ``refine`` (default ``config.initial_refinement``) the pose is first refined on
@@ -1100,9 +1121,11 @@ class Tracker:
         (:func:`cuetrack.tracking.refine.refine_initial_pose`);
         the result's pose is the refined one and its diagnostics' ``initial_refinement`` say
         what the refinement did. A refinement that loses the object from every view keeps the
-        given pose.
+        given pose. ``occluders``: known objects in front, as for :meth:`step`; what they hide
+        is not learnt as the object's colours or appearance.
         """
         self._check_pose_value(pose)
+        occluders = _check_occluders(occluders)
         self.cameras = list(self.input_cameras)
         images = self._check_images(images)  # as given
         scales = self._choose_working_cameras(images, pose)
@@ -1123,7 +1146,8 @@ class Tracker:
         self._previous_images = images
         self._previous_grey = [to_grey(im) for im in images]
         self._previous_u8 = [np.clip(g, 0, 255).astype(np.uint8) for g in self._previous_grey]
-        self._learn_region_densities(self._renders, images, self._previous_grey)
+        known = self._known_occlusion(self._renders, occluders) if occluders else [None] * len(self.cameras)
+        self._learn_region_densities(self._renders, images, self._previous_grey, known)
         self._occluded_vertices = [np.zeros(self.model.vertices.shape[0], bool) for _ in self.cameras]
         self._keep_maps = [None] * len(self.cameras)
         self._keyframes = self._keyframe_features(self._renders) if self._use_keyframes else None
@@ -1135,13 +1159,17 @@ class Tracker:
             self._colour_occlusion = ColourOcclusion(self.config.colour_occlusion)
             for c, render in enumerate(self._renders):
                 if render.mask.any():
-                    self._colour_occlusion.learn(c, images[c], render.mask, render.roi)
+                    self._colour_occlusion.learn(c, images[c], render.mask, render.roi, known[c])
         if "occlusion" in self._cues:
             appearance = self._cues["occlusion"]
             compared = self._appearance_inputs(images, self._previous_grey)
             for c, render in enumerate(self._renders):
-                appearance.initialise(c, compared[c], render.vertices_pixels,
-                                      self._modelled_visible(render), mask=render.mask, roi=render.roi)
+                tested = self._modelled_visible(render)
+                if known[c] is not None:
+                    tested = tested & ~_vertices_in(render, known[c])
+                appearance.initialise(c, compared[c], render.vertices_pixels, tested, mask=render.mask, roi=render.roi)
+        if occluders:
+            self._hide_known(self._renders, known)
         return FrameResult(frame, pose, "initial", diagnostics, self._renders_for_result(pose, self._renders))
 
     def _refine_initial_pose(self, images, pose: Pose) -> tuple[Pose, dict]:
@@ -1162,7 +1190,7 @@ class Tracker:
         self._renders = renders
         return result.pose, summary
 
-    def reset(self, images, pose: Pose, frame: int) -> FrameResult:
+    def reset(self, images, pose: Pose, frame: int, occluders=None) -> FrameResult:
         """Restart from a known pose (e.g. after a failure in the RBOT protocol).
 
         What the tracker has learnt of the object is kept: the appearance model of the occlusion
@@ -1171,13 +1199,17 @@ class Tracker:
         reset frame as the new appearance would make the occluder part of the object.
         """
         if self.pose is None or self._occluded_vertices is None:
-            return self.start(images, pose, frame)
+            return self.start(images, pose, frame, occluders=occluders)
+        occluders = _check_occluders(occluders)
         renders = self._check_pose(pose)
         images = self._working_images(images, renders, None)
         grey = [to_grey(im) for im in images]
-        self._learn_region_densities(renders, images, grey)
+        known = self._known_occlusion(renders, occluders) if occluders else None
+        self._learn_region_densities(renders, images, grey, known)
         if "occlusion" in self._cues:
-            self._update_appearance(renders, self._appearance_inputs(images, grey), images)
+            self._update_appearance(renders, self._appearance_inputs(images, grey), images, known)
+        if known is not None:
+            self._hide_known(renders, known)
         self.frame = frame
         self.pose = pose
         self._renders = renders
@@ -1190,32 +1222,38 @@ class Tracker:
             frame, pose, "initial", {"frame": frame, "status": "reset"}, self._renders_for_result(pose, renders)
         )
 
-    def _learn_region_densities(self, renders: list[TrackingRender], images, grey) -> None:
+    def _learn_region_densities(self, renders: list[TrackingRender], images, grey, known=None) -> None:
         """Forget the region cues' densities and learn them anew at a known pose's silhouettes,
-        so the next frame starts at the previous frame's densities like every later one."""
+        so the next frame starts at the previous frame's densities like every later one.
+        ``known``: per camera, ROI pixels a known occluder hides (counted as outside)."""
         region_images = grey if self.config.region_grey else images
         for c, region in enumerate(self._cues.get("region", [])):
             region.reset()
             if renders[c].mask.any():
                 region.config = self._region_config(c, renders[c])
-                region.learn(c, region_images[c], renders[c])
+                region.learn(c, region_images[c], renders[c], None if known is None else known[c])
 
     def _appearance_inputs(self, images, grey) -> list[np.ndarray]:
         """The images the occlusion detector compares: the colour ones with
         ``occlusion.colour``, else the grey values."""
         return images if self.config.occlusion.colour else grey
 
-    def _update_appearance(self, renders: list[TrackingRender], images, colour_images) -> list[float]:
+    def _update_appearance(self, renders: list[TrackingRender], images, colour_images, known=None) -> list[float]:
         """Occlusion test at ``renders``' pose, appearance update where unoccluded (Eqs. 9-10)
         and r(x) for the next frame; returns the occluded fraction of the visible vertices per
         camera. ``images``: per camera, what :meth:`_appearance_inputs` gives;
         ``colour_images``: the frame's images, for the colour test (``occlusion_by_colour``),
-        which adds its finds to r(x) and learns the object's colours where r(x) = 1."""
+        which adds its finds to r(x) and learns the object's colours where r(x) = 1;
+        ``known``: :meth:`_known_occlusion` of ``renders`` (vertices and pixels hidden by a
+        known occluder are neither tested nor learnt)."""
         appearance = self._cues["occlusion"]
         fractions = []
         self._colour_fractions = []
         for c, render in enumerate(renders):
             tested = self._modelled_visible(render)
+            hidden_known = None if known is None else known[c]
+            if hidden_known is not None:
+                tested = tested & ~_vertices_in(render, hidden_known)
             occluded, _ = appearance.detect_and_update(c, images[c], render.vertices_pixels, tested,
                                                        mask=render.mask, roi=render.roi)
             fractions.append(float((occluded & tested).sum()) / max(int(tested.sum()), 1))
@@ -1223,7 +1261,7 @@ class Tracker:
             keep_map = self._occlusion_weights(render, occluded) if occluded.any() else None
             colour, found = self._colour_occlusion, 0
             if colour is not None and render.mask.any():
-                hidden = None if keep_map is None else keep_map == 0
+                hidden = _union(None if keep_map is None else keep_map == 0, hidden_known)
                 by_colour = colour.detect_and_learn(c, colour_images[c], render.mask, render.roi, hidden,
                                                     self._input_noise[c])
                 if by_colour is not None and by_colour.any():
@@ -1233,6 +1271,43 @@ class Tracker:
             self._keep_maps[c] = keep_map
             self._occluded_vertices[c] = self._vertex_decisions(render, occluded, keep_map)
         return fractions
+
+    def _known_occlusion(self, renders: list[TrackingRender], occluders) -> list[np.ndarray | None]:
+        """Per camera, the ROI-sized bool map of the render's pixels that a known occluder
+        (``(model, pose)`` pairs, see :meth:`step`) hides, grown like the occlusion detector's
+        finds (``occlusion_contour_margin_px``); None where none does. Inside the silhouette an
+        occluder hides a pixel where it is nearer the camera than the object's surface there;
+        outside it, where it is nearer than the median depth of the object's surface (there the
+        object may move in behind it)."""
+        grow = 2 * int(self.config.occlusion_contour_margin_px) + 1
+
+        def one_camera(camera, render):
+            if not render.mask.any():
+                return None
+            surface = render.depth[render.mask]
+            own = np.where(render.mask, render.depth, np.float32(np.median(surface)))
+            hidden = np.zeros(render.mask.shape, bool)
+            for model, pose in occluders:
+                other = render_tracking(model, pose, camera, roi=render.roi, compute_sdf=False)
+                hidden |= other.mask & (other.depth < own)
+            if not hidden.any():
+                return None
+            return cv2.dilate(hidden.astype(np.uint8), np.ones((grow, grow), np.uint8)) > 0
+
+        return self._map(one_camera, self.cameras, renders)
+
+    def _hide_known(self, renders: list[TrackingRender], known) -> None:
+        """r(x) and the occluded vertices for the next frame's flow and SIFT (at ``renders``,
+        the frame's final pose) with the pixels ``known`` (:meth:`_known_occlusion`) hidden."""
+        modelled = "occlusion" in self._cues  # else nothing else sets them: start from none
+        for c, (render, hidden) in enumerate(zip(renders, known)):
+            keep_map = self._keep_maps[c] if modelled else None
+            occluded = self._occluded_vertices[c] if modelled else np.zeros(self.model.vertices.shape[0], bool)
+            if hidden is not None:
+                keep_map = (~hidden).astype(np.float32) if keep_map is None else keep_map * ~hidden
+                occluded = occluded | (render.visible_vertices & _vertices_in(render, hidden))
+            self._keep_maps[c] = keep_map
+            self._occluded_vertices[c] = occluded
 
     def _modelled_visible(self, render: TrackingRender) -> np.ndarray:
         """(V,) bool: the visible vertices whose appearance the occlusion detector models."""
@@ -1252,10 +1327,19 @@ class Tracker:
         out[index] = keep_map[pixels[:, 1], pixels[:, 0]] == 0
         return out
 
-    def step(self, images) -> FrameResult:
-        """Track one new frame; returns its pose and diagnostics."""
+    def step(self, images, occluders=None) -> FrameResult:
+        """Track one new frame; returns its pose and diagnostics.
+
+        ``occluders``: other objects whose poses in this frame are known, as ``(model, pose)``
+        pairs (e.g. objects tracked alongside, :class:`cuetrack.tracking.multi.MultiObjectTracker`;
+        not in the paper). Where one of them lies in front of this object, the pixels count as
+        hidden, as where the occlusion detector finds an occluder: contour correspondences and
+        the region term are left out there, flow and SIFT matches landing there are dropped, and
+        the appearance models learn nothing there (:meth:`_known_occlusion`).
+        """
         if self.pose is None:
             raise InputError("expected start() before step()")
+        occluders = _check_occluders(occluders)
         cfg = self.config
         timings: dict[str, float] = {}
         diagnostics: dict = {"frame": self.frame + 1}
@@ -1353,7 +1437,7 @@ class Tracker:
         t0 = time.perf_counter()
         occluded_full = None
         renders = None
-        if "region" in cfg.cues:
+        if "region" in cfg.cues or occluders:
             # the last frame's final renders are those of its pose: reuse them when the
             # refinement starts there (no prediction, or the prediction was rejected)
             same = pose is previous_pose and self._renders is not None and len(self._renders) == len(self.cameras)
@@ -1365,6 +1449,17 @@ class Tracker:
                 renders = self._render_all(pose)
         if "region" in cfg.cues and "occlusion" in self._cues and cfg.occlusion_masks_contour:
             occluded_full = self._occluded_pixels(renders, self._appearance_inputs(images, grey), images)
+        if occluders:
+            known = self._known_occlusion(renders, occluders)
+            diagnostics["known_occluded_fraction"] = [
+                round(float(np.count_nonzero(k & r.mask)) / max(int(r.mask.sum()), 1), 4) if k is not None else 0.0
+                for k, r in zip(known, renders)
+            ]
+            occluded_full = [
+                _union(None if occluded_full is None else occluded_full[c], None if k is None else r.paste(k, fill=False))
+                for c, (k, r) in enumerate(zip(known, renders))
+            ]
+        if occluded_full is not None:
             masks_motion = cfg.occlusion_masks_motion and not self.model.is_articulated
             if masks_motion and occluded_full is not None and (flow_corrs or sift_corrs):
                 # flow and SIFT matches that land on the occluder in the new frame follow it:
@@ -1464,8 +1559,13 @@ class Tracker:
             pose, renders = previous_pose, self._renders
             diagnostics["pose_reverted"] = True
         occluded_fraction = []
+        known = self._known_occlusion(renders, occluders) if occluders else None
         if "occlusion" in self._cues:
-            occluded_fraction = self._update_appearance(renders, self._appearance_inputs(images, grey), images)
+            occluded_fraction = self._update_appearance(
+                renders, self._appearance_inputs(images, grey), images, known
+            )
+        if known is not None:
+            self._hide_known(renders, known)
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Lost-track detector: agreement of the segmentation with the projected model.
@@ -2191,6 +2291,46 @@ def _motion_between(a: Pose, b: Pose) -> tuple[np.ndarray, np.ndarray]:
 
 def _counts(corrs: list[Correspondences]) -> dict:
     return {"count": int(sum(len(c) for c in corrs)), "weight": float(sum(c.total_weight for c in corrs))}
+
+
+def _check_occluders(occluders) -> list[tuple[Model, Pose]]:
+    """``Tracker.step``'s ``occluders`` as a list of ``(Model, Pose)`` pairs (empty for None)."""
+    if occluders is None:
+        return []
+    out = []
+    for index, item in enumerate(occluders):
+        if not (isinstance(item, (tuple, list)) and len(item) == 2):
+            raise InputError(f"expected (model, pose) pairs for `occluders`, got {item!r} at index {index}")
+        model, pose = item
+        if not isinstance(model, Model):
+            raise InputError(f"expected a Model for `occluders[{index}][0]`, got {type(model).__name__}")
+        if not isinstance(pose, Pose):
+            raise InputError(f"expected a Pose for `occluders[{index}][1]`, got {type(pose).__name__}")
+        if not (np.all(np.isfinite(pose.object2world)) and np.all(np.isfinite(pose.joint_angles))):
+            raise InputError(f"expected a finite pose for `occluders[{index}][1]`, got NaN or infinity")
+        out.append((model, pose))
+    return out
+
+
+def _union(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
+    """``a | b`` of two bool maps where either may be None (nothing set)."""
+    if a is None:
+        return b
+    return a if b is None else a | b
+
+
+def _vertices_in(render: TrackingRender, roi_map: np.ndarray) -> np.ndarray:
+    """(V,) bool: the vertices whose (rounded) pixel lies on a set pixel of an ROI-sized map."""
+    pixels = render.vertices_pixels - render.offset
+    finite = np.all(np.isfinite(pixels), axis=1)
+    out = np.zeros(len(pixels), bool)
+    index = np.flatnonzero(finite)
+    rounded = np.rint(pixels[index]).astype(np.int64)
+    height, width = roi_map.shape
+    inside = (rounded[:, 0] >= 0) & (rounded[:, 1] >= 0) & (rounded[:, 0] < width) & (rounded[:, 1] < height)
+    index, rounded = index[inside], rounded[inside]
+    out[index] = roi_map[rounded[:, 1], rounded[:, 0]]
+    return out
 
 
 def _outside_masks(corrs: list[Correspondences], masks) -> list[Correspondences]:

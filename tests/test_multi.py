@@ -1,0 +1,118 @@
+"""Known occluders and several objects tracked together (cuetrack.tracking.multi; not in the paper)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cuetrack.errors import InputError
+from cuetrack.geometry.chain import Pose
+from cuetrack.synth.presets import build_preset
+from cuetrack.synth.scenes import render_frame
+from cuetrack.tracking.config import TrackerConfig
+from cuetrack.tracking.multi import MultiObjectTracker
+from cuetrack.tracking.tracker import Tracker, pose_error
+
+
+@pytest.fixture(scope="module")
+def occluded_box():
+    """The RBOT-style tea box at 320x256, frames 24-35 of its occlusion variant: the textured box
+    in front hides 11 % of the tea box's silhouette at frame 24 and 74 % at frame 35."""
+    scene = build_preset("rbot-style", frames=40, size=(320, 256), object_name="tea_box")["d_occlusion"]
+    frames = {f: render_frame(scene, f) for f in range(24, 36)}
+    return scene, scene.written_cameras(), frames
+
+
+def test_known_occluder_hides_what_it_covers(occluded_box):
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    tracker = Tracker(target.model, cameras, dataclasses.replace(TrackerConfig(), small_object_size_px=0.0))
+    tracker.start(frames[24].images, target.poses[24])
+    for frame in (30, 33):
+        render = tracker._render_all(target.poses[frame])[0]
+        known = tracker._known_occlusion([render], [(occluder.model, occluder.poses[frame])])[0]
+        flagged = render.paste(known, fill=False) & render.paste(render.mask, fill=False)
+        hidden = frames[frame].occlusions[0]  # ground truth: the silhouette less the visible part
+        # every hidden pixel is flagged; the rest of the flagged pixels are the grown border
+        # (occlusion_contour_margin_px): measured precision 0.79 / 0.91
+        assert (flagged & hidden).sum() / hidden.sum() > 0.99
+        assert (flagged & hidden).sum() / flagged.sum() > 0.7
+        # the same occluder behind the object hides nothing
+        behind = occluder.poses[frame].object2world.copy()
+        behind[1, 3] += 0.6  # the camera looks along +y
+        assert tracker._known_occlusion([render], [(occluder.model, Pose(behind))])[0] is None
+    tracker.close()
+
+
+def test_objects_tracked_together_hold_under_heavy_occlusion(occluded_box):
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    with MultiObjectTracker([target.model, occluder.model], cameras) as tracker:
+        first = tracker.start(frames[24].images, [target.poses[24], occluder.poses[24]])
+        assert [r.status for r in first] == ["initial", "initial"]
+        for frame in range(25, 36):
+            box, front = tracker.step(frames[frame].images)
+            rotation, translation = pose_error(box.pose, target.poses[frame])
+            # measured at most 1.8 deg / 14.5 mm with 80 % hidden (the box alone, whose
+            # occlusion detector must find the occluder: 20.5 deg / 29 mm at frame 34)
+            assert rotation < 4.0 and translation < 0.025, frame
+            rotation, translation = pose_error(front.pose, occluder.poses[frame])
+            assert rotation < 1.5 and translation < 0.003, frame  # measured 0.69 deg / 0.9 mm
+            # the occluder in front is tracked first and sees nothing of the box in front of it
+            assert front.diagnostics["known_occluded_fraction"] == [0.0]
+        # measured 0.80 of the box's silhouette hidden at the last frame
+        assert box.diagnostics["known_occluded_fraction"][0] > 0.7
+        # a restart of one object keeps the other
+        kept = tracker.poses[1]
+        tracker.reset(0, frames[35].images, target.poses[35], 35)
+        np.testing.assert_allclose(tracker.poses[0].object2world, target.poses[35].object2world)
+        assert tracker.poses[1] is kept
+
+
+def test_bad_occluders_and_multi_tracker_input_raise(occluded_box):
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    tracker = Tracker(target.model, cameras, TrackerConfig().with_cues("region"))
+    tracker.start(frames[24].images, target.poses[24])
+    for bad, message in (
+        ([occluder.model], "(model, pose) pairs"),
+        ([(occluder.poses[25], occluder.model)], "a Model"),
+        ([(occluder.model, occluder.poses[25].object2world)], "a Pose"),
+    ):
+        with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            tracker.step(frames[25].images, occluders=bad)
+    tracker.close()
+    with pytest.raises(InputError, match="at least one model"):
+        MultiObjectTracker([], cameras)
+    with pytest.raises(InputError, match="one per model"):
+        MultiObjectTracker([target.model, occluder.model], cameras, [TrackerConfig()])
+    with MultiObjectTracker([target.model, occluder.model], cameras) as multi:
+        with pytest.raises(InputError, match="start"):
+            multi.step(frames[25].images)
+        with pytest.raises(InputError, match="one pose per model"):
+            multi.start(frames[24].images, [target.poses[24]])
+        multi.start(frames[24].images, [target.poses[24], occluder.poses[24]])
+        with pytest.raises(InputError, match="object index"):
+            multi.reset(2, frames[25].images, target.poses[25], 25)
+
+
+def test_track_command_with_known_objects(tmp_path, capsys):
+    import json
+
+    from cuetrack.cli import main
+    from cuetrack.synth import write_preset
+
+    folder = write_preset("rbot-style", tmp_path / "set", seed=1, frames=4, size="160x128", progress=False)
+    out = tmp_path / "run"
+    code = main(["track", str(folder / "d_occlusion"), "--out", str(out), "--known-objects",
+                 "--reset-on-failure", "--no-overlays", "--quiet"])
+    assert code == 0
+    rows = [json.loads(line) for line in (out / "diagnostics.jsonl").read_text().splitlines()]
+    # every tracked frame reports the occluder's errors against its given poses
+    assert [r["known_objects"][0]["name"] for r in rows[1:]] == ["occluder"] * 3
+    assert all(r["known_objects"][0]["rotation_error_deg"] < 5 for r in rows[1:])
+    assert all("known_occluded_fraction" in r for r in rows[1:])
+    # a sequence without known objects says so
+    assert main(["track", str(folder / "a_regular"), "--out", str(tmp_path / "x"), "--known-objects",
+                 "--quiet"]) == 2
+    assert "expected known objects" in capsys.readouterr().err
