@@ -105,8 +105,14 @@ def test_track_command_with_known_objects(tmp_path, capsys):
     folder = write_preset("rbot-style", tmp_path / "set", seed=1, frames=4, size="160x128", progress=False)
     out = tmp_path / "run"
     code = main(["track", str(folder / "d_occlusion"), "--out", str(out), "--known-objects",
-                 "--reset-on-failure", "--no-overlays", "--quiet"])
+                 "--reset-on-failure", "--quiet"])
     assert code == 0
+    # the overlays draw the occluder's contour (orange) beside the object's (green)
+    import cv2
+
+    overlay = cv2.imread(str(out / "overlays" / "cam0" / "000002.png"))
+    assert np.all(overlay == (0, 165, 255), axis=2).sum() > 20
+    assert np.all(overlay == (0, 255, 0), axis=2).sum() > 20
     rows = [json.loads(line) for line in (out / "diagnostics.jsonl").read_text().splitlines()]
     # every tracked frame reports the occluder's errors against its given poses
     assert [r["known_objects"][0]["name"] for r in rows[1:]] == ["occluder"] * 3

@@ -29,15 +29,22 @@ def draw_overlay(
     color=(0, 255, 0),
     reference_mask: np.ndarray | None = None,
     label: str | None = None,
+    others=(),
 ) -> np.ndarray:
     """BGR image with the silhouette contour (``mask_roi`` placed at ``roi``) and the object axes.
 
-    ``reference_mask`` (full image, e.g. ground truth) is drawn in magenta underneath.
+    ``reference_mask`` (full image, e.g. ground truth) is drawn in magenta underneath;
+    ``others``: ``(mask_roi, roi)`` silhouettes of other tracked objects (known occluders),
+    drawn in orange underneath.
     """
     out = to_bgr(image)
     if reference_mask is not None:
         contours, _ = cv2.findContours(reference_mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         cv2.drawContours(out, contours, -1, (255, 0, 255), 1, cv2.LINE_AA)
+    for other_mask, other_roi in others:
+        contours, _ = cv2.findContours(np.asarray(other_mask, np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE,
+                                       offset=(int(other_roi[0]), int(other_roi[1])))
+        cv2.drawContours(out, contours, -1, (0, 165, 255), 2, cv2.LINE_AA)
     contours, _ = cv2.findContours(mask_roi.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE,
                                    offset=(int(roi[0]), int(roi[1])))
     cv2.drawContours(out, contours, -1, color, 2, cv2.LINE_AA)

@@ -215,7 +215,7 @@ def track_sequence(
         _json_line(poses_file, pose_record(first, result.pose, joint_names))
         _json_line(diag_file, {"frame": first, "status": "initial"} | result.diagnostics)
         _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt,
-                        first_images)
+                        first_images, getattr(tracker, "others", ()))
         first += 1
 
     reader = _FramePrefetcher(sequence, first, stop)
@@ -259,7 +259,7 @@ def track_sequence(
                 stage_times.setdefault(k, []).append(v)
         if overlays and images is not None and (frame % overlay_every == 0):
             _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, frame, writers, video, gt,
-                            images)
+                            images, getattr(tracker, "others", ()))
         if bar is not None and frame_ms:
             bar.set_postfix(fps=f"{1e3 / np.median(frame_ms):.1f}", status=result.status)
     reader.close()
@@ -292,6 +292,7 @@ class _WithKnownObjects:
         self.reset_known = reset_known
         self.multi = MultiObjectTracker([model] + [k.model for k in known], cameras, config)
         self.main = self.multi.trackers[0]
+        self.others: list[FrameResult] = []  # the known objects' last results (overlays)
 
     def __getattr__(self, name):  # model, source_model, config, input_cameras, pose, frame ...
         return getattr(self.main, name)
@@ -304,7 +305,9 @@ class _WithKnownObjects:
 
     def start(self, images, pose, frame: int = 0, refine=None) -> FrameResult:
         poses = [pose] + self._poses_at(frame)
-        return self.multi.start(images, poses, frame, refine=refine)[0]
+        results = self.multi.start(images, poses, frame, refine=refine)
+        self.others = results[1:]
+        return results[0]
 
     def step(self, images) -> FrameResult:
         results = self.multi.step(images)
@@ -321,6 +324,7 @@ class _WithKnownObjects:
                     self.multi.reset(index, images, truth, frame)
             report.append(entry)
         results[0].diagnostics["known_objects"] = report
+        self.others = results[1:]
         return results[0]
 
     def reset(self, images, pose, frame: int) -> FrameResult:
@@ -368,10 +372,13 @@ class _FramePrefetcher:
 
 
 def _write_overlays(enabled, folder, sequence, cameras, result: FrameResult, model, frame, writers, video, gt,
-                    images):
+                    images, others=()):
+    """Overlay images (and video frames) of a result; ``others``: the results of the known
+    objects tracked alongside, whose contours are drawn too."""
     if not enabled or not result.renders:
         return
     for c, (camera, render) in enumerate(zip(cameras, result.renders)):
+        other_masks = [(o.renders[c].mask, o.renders[c].roi) for o in others if c < len(o.renders)]
         reference = None
         if hasattr(sequence, "mask"):
             try:
@@ -380,7 +387,7 @@ def _write_overlays(enabled, folder, sequence, cameras, result: FrameResult, mod
                 reference = None
         label = f"frame {frame}  {result.status}"
         out = draw_overlay(images[c], camera, result.pose, render.mask, render.roi, 0.5 * model.diameter,
-                           reference_mask=reference, label=label)
+                           reference_mask=reference, label=label, others=other_masks)
         path = folder / camera.name / f"{frame:06d}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
         cv2.imwrite(str(path), out)
