@@ -118,6 +118,19 @@ def test_track_command_with_known_objects(tmp_path, capsys):
     assert [r["known_objects"][0]["name"] for r in rows[1:]] == ["occluder"] * 3
     assert all(r["known_objects"][0]["rotation_error_deg"] < 5 for r in rows[1:])
     assert all("known_occluded_fraction" in r for r in rows[1:])
+    # the occluder's tracked poses are kept frame by frame; --resume restarts it from the last
+    from cuetrack.io.sequence import read_poses_jsonl
+
+    (kept,) = sorted((out / "known_objects").iterdir())
+    occluder = read_poses_jsonl(kept)
+    assert kept.name == "0-occluder.jsonl" and [r.frame for r in occluder] == [0, 1, 2, 3]
+    lines = (out / "poses.jsonl").read_text().splitlines()
+    (out / "poses.jsonl").write_text("\n".join(lines[:3]) + "\n")  # as if stopped after frame 2
+    assert main(["track", str(folder / "d_occlusion"), "--out", str(out), "--known-objects",
+                 "--resume", "--no-overlays", "--quiet"]) == 0
+    again = read_poses_jsonl(kept)
+    assert [r.frame for r in again] == [0, 1, 2, 3]
+    np.testing.assert_allclose(again[2].object2world, occluder[2].object2world)
     # a sequence without known objects says so
     assert main(["track", str(folder / "a_regular"), "--out", str(tmp_path / "x"), "--known-objects",
                  "--quiet"]) == 2

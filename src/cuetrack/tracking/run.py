@@ -183,6 +183,8 @@ def track_sequence(
                 f"--known-objects, got none in {getattr(sequence, 'path', 'the sequence')}"
             )
         tracker = _WithKnownObjects(model, cameras, config, known, reset_on_failure)
+        # their tracked poses, frame by frame like poses.jsonl (a resumed run restarts them there)
+        tracker.record(run_dir / "known_objects", [r["frame"] for r in done])
     else:
         tracker = Tracker(model, cameras, config)
     if progress and tracker.model is not model:
@@ -213,6 +215,8 @@ def track_sequence(
             print(f"cuetrack: the object is under {tracker.config.small_object_size_px:g} px across; tracking on "
                   f"upsampled images ({upsampled}; small_object_size_px=0 keeps them as given)", file=sys.stderr)
         _json_line(poses_file, pose_record(first, result.pose, joint_names))
+        if known_objects:
+            tracker.write_known(first)
         _json_line(diag_file, {"frame": first, "status": "initial"} | result.diagnostics)
         _write_overlays(overlays, overlay_dir, sequence, cameras, result, model, first, writers, video, gt,
                         first_images, getattr(tracker, "others", ()))
@@ -250,6 +254,8 @@ def track_sequence(
                 diag["failed"] = True
                 num_failed += 1
         _json_line(poses_file, pose_record(frame, result.pose, joint_names))
+        if known_objects:
+            tracker.write_known(frame)
         _json_line(diag_file, diag)
         if diag.get("failed") and images is not None:
             tracker.reset(images, gt[frame], frame)
@@ -263,7 +269,7 @@ def track_sequence(
         if bar is not None and frame_ms:
             bar.set_postfix(fps=f"{1e3 / np.median(frame_ms):.1f}", status=result.status)
     reader.close()
-    tracker.close()
+    tracker.close()  # with known objects, closes their pose files too
     poses_file.close()
     diag_file.close()
     for writer in writers.values():
@@ -283,7 +289,8 @@ class _WithKnownObjects:
     over a :class:`~cuetrack.tracking.multi.MultiObjectTracker` that also tracks the sequence's
     known objects; with ``reset_known`` each restarts from its given pose where it fails (RBOT's
     5 deg / 5 cm). Each frame's diagnostics get ``known_objects``: per object its name, errors
-    against its given pose and whether it was restarted."""
+    against its given pose and whether it was restarted; :meth:`record` and :meth:`write_known`
+    keep their tracked poses in pose files (``known_objects/<k>-<name>.jsonl`` of the run)."""
 
     def __init__(self, model, cameras, config, known, reset_known: bool):
         from cuetrack.tracking.multi import MultiObjectTracker
@@ -293,11 +300,43 @@ class _WithKnownObjects:
         self.multi = MultiObjectTracker([model] + [k.model for k in known], cameras, config)
         self.main = self.multi.trackers[0]
         self.others: list[FrameResult] = []  # the known objects' last results (overlays)
+        self._files = []
+        self._resumed: dict[int, list[Pose]] = {}  # frame -> tracked poses read back
 
     def __getattr__(self, name):  # model, source_model, config, input_cameras, pose, frame ...
         return getattr(self.main, name)
 
+    def record(self, folder: Path, kept_frames: list[int]) -> None:
+        """Open one pose file per known object in ``folder``, keeping the lines of
+        ``kept_frames`` (a resumed run's finished frames; their last poses restart it)."""
+        import re
+
+        folder.mkdir(parents=True, exist_ok=True)
+        last = kept_frames[-1] if kept_frames else None
+        kept = set(kept_frames)
+        resumed = []
+        for index, known in enumerate(self.known):
+            path = folder / f"{index}-{re.sub(r'[^A-Za-z0-9._-]+', '-', known.name) or 'object'}.jsonl"
+            lines = [r for r in _read_jsonl(path) if r.get("frame") in kept] if kept and path.exists() else []
+            handle = path.open("w")
+            for line in lines:
+                _json_line(handle, line)
+            self._files.append(handle)
+            at_last = [r for r in lines if r.get("frame") == last]
+            if at_last:
+                resumed.append(pose_from_record(at_last[-1], known.model.tree.joint_names))
+        if last is not None and len(resumed) == len(self.known):
+            self._resumed[last] = resumed
+
+    def write_known(self, frame: int) -> None:
+        """Append each known object's pose of ``frame`` (its result, before any restart) to its
+        pose file."""
+        for handle, known, result in zip(self._files, self.known, self.others):
+            _json_line(handle, pose_record(frame, result.pose, known.model.tree.joint_names))
+
     def _poses_at(self, frame: int) -> list[Pose]:
+        if frame in self._resumed:
+            return self._resumed[frame]
         missing = [k.name for k in self.known if frame not in k.poses]
         if missing:
             raise InputError(f"expected poses of the known objects {missing} at frame {frame}, got none")
@@ -331,10 +370,15 @@ class _WithKnownObjects:
         return self.multi.reset(0, images, pose, frame)
 
     def skip_frame(self, reason: str) -> FrameResult:
-        return [t.skip_frame(reason) for t in self.multi.trackers][0]
+        results = [t.skip_frame(reason) for t in self.multi.trackers]
+        self.others = results[1:]
+        return results[0]
 
     def close(self) -> None:
         self.multi.close()
+        for handle in self._files:
+            handle.close()
+        self._files = []
 
 
 class _FramePrefetcher:
