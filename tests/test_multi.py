@@ -135,3 +135,33 @@ def test_track_command_with_known_objects(tmp_path, capsys):
     assert main(["track", str(folder / "a_regular"), "--out", str(tmp_path / "x"), "--known-objects",
                  "--quiet"]) == 2
     assert "expected known objects" in capsys.readouterr().err
+
+
+def test_bop_scene_objects_are_each_others_known_objects(tmp_path):
+    from cuetrack.cli import main
+    from cuetrack.io.bop import export_bop, objects_in_first_image, open_bop
+    from cuetrack.io.sequence import open_sequence
+    from cuetrack.synth import write_preset
+
+    folder = write_preset("rbot-style", tmp_path / "set", seed=1, frames=3, size="160x128", progress=False)
+    scene = export_bop(folder / "d_occlusion", tmp_path / "bop", scene_id=1, object_id=4)
+    # the occluder is annotated as object 5, with its mesh in models/
+    assert objects_in_first_image(scene) == [(4, 0), (5, 0)]
+    source = open_sequence(folder / "d_occlusion")
+    (occluder,) = source.known_objects
+    (known,) = open_bop(scene, 4).known_objects
+    assert known.name == "obj5" and sorted(known.poses) == [0, 1, 2]
+    to_camera = source.cameras[0].world2camera
+    np.testing.assert_allclose(known.poses[2].object2world, to_camera @ occluder.poses[2].object2world, atol=1e-9)
+    np.testing.assert_allclose(known.model.vertices, occluder.model.vertices, atol=1e-6)
+    (other,) = open_bop(scene, 5).known_objects  # and the other way round
+    np.testing.assert_allclose(other.poses[1].object2world, to_camera @ source.gt_poses[1].object2world, atol=1e-9)
+    assert main(["track", str(scene), "--object", "4", "--known-objects", "--out", str(tmp_path / "run"),
+                 "--no-overlays", "--quiet"]) == 0
+    assert (tmp_path / "run" / "known_objects" / "0-obj5.jsonl").is_file()
+    # the bop suite tracks each object alone and, in scenes with several, with the others
+    from cuetrack.eval.experiments import bop_experiments
+
+    alone, together = bop_experiments("full", data=tmp_path / "bop")
+    assert [s.object_name for s in alone.runs] == ["4", "5"] and not any(s.known_objects for s in alone.runs)
+    assert together.key == "bop_known" and [s.known_objects for s in together.runs] == [True, True]

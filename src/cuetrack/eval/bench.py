@@ -1161,6 +1161,7 @@ SECTIONS = {
     "table2": _section_table2,
     "fig14": _section_fig14,
     "rbot": _section_rbot,
+    "bop_known": _section_bop,
     "bop": _section_bop,
     "scaling": _section_scaling,
 }

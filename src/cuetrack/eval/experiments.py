@@ -938,7 +938,8 @@ def bop_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experimen
 
     ``data``: a BOP dataset root (its ``test/`` scenes), a split folder or one scene. The
     ``quick`` and ``tiny`` scales keep the first ``rbot_frames`` images and ``rbot_real_objects``
-    runs.
+    runs. Scenes with several objects add the experiment ``bop_known``: each object tracked with
+    the others as known objects (``RunSpec.known_objects``).
     """
     from cuetrack.io.bop import bop_scenes, objects_in_first_image
 
@@ -949,25 +950,42 @@ def bop_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experimen
     scenes = bop_scenes(root)
     if not scenes:
         raise InputError(f"expected BOP scenes (folders with scene_camera.json) at {root} or {root / 'test'}, got none")
-    runs, skipped = [], []
+    runs, together, skipped = [], [], []
     for scene in scenes:
         if not (scene / "scene_gt.json").is_file():
             skipped.append(scene.name)  # ground truth withheld: nothing to start from or compare with
             continue
-        for object_id, instance in objects_in_first_image(scene):
+        annotated = objects_in_first_image(scene)
+        for object_id, instance in annotated:
             name = f"{object_id}:{instance}" if instance else str(object_id)
-            runs.append(
-                RunSpec(
-                    "bop",
-                    f"{scene.parent.name}/{scene.name} obj {name}",
-                    data=str(scene.resolve()),
-                    object_name=name,
-                    max_frames=scale.rbot_frames,
-                    group={"scene": f"{scene.parent.name}/{scene.name}", "object": object_id},
+            for known, out in ((False, runs), (True, together)):
+                if known and len(annotated) < 2:
+                    continue
+                out.append(
+                    RunSpec(
+                        "bop_known" if known else "bop",
+                        f"{scene.parent.name}/{scene.name} obj {name}" + (" with the others" if known else ""),
+                        data=str(scene.resolve()),
+                        object_name=name,
+                        max_frames=scale.rbot_frames,
+                        group={"scene": f"{scene.parent.name}/{scene.name}", "object": object_id},
+                        known_objects=known,
+                    )
                 )
-            )
     if scale.rbot_real_objects is not None:
         runs = runs[: scale.rbot_real_objects]
+        together = together[: scale.rbot_real_objects]
+    joint = [
+        Experiment(
+            "bop_known",
+            "BOP scenes — every object tracked with the others as known occluders",
+            "The runs above in the scenes with several objects, each object tracked together with the "
+            "others annotated in the first image (each started at its true pose there, never reset), "
+            "every one hiding what it covers of the others (cuetrack.tracking.multi; not in the paper). "
+            "The same measures.",
+            together,
+        )
+    ] if together else []
     return [
         Experiment(
             "bop",
@@ -981,7 +999,7 @@ def bop_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experimen
             + (f" Scenes without scene_gt.json left out: {', '.join(skipped)}." if skipped else ""),
             runs,
         )
-    ]
+    ] + joint
 
 
 # -- sequences ------------------------------------------------------------------------------

@@ -22,6 +22,9 @@ with the translation in metres; the mesh scaled by 0.001. One object is tracked:
 (BOP's ``obj_id``), by default the scene's only one; where an image holds several instances of
 it, ``instance`` k is its k-th annotation in every image (0, the first, by default; BOP lists a
 scene's instances in the same order in each image). Frames where the object is not annotated have no ground truth. The
+other objects annotated in the first image are the scene's known objects
+(:attr:`BopSequence.known_objects`: ``cuetrack track --known-objects`` tracks them alongside,
+each hiding what it covers of the others). The
 intrinsics must be the same in every image (a varying ``cam_K`` is refused). Depth is not used.
 The single-sensor layout is read (the classic datasets: LM, LM-O, T-LESS, YCB-V, HB, IC-BIN,
 TUD-L, ITODD); the per-sensor files of the newer multi-sensor datasets
@@ -252,6 +255,36 @@ class BopSequence(DatasetSequence):
         ]
 
     @property
+    def known_objects(self):
+        """The other objects annotated in the scene's first image (every instance), with their
+        ground-truth poses by frame and their meshes from the dataset's ``models/``: a scene's
+        objects that hide one another, tracked alongside with ``cuetrack track --known-objects``.
+        Objects without a mesh are left out; none without ``scene_gt.json``."""
+        cached = getattr(self, "_known", None)
+        if cached is not None:
+            return cached
+        from cuetrack.io.sequence import KnownObject
+        from cuetrack.model.mesh import load_model
+
+        self._known = []
+        if not self._gt_file.is_file():
+            return self._known
+        models = {}
+        for object_id, instance in objects_in_first_image(self.path):
+            if (object_id, instance) == (self.object_id, self.instance):
+                continue
+            mesh = _find_model(self.path, object_id)
+            if mesh is None:
+                continue
+            if object_id not in models:
+                models[object_id] = load_model(mesh, scale=self._model_scale)
+            _, poses, _ = _scene_gt(self._gt_file, object_id, instance)
+            by_frame = {f: Pose(poses[i]) for f, i in enumerate(self.image_ids) if i in poses}
+            name = f"obj{object_id}" + (f"-{instance}" if instance else "")
+            self._known.append(KnownObject(name, "object", models[object_id], by_frame))
+        return self._known
+
+    @property
     def initial_pose(self) -> Pose:
         if self._initial_pose is not None:
             return self._initial_pose
@@ -343,7 +376,9 @@ def export_bop(seq_dir, out_dir, *, scene_id: int = 0, object_id: int = 1, camer
     -------
     Path of the scene folder. Image ids start at 0 (frame k is image k); the mesh goes to
     ``models/obj_<id>.ply`` in millimetres, with ``models_info.json``; the visible masks to
-    ``mask_visib/`` where the sequence has them.
+    ``mask_visib/`` where the sequence has them. The sequence's known objects (its occluders'
+    meshes and poses, :attr:`cuetrack.io.sequence.Sequence.known_objects`) are annotated too, as
+    objects ``object_id + 1``, ``object_id + 2``, ... (no masks).
     """
     import trimesh
 
@@ -373,34 +408,42 @@ def export_bop(seq_dir, out_dir, *, scene_id: int = 0, object_id: int = 1, camer
     (scene / "rgb").mkdir(parents=True, exist_ok=True)
     models = out_dir / "models"
     models.mkdir(parents=True, exist_ok=True)
-    model = seq.model
-    mesh = trimesh.Trimesh(model.vertices * 1e3, model.faces, process=False)
-    if model.vertex_colors is not None:
-        mesh.visual.vertex_colors = model.vertex_colors
-    mesh.export(models / f"obj_{int(object_id):06d}.ply")
-    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
     info_path = models / "models_info.json"
     info = read_json(info_path) if info_path.is_file() else {}  # other objects' entries kept
-    info[str(int(object_id))] = {
-        "diameter": float(model.diameter * 1e3),
-        "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
-        "size_x": float(hi[0] - lo[0]), "size_y": float(hi[1] - lo[1]), "size_z": float(hi[2] - lo[2]),
-    }
+    known = seq.known_objects
+    for index, model in enumerate([seq.model] + [o.model for o in known]):
+        mesh = trimesh.Trimesh(model.vertices * 1e3, model.faces, process=False)
+        if model.vertex_colors is not None:
+            mesh.visual.vertex_colors = model.vertex_colors
+        mesh.export(models / f"obj_{int(object_id) + index:06d}.ply")
+        lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+        info[str(int(object_id) + index)] = {
+            "diameter": float(model.diameter * 1e3),
+            "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
+            "size_x": float(hi[0] - lo[0]), "size_y": float(hi[1] - lo[1]), "size_z": float(hi[2] - lo[2]),
+        }
     info_path.write_text(json.dumps(info, indent=1))
     k = [float(v) for v in cam.K.ravel()]
     cameras, gt = {}, {}
     poses = {r.frame: cam.world2camera @ r.object2world for r in seq.gt_records()}
+
+    def annotation(t, obj_id):
+        return {
+            "cam_R_m2c": [float(v) for v in t[:3, :3].ravel()],
+            "cam_t_m2c": [float(v) * 1e3 for v in t[:3, 3]],
+            "obj_id": int(obj_id),
+        }
+
     for frame in range(seq.num_frames):
         source = seq.image_path(frame, cam.name)
         shutil.copy2(source, scene / "rgb" / f"{frame:06d}{source.suffix.lower()}")
         cameras[str(frame)] = {"cam_K": k, "depth_scale": 1.0}
         if frame in poses:
-            t = poses[frame]
-            gt[str(frame)] = [{
-                "cam_R_m2c": [float(v) for v in t[:3, :3].ravel()],
-                "cam_t_m2c": [float(v) * 1e3 for v in t[:3, 3]],
-                "obj_id": int(object_id),
-            }]
+            gt[str(frame)] = [annotation(poses[frame], object_id)] + [
+                annotation(cam.world2camera @ o.poses[frame].object2world, int(object_id) + 1 + index)
+                for index, o in enumerate(known)
+                if frame in o.poses
+            ]
             mask = seq.mask(frame, cam.name)
             if mask is not None:
                 (scene / "mask_visib").mkdir(exist_ok=True)
