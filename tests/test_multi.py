@@ -81,6 +81,9 @@ def test_bad_occluders_and_multi_tracker_input_raise(occluded_box):
     ):
         with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
             tracker.step(frames[25].images, occluders=bad)
+    for bad, message in ((occluder.model, "a list of"), ((occluder.model, occluder.poses[25]), "one pair")):
+        with pytest.raises(InputError, match=message):
+            tracker.step(frames[25].images, occluders=bad)
     tracker.close()
     with pytest.raises(InputError, match="at least one model"):
         MultiObjectTracker([], cameras)
@@ -91,6 +94,8 @@ def test_bad_occluders_and_multi_tracker_input_raise(occluded_box):
             multi.step(frames[25].images)
         with pytest.raises(InputError, match="one pose per model"):
             multi.start(frames[24].images, [target.poses[24]])
+        with pytest.raises(InputError, match=r"poses\[1\]"):
+            multi.start(frames[24].images, [target.poses[24], occluder.poses[24].object2world])
         multi.start(frames[24].images, [target.poses[24], occluder.poses[24]])
         with pytest.raises(InputError, match="object index"):
             multi.reset(2, frames[25].images, target.poses[25], 25)
@@ -165,3 +170,55 @@ def test_bop_scene_objects_are_each_others_known_objects(tmp_path):
     alone, together = bop_experiments("full", data=tmp_path / "bop")
     assert [s.object_name for s in alone.runs] == ["4", "5"] and not any(s.known_objects for s in alone.runs)
     assert together.key == "bop_known" and [s.known_objects for s in together.runs] == [True, True]
+
+
+def test_a_frame_without_occluders_forgets_them(occluded_box):
+    # without the occlusion detector nothing else clears r(x): the next frame without occluders
+    # must not keep the last frame's hidden pixels (their ROI no longer fits)
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    config = dataclasses.replace(TrackerConfig(), occlusion_detection=False)
+    tracker = Tracker(target.model, cameras, config)
+    tracker.start(frames[24].images, target.poses[24])
+    tracker.step(frames[25].images, occluders=[(occluder.model, occluder.poses[25])])
+    assert any(k is not None for k in tracker._keep_maps) and any(v.any() for v in tracker._occluded_vertices)
+    for frame in (26, 27):
+        tracker.step(frames[frame].images)
+        assert all(k is None for k in tracker._keep_maps) and not any(v.any() for v in tracker._occluded_vertices)
+    tracker.reset(frames[28].images, target.poses[28], 28)
+    assert all(k is None for k in tracker._keep_maps)
+    tracker.close()
+
+
+def test_resumed_known_object_restarts_from_its_given_pose_where_it_failed(occluded_box, tmp_path):
+    import json
+
+    from cuetrack.io.sequence import KnownObject
+    from cuetrack.tracking.run import _WithKnownObjects
+
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    known = KnownObject("box", "occluder", occluder.model, {f: occluder.poses[f] for f in range(24, 36)})
+    folder = tmp_path / "known_objects"
+    folder.mkdir()
+    far = occluder.poses[25].object2world.copy()
+    far[0, 3] += 0.2  # a failed estimate
+    lines = [{"frame": 24, "T_world_object": occluder.poses[24].object2world.tolist()},
+             {"frame": 25, "T_world_object": far.tolist(), "failed": True}]
+    (folder / "0-box.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+    for flagged, expected in ((True, occluder.poses[25].object2world), (False, far)):
+        if not flagged:
+            lines[1].pop("failed")
+            (folder / "0-box.jsonl").write_text("".join(json.dumps(line) + "\n" for line in lines))
+        adapter = _WithKnownObjects(target.model, cameras, TrackerConfig(), [known], True)
+        adapter.record(folder, [24, 25])
+        np.testing.assert_allclose(adapter._poses_at(25)[0].object2world, expected)
+        adapter.close()
+    # a malformed line is a file-format error naming the file
+    (folder / "0-box.jsonl").write_text('{"frame": 24}\n')
+    adapter = _WithKnownObjects(target.model, cameras, TrackerConfig(), [known], True)
+    from cuetrack.errors import FileFormatError
+
+    with pytest.raises(FileFormatError, match="0-box.jsonl"):
+        adapter.record(folder, [24])
+    adapter.close()

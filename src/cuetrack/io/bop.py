@@ -277,7 +277,7 @@ class BopSequence(DatasetSequence):
             if mesh is None:
                 continue
             if object_id not in models:
-                models[object_id] = load_model(mesh, scale=self._model_scale)
+                models[object_id] = load_model(mesh, scale=1e-3)  # the dataset's meshes: mm
             _, poses, _ = _scene_gt(self._gt_file, object_id, instance)
             by_frame = {f: Pose(poses[i]) for f, i in enumerate(self.image_ids) if i in poses}
             name = f"obj{object_id}" + (f"-{instance}" if instance else "")
@@ -377,8 +377,8 @@ def export_bop(seq_dir, out_dir, *, scene_id: int = 0, object_id: int = 1, camer
     Path of the scene folder. Image ids start at 0 (frame k is image k); the mesh goes to
     ``models/obj_<id>.ply`` in millimetres, with ``models_info.json``; the visible masks to
     ``mask_visib/`` where the sequence has them. The sequence's known objects (its occluders'
-    meshes and poses, :attr:`cuetrack.io.sequence.Sequence.known_objects`) are annotated too, as
-    objects ``object_id + 1``, ``object_id + 2``, ... (no masks).
+    meshes and poses, :attr:`cuetrack.io.sequence.Sequence.known_objects`) are annotated too,
+    as new objects numbered after the largest id in ``models/`` and ``object_id`` (no masks).
     """
     import trimesh
 
@@ -411,13 +411,16 @@ def export_bop(seq_dir, out_dir, *, scene_id: int = 0, object_id: int = 1, camer
     info_path = models / "models_info.json"
     info = read_json(info_path) if info_path.is_file() else {}  # other objects' entries kept
     known = seq.known_objects
-    for index, model in enumerate([seq.model] + [o.model for o in known]):
+    # the known objects' ids follow every id already there, so that no other export's mesh is replaced
+    taken = [int(key) for key in info if str(key).isdigit()] + [int(object_id)]
+    known_ids = [max(taken) + 1 + index for index in range(len(known))]
+    for obj_id, model in zip([int(object_id)] + known_ids, [seq.model] + [o.model for o in known]):
         mesh = trimesh.Trimesh(model.vertices * 1e3, model.faces, process=False)
         if model.vertex_colors is not None:
             mesh.visual.vertex_colors = model.vertex_colors
-        mesh.export(models / f"obj_{int(object_id) + index:06d}.ply")
+        mesh.export(models / f"obj_{obj_id:06d}.ply")
         lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
-        info[str(int(object_id) + index)] = {
+        info[str(obj_id)] = {
             "diameter": float(model.diameter * 1e3),
             "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
             "size_x": float(hi[0] - lo[0]), "size_y": float(hi[1] - lo[1]), "size_z": float(hi[2] - lo[2]),
@@ -440,8 +443,8 @@ def export_bop(seq_dir, out_dir, *, scene_id: int = 0, object_id: int = 1, camer
         cameras[str(frame)] = {"cam_K": k, "depth_scale": 1.0}
         if frame in poses:
             gt[str(frame)] = [annotation(poses[frame], object_id)] + [
-                annotation(cam.world2camera @ o.poses[frame].object2world, int(object_id) + 1 + index)
-                for index, o in enumerate(known)
+                annotation(cam.world2camera @ o.poses[frame].object2world, obj_id)
+                for obj_id, o in zip(known_ids, known)
                 if frame in o.poses
             ]
             mask = seq.mask(frame, cam.name)

@@ -96,10 +96,15 @@ class MultiObjectTracker:
         poses = list(poses)
         if len(poses) != len(self.trackers):
             raise InputError(f"expected one pose per model ({len(self.trackers)}) for `poses`, got {len(poses)}")
-        return [
-            tracker.start(images, pose, frame, refine=refine, occluders=self._occluders_of(k, poses))
-            for k, (tracker, pose) in enumerate(zip(self.trackers, poses))
-        ]
+        for index, pose in enumerate(poses):
+            if not isinstance(pose, Pose):
+                raise InputError(f"expected a Pose for `poses[{index}]`, got {type(pose).__name__}")
+        results: list[FrameResult | None] = [None] * len(self.trackers)
+        for k in self._near_to_far(poses):  # the later ones see the earlier ones' (refined) poses
+            results[k] = self.trackers[k].start(images, poses[k], frame, refine=refine,
+                                                occluders=self._occluders_of(k, poses))
+            poses[k] = results[k].pose
+        return results
 
     def step(self, images) -> list[FrameResult]:
         """Track one new frame for every object; returns one result per object, in the models'

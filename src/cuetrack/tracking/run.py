@@ -142,8 +142,9 @@ def track_sequence(
     ``known_objects``: also track the sequence's known objects (``sequence.known_objects``, e.g.
     an occluder whose model and poses the sequence holds), each hiding what it covers of the
     others (:class:`cuetrack.tracking.multi.MultiObjectTracker`); they start at their given poses
-    and, with ``reset_on_failure``, restart from them where they fail, as the RBOT evaluation does
-    for its occluder. Their errors are in each frame's diagnostics (``known_objects``).
+    (a resumed run: at their last tracked ones, ``known_objects/`` in the run folder) and, with
+    ``reset_on_failure``, restart from them where they fail, as the RBOT evaluation does for its
+    occluder. Their errors are in each frame's diagnostics (``known_objects``).
     """
     config = config or TrackerConfig()
     run_dir = Path(run_dir)
@@ -300,8 +301,10 @@ class _WithKnownObjects:
         self.multi = MultiObjectTracker([model] + [k.model for k in known], cameras, config)
         self.main = self.multi.trackers[0]
         self.others: list[FrameResult] = []  # the known objects' last results (overlays)
+        self._failed: set[int] = set()  # known objects over the limits in the last frame
+        self._pending: list[tuple] = []  # their restarts, made at the next step (after the main one's)
         self._files = []
-        self._resumed: dict[int, list[Pose]] = {}  # frame -> tracked poses read back
+        self._resumed: dict[int, list[Pose]] = {}  # frame -> poses to restart from, read back
 
     def __getattr__(self, name):  # model, source_model, config, input_cameras, pose, frame ...
         return getattr(self.main, name)
@@ -311,28 +314,34 @@ class _WithKnownObjects:
         ``kept_frames`` (a resumed run's finished frames; their last poses restart it)."""
         import re
 
+        from cuetrack.io.sequence import read_poses_jsonl
+
         folder.mkdir(parents=True, exist_ok=True)
         last = kept_frames[-1] if kept_frames else None
         kept = set(kept_frames)
         resumed = []
         for index, known in enumerate(self.known):
             path = folder / f"{index}-{re.sub(r'[^A-Za-z0-9._-]+', '-', known.name) or 'object'}.jsonl"
-            lines = [r for r in _read_jsonl(path) if r.get("frame") in kept] if kept and path.exists() else []
+            names = known.model.tree.joint_names
+            records = [r for r in read_poses_jsonl(path) if r.frame in kept] if kept and path.exists() else []
             handle = path.open("w")
-            for line in lines:
-                _json_line(handle, line)
+            for record in records:
+                _json_line(handle, pose_record(record.frame, record.to_pose(names), names) | record.extra)
             self._files.append(handle)
-            at_last = [r for r in lines if r.get("frame") == last]
+            at_last = [r for r in records if r.frame == last]
             if at_last:
-                resumed.append(pose_from_record(at_last[-1], known.model.tree.joint_names))
+                # one restarted from its given pose there goes on from that pose
+                failed = at_last[-1].extra.get("failed") and last in known.poses
+                resumed.append(known.poses[last] if failed else at_last[-1].to_pose(names))
         if last is not None and len(resumed) == len(self.known):
             self._resumed[last] = resumed
 
     def write_known(self, frame: int) -> None:
         """Append each known object's pose of ``frame`` (its result, before any restart) to its
         pose file."""
-        for handle, known, result in zip(self._files, self.known, self.others):
-            _json_line(handle, pose_record(frame, result.pose, known.model.tree.joint_names))
+        for index, (handle, known, result) in enumerate(zip(self._files, self.known, self.others), start=1):
+            record = pose_record(frame, result.pose, known.model.tree.joint_names)
+            _json_line(handle, record | ({"failed": True} if index in self._failed else {}))
 
     def _poses_at(self, frame: int) -> list[Pose]:
         if frame in self._resumed:
@@ -349,6 +358,10 @@ class _WithKnownObjects:
         return results[0]
 
     def step(self, images) -> FrameResult:
+        for index, args in self._pending:
+            # the last frame's restarts, now that the main object has had its own
+            self.multi.reset(index, *args)
+        self._pending, self._failed = [], set()
         results = self.multi.step(images)
         frame = self.main.frame
         report = []
@@ -360,7 +373,8 @@ class _WithKnownObjects:
                 entry.update(rotation_error_deg=round(rotation, 4), translation_error_mm=round(1e3 * translation, 3))
                 if self.reset_known and (rotation > RBOT_RESET_ROTATION_DEG or translation > RBOT_RESET_TRANSLATION_M):
                     entry["failed"] = True
-                    self.multi.reset(index, images, truth, frame)
+                    self._failed.add(index)
+                    self._pending.append((index, (images, truth, frame)))
             report.append(entry)
         results[0].diagnostics["known_objects"] = report
         self.others = results[1:]

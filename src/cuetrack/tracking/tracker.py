@@ -661,8 +661,8 @@ is also reported with its occluding squirrel tracked alongside ("modeled occlusi
 SRT3D's evaluations). Where another known object's render lies nearer the camera than the
 object's surface (outside the silhouette: than the surface's median depth), its pixels, grown by
 ``occlusion_contour_margin_px``, join the occlusion detector's finds: no contour correspondences
-or region term there, flow and SIFT matches landing there dropped, and nothing learnt there by
-the region densities, the colour test or the appearance model (in the first frame too, where
+or region term there, flow and SIFT matches landing there dropped, counted as background by the
+region densities and learnt by neither the colour test nor the appearance model (in the first frame too, where
 the RBOT-style occluder already hides 4-16 % of the objects). The RBOT-style set's occluder is
 now written with its mesh and poses, and ``cuetrack bench --suite rbot`` adds the row
 ``d_occlusion_modelled``: the same images, the occluder tracked too from its true first pose and
@@ -672,7 +672,10 @@ held-out objects 79 -> 48 (95.5 / 91.8 / 81.8 / 78.1 -> 98.0 / 95.9 / 90.2 / 80.
 held-out objects the occluder at its true pose instead of tracked also gave 48, tracked and
 used in the frames' steps only (not in what the first frame and the restarts learn) 52. The
 frames still failing have most of the object hidden. Two objects tracked take 1.6-1.8 times
-the single object's time per frame.
+the single object's time per frame. Without restarts (the development objects' occlusion
+scenes written as BOP scenes, ``cuetrack bench --suite bop``, experiment ``bop_known``), ADD AUC
+54.7 / 36.8 / 96.5 / 95.3 % (toy car, spot, tea box, teapot; the first two lost at frames 22
+and 37) -> 97.4 / 98.3 / 97.5 / 96.7 %, the box in front 99.6-99.7 % either way.
 
 Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
 640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
@@ -759,7 +762,7 @@ from cuetrack.correspondences import Correspondences
 from cuetrack.cues.colour_occlusion import ColourOcclusion
 from cuetrack.cues.contour_lines import line_agreement, solve_without_outlier_lines
 from cuetrack.cues.noise_level import estimate_noise_level
-from cuetrack.errors import ConfigError, InputError
+from cuetrack.errors import ConfigError, CuetrackError, InputError
 from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import exp_twist, log_transform, rotation_angle_between
@@ -1208,8 +1211,8 @@ class Tracker:
         self._learn_region_densities(renders, images, grey, known)
         if "occlusion" in self._cues:
             self._update_appearance(renders, self._appearance_inputs(images, grey), images, known)
-        if known is not None:
-            self._hide_known(renders, known)
+        if known is not None or "occlusion" not in self._cues:
+            self._hide_known(renders, known or [None] * len(renders))
         self.frame = frame
         self.pose = pose
         self._renders = renders
@@ -1564,8 +1567,9 @@ class Tracker:
             occluded_fraction = self._update_appearance(
                 renders, self._appearance_inputs(images, grey), images, known
             )
-        if known is not None:
-            self._hide_known(renders, known)
+        if known is not None or "occlusion" not in self._cues:
+            # without the occlusion cue nothing else resets r(x): a frame without occluders clears it
+            self._hide_known(renders, known or [None] * len(renders))
         timings["occlusion"] = 1e3 * (time.perf_counter() - t0)
 
         # Lost-track detector: agreement of the segmentation with the projected model.
@@ -2297,10 +2301,16 @@ def _check_occluders(occluders) -> list[tuple[Model, Pose]]:
     """``Tracker.step``'s ``occluders`` as a list of ``(Model, Pose)`` pairs (empty for None)."""
     if occluders is None:
         return []
+    if not isinstance(occluders, (list, tuple)):
+        raise InputError(f"expected a list of (model, pose) pairs for `occluders`, got {type(occluders).__name__}")
+    if len(occluders) == 2 and isinstance(occluders[0], Model):
+        raise InputError("expected a list of (model, pose) pairs for `occluders`, got one pair (wrap it in a list)")
     out = []
     for index, item in enumerate(occluders):
         if not (isinstance(item, (tuple, list)) and len(item) == 2):
-            raise InputError(f"expected (model, pose) pairs for `occluders`, got {item!r} at index {index}")
+            raise InputError(
+                f"expected (model, pose) pairs for `occluders`, got {type(item).__name__} at index {index}"
+            )
         model, pose = item
         if not isinstance(model, Model):
             raise InputError(f"expected a Model for `occluders[{index}][0]`, got {type(model).__name__}")
@@ -2308,6 +2318,10 @@ def _check_occluders(occluders) -> list[tuple[Model, Pose]]:
             raise InputError(f"expected a Pose for `occluders[{index}][1]`, got {type(pose).__name__}")
         if not (np.all(np.isfinite(pose.object2world)) and np.all(np.isfinite(pose.joint_angles))):
             raise InputError(f"expected a finite pose for `occluders[{index}][1]`, got NaN or infinity")
+        try:
+            model.tree.check_angles(pose.joint_angles)
+        except CuetrackError as exc:
+            raise InputError(f"expected joint angles of its model for `occluders[{index}][1]`: {exc}") from None
         out.append((model, pose))
     return out
 
