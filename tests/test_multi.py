@@ -222,3 +222,29 @@ def test_resumed_known_object_restarts_from_its_given_pose_where_it_failed(occlu
     with pytest.raises(FileFormatError, match="0-box.jsonl"):
         adapter.record(folder, [24])
     adapter.close()
+
+
+def test_an_object_outside_every_view_waits_until_shown_wholly(occluded_box):
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    away = occluder.poses[24].object2world.copy()
+    away[0, 3] += 3.0  # far to the side of the camera's view
+    with MultiObjectTracker([target.model, occluder.model], cameras) as tracker:
+        box, waiting = tracker.start(frames[24].images, [target.poses[24], Pose(away)])
+        assert box.status == "initial" and waiting.status == "outside" and tracker.active == [True, False]
+        box, waiting = tracker.step(frames[25].images)
+        assert waiting.status == "outside" and "known_occluded_fraction" not in box.diagnostics
+        # a pose cut by the image border does not start it (frame 26: the box reaches 12 px
+        # beyond the right border), one wholly in view does (frame 30)
+        for frame in range(26, 30):
+            tracker.step(frames[frame].images)
+        assert not tracker._wholly_in_view(1, occluder.poses[26])
+        assert tracker.reset(1, frames[29].images, occluder.poses[26], 29).status == "outside"
+        tracker.step(frames[30].images)
+        assert tracker.reset(1, frames[30].images, occluder.poses[30], 30).status == "initial"
+        box, front = tracker.step(frames[31].images)
+        assert tracker.active == [True, True] and box.diagnostics["known_occluded_fraction"][0] > 0.1
+        rotation, translation = pose_error(front.pose, occluder.poses[31])
+        assert rotation < 2.0 and translation < 0.005
+        # an unusable frame for both
+        assert [r.status for r in tracker.skip_frame("unreadable")] == ["bad_frame", "bad_frame"]

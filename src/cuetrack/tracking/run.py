@@ -289,7 +289,8 @@ class _WithKnownObjects:
     """The tracked object's :class:`Tracker` interface (start, step, reset, skip_frame, close)
     over a :class:`~cuetrack.tracking.multi.MultiObjectTracker` that also tracks the sequence's
     known objects; with ``reset_known`` each restarts from its given pose where it fails (RBOT's
-    5 deg / 5 cm). Each frame's diagnostics get ``known_objects``: per object its name, errors
+    5 deg / 5 cm), and one outside every view starts from its given pose in the first frame that
+    shows it (then tracked). Each frame's diagnostics get ``known_objects``: per object its name, errors
     against its given pose and whether it was restarted; :meth:`record` and :meth:`write_known`
     keep their tracked poses in pose files (``known_objects/<k>-<name>.jsonl`` of the run)."""
 
@@ -353,7 +354,10 @@ class _WithKnownObjects:
 
     def start(self, images, pose, frame: int = 0, refine=None) -> FrameResult:
         poses = [pose] + self._poses_at(frame)
+        self.main._check_pose_value(pose)
         results = self.multi.start(images, poses, frame, refine=refine)
+        if not self.multi.active[0]:
+            raise InputError("expected the initial pose to show the object in at least one camera, got it outside every view")
         self.others = results[1:]
         return results[0]
 
@@ -368,7 +372,11 @@ class _WithKnownObjects:
         for index, (known, result) in enumerate(zip(self.known, results[1:]), start=1):
             entry = {"name": known.name, "status": result.status}
             truth = known.poses.get(frame)
-            if truth is not None:
+            if not self.multi.active[index]:
+                # outside every view so far: started from its given pose once that shows it
+                if truth is not None:
+                    self._pending.append((index, (images, truth, frame)))
+            elif truth is not None:
                 rotation, translation = pose_error(result.pose, truth)
                 entry.update(rotation_error_deg=round(rotation, 4), translation_error_mm=round(1e3 * translation, 3))
                 if self.reset_known and (rotation > RBOT_RESET_ROTATION_DEG or translation > RBOT_RESET_TRANSLATION_M):
@@ -384,7 +392,7 @@ class _WithKnownObjects:
         return self.multi.reset(0, images, pose, frame)
 
     def skip_frame(self, reason: str) -> FrameResult:
-        results = [t.skip_frame(reason) for t in self.multi.trackers]
+        results = self.multi.skip_frame(reason)
         self.others = results[1:]
         return results[0]
 

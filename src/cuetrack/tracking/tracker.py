@@ -675,7 +675,9 @@ frames still failing have most of the object hidden. Two objects tracked take 1.
 the single object's time per frame. Without restarts (the development objects' occlusion
 scenes written as BOP scenes, ``cuetrack bench --suite bop``, experiment ``bop_known``), ADD AUC
 54.7 / 36.8 / 96.5 / 95.3 % (toy car, spot, tea box, teapot; the first two lost at frames 22
-and 37) -> 97.4 / 98.3 / 97.5 / 96.7 %, the box in front 99.6-99.7 % either way.
+and 37) -> 97.4 / 98.3 / 97.5 / 96.7 %, the box in front 99.6-99.7 % either way. A known
+object outside every view waits until its given pose shows it wholly (the module docstring of
+:mod:`cuetrack.tracking.multi` says why).
 
 Where a region-only frame's time goes (issue 4's 15 ms per frame). Stereo-noise, one camera,
 640x480, on a busy machine: a frame runs 2.6 rounds; a round renders the model (about 1.7 ms,
