@@ -19,9 +19,10 @@ status ``"outside"``, until a :meth:`MultiObjectTracker.reset` with a pose that 
 (every vertex in front of every camera that shows it and inside its image) starts it: started
 from a sliver at the image border, the pose of a long bar slides along what the border cuts off
 while its silhouette in the image stays the same, and it hides the wrong pixels (the
-``occluders`` preset's two bars: the teapot lost at frame 53 that way, tracked to the end,
-0.65 mm, with starts only wholly in view). A tracked object that leaves the view in part
-can slide the same way; the RBOT protocol restarts it where it fails.
+``occluders`` preset's two bars, started as they came in: the teapot behind them lost at frame
+53; started only wholly in view, they never start there, and the teapot is tracked to the end,
+0.65 mm mean vertex error, as without them). A tracked object that leaves the view in part can
+slide the same way; the RBOT protocol restarts it where it fails.
 """
 
 from __future__ import annotations
