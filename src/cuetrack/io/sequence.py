@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -239,6 +240,12 @@ def read_image(path, grey: bool = False) -> np.ndarray:
 
 
 # -- sequences ------------------------------------------------------------------------------
+def known_object_stem(index: int, name: str) -> str:
+    """``<index>-<name>`` with the name's characters kept to letters, digits and ``._-``: the
+    folder (synthetic scenes) or pose file (runs) of the ``index``-th known object."""
+    return f"{int(index)}-{re.sub(r'[^A-Za-z0-9._-]+', '-', str(name)).strip('-') or 'object'}"
+
+
 @dataclass
 class KnownObject:
     """Another object of a sequence whose model and poses are known (e.g. an occluder).

@@ -28,7 +28,6 @@ as in RBOT); the true camera path is kept in ``gt/camera_poses.jsonl``
 from __future__ import annotations
 
 import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -42,6 +41,7 @@ from cuetrack.geometry.twist import exp_rotation, invert_transform, log_rotation
 from cuetrack.io.sequence import (
     PoseWriter,
     frame_name,
+    known_object_stem,
     pose_record,
     write_image,
     write_mask,
@@ -398,7 +398,7 @@ def _object_entry(other: SceneObject, index: int) -> dict:
     files of its model and poses (``objects/<k>-<name>/``)."""
     entry = {"name": other.model.name, "role": other.role}
     if other.role == "occluder":
-        folder = f"objects/{index}-{re.sub(r'[^A-Za-z0-9._-]+', '-', other.model.name) or 'object'}"
+        folder = f"objects/{known_object_stem(index, other.model.name)}"
         entry.update({"model": f"{folder}/model.obj", "poses": f"{folder}/poses.jsonl"})
     return entry
 

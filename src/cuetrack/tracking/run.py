@@ -313,16 +313,14 @@ class _WithKnownObjects:
     def record(self, folder: Path, kept_frames: list[int]) -> None:
         """Open one pose file per known object in ``folder``, keeping the lines of
         ``kept_frames`` (a resumed run's finished frames; their last poses restart it)."""
-        import re
-
-        from cuetrack.io.sequence import read_poses_jsonl
+        from cuetrack.io.sequence import known_object_stem, read_poses_jsonl
 
         folder.mkdir(parents=True, exist_ok=True)
         last = kept_frames[-1] if kept_frames else None
         kept = set(kept_frames)
         resumed = []
         for index, known in enumerate(self.known):
-            path = folder / f"{index}-{re.sub(r'[^A-Za-z0-9._-]+', '-', known.name) or 'object'}.jsonl"
+            path = folder / f"{known_object_stem(index, known.name)}.jsonl"
             names = known.model.tree.joint_names
             records = [r for r in read_poses_jsonl(path) if r.frame in kept] if kept and path.exists() else []
             handle = path.open("w")
