@@ -1466,7 +1466,7 @@ class Tracker:
             ]
         if occluded_full is not None:
             masks_motion = cfg.occlusion_masks_motion and not self.model.is_articulated
-            if masks_motion and occluded_full is not None and (flow_corrs or sift_corrs):
+            if masks_motion and (flow_corrs or sift_corrs):
                 # flow and SIFT matches that land on the occluder in the new frame follow it:
                 # left out, and the prediction solved again from itself without them
                 count = sum(len(c) for c in flow_corrs + sift_corrs)
