@@ -923,7 +923,7 @@ def rbot_experiments(scale="full", *, data=None, seed: int = 0) -> list[Experime
             "failure the tracker restarts from the ground truth (Tjaden et al.). Frame step S: every "
             f"S-th frame is tracked. {MODELLED_OCCLUSION}: d_occlusion with its occluder tracked "
             "alongside as a known object, started at its true pose and restarted where it fails "
-            "(RBOT's and SRT3D's 'modeled occlusion'; cuetrack.tracking.multi); the other rows find "
+            "(the 'modeled' occlusion runs of SRT3D's RBOT evaluation; cuetrack.tracking.multi); the other rows find "
             "the occluder from the object's appearance alone. The paper itself reports no RBOT numbers.",
             runs,
         )

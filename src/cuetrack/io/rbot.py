@@ -15,9 +15,9 @@ All variants of one object share the poses of ``poses_first.txt``. In ``d_occlus
 (``squirrel_small.obj`` in the root, millimetres) moves in front with the poses of
 ``poses_second.txt``; where both files are found (object folder first, then its parent) it is the
 sequence's known object (:attr:`RbotSequence.known_objects`), tracked alongside with
-``cuetrack track --known-objects`` as RBOT's and SRT3D's "modeled occlusion". RBOT images are
-640x512; other sizes are kept as they are (the calibration's image size is taken from the
-frames). :func:`export_rbot` also puts copies of ``camera_calibration.txt`` and
+``cuetrack track --known-objects``, as in the "modeled" occlusion runs of SRT3D's RBOT
+evaluation. RBOT images are 640x512; other sizes are kept as they are (the calibration's image
+size is taken from the frames). :func:`export_rbot` also puts copies of ``camera_calibration.txt`` and
 ``poses_first.txt`` in the object folder so that the folder is self-contained; readers look in
 the object folder first, then in its parent.
 

@@ -1,12 +1,12 @@
 """Several known objects tracked together, each a known occluder of the others (not in the paper).
 
 The paper tracks one object and finds occluders from its appearance model (Section III-C).
-When the occluding objects are known too, as in RBOT's occlusion variant tracked the way its
-authors and later trackers (SRT3D, ICG) report "modeled occlusion", each object can be tracked
-with the others' projections hiding what they cover: contour correspondences along an occluder's
-outline, the region term under it, flow and SIFT matches landing on it and the appearance
-models' learning there are left out (:meth:`cuetrack.tracking.tracker.Tracker.step`,
-``occluders``).
+When the occluding objects are known too, as in RBOT's occlusion variant evaluated with its
+squirrel tracked alongside (the "modeled" occlusion runs of SRT3D's RBOT evaluation), each
+object can be tracked with the others' projections hiding what they cover: contour
+correspondences along an occluder's outline, the region term under it, flow and SIFT matches
+landing on it and the appearance models' learning there are left out
+(:meth:`cuetrack.tracking.tracker.Tracker.step`, ``occluders``).
 
 Each object has its own :class:`~cuetrack.tracking.tracker.Tracker` (the same cameras, its own
 config). A frame is tracked object by object, nearest the first camera first (by the depth of

@@ -657,8 +657,8 @@ weights and smoothness in the config entries of ``flow``, ``fusion`` and ``regio
 
 Known occluders (``occluders`` of :meth:`Tracker.step`, :meth:`start` and :meth:`reset`;
 :class:`cuetrack.tracking.multi.MultiObjectTracker`; not in the paper). RBOT's occlusion variant
-is also reported with its occluding squirrel tracked alongside ("modeled occlusion", RBOT's and
-SRT3D's evaluations). Where another known object's render lies nearer the camera than the
+is also evaluated with its occluding squirrel tracked alongside (the "modeled" occlusion runs of
+SRT3D's RBOT evaluation). Where another known object's render lies nearer the camera than the
 object's surface (outside the silhouette: than the surface's median depth), its pixels, grown by
 ``occlusion_contour_margin_px``, join the occlusion detector's finds: no contour correspondences
 or region term there, flow and SIFT matches landing there dropped, counted as background by the
