@@ -248,3 +248,22 @@ def test_an_object_outside_every_view_waits_until_shown_wholly(occluded_box):
         assert rotation < 2.0 and translation < 0.005
         # an unusable frame for both
         assert [r.status for r in tracker.skip_frame("unreadable")] == ["bad_frame", "bad_frame"]
+
+
+def test_one_frame_refinement_leaves_out_what_a_known_occluder_hides(occluded_box):
+    from cuetrack.geometry.twist import exp_twist
+    from cuetrack.tracking.refine import refine_pose
+
+    scene, cameras, frames = occluded_box
+    target, occluder = scene.target, scene.others[0]
+    truth = target.poses[33]  # about 60 % of the tea box hidden
+    start = Pose(exp_twist(np.array([0.004, -0.003, 0.003, 0.03, -0.02, 0.02])) @ truth.object2world)
+    errors = {}
+    for known in (False, True):
+        occluders = [(occluder.model, occluder.poses[33])] if known else ()
+        result = refine_pose(target.model, cameras, frames[33].images, start, TrackerConfig(), occluders=occluders)
+        errors[known] = pose_error(result.pose, truth)
+    # measured 3.95 deg / 9.0 mm with the occluder known, 12.4 deg / 40.9 mm without (the
+    # occluder's outline taken for the box's), from 2.4 deg / 9 mm
+    assert errors[True][0] < 6.0 and errors[True][1] < 0.015
+    assert errors[False][0] > errors[True][0] + 3.0

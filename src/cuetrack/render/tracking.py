@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from numba import njit
 
@@ -824,3 +825,31 @@ def render_tracking_all(
                 f"expected one ROI per camera ({len(cameras)}) for `roi`, got {len(rois)}"
             )
     return [render_tracking(model, pose, camera, r, **options) for camera, r in zip(cameras, rois)]
+
+
+def hidden_by(render: TrackingRender, occluders, grow_px: int = 0) -> np.ndarray | None:
+    """The pixels of ``render``'s ROI that other objects hide, or None where none does.
+
+    ``occluders``: ``(model, pose)`` pairs, rendered in the render's camera and ROI. Inside the
+    render's silhouette an occluder hides a pixel where it is nearer the camera than the
+    surface there; outside it, where it is nearer than the median depth of the surface (there
+    the object may move in behind it). The map is grown by ``grow_px`` pixels on each side.
+
+    Returns
+    -------
+    (h, w) bool or None
+    """
+    if not render.mask.any():
+        return None
+    surface = render.depth[render.mask]
+    own = np.where(render.mask, render.depth, np.float32(np.median(surface)))
+    hidden = np.zeros(render.mask.shape, bool)
+    for model, pose in occluders:
+        other = render_tracking(model, pose, render.camera, roi=render.roi, compute_sdf=False)
+        hidden |= other.mask & (other.depth < own)
+    if not hidden.any():
+        return None
+    if grow_px > 0:
+        size = 2 * int(grow_px) + 1
+        hidden = cv2.dilate(hidden.astype(np.uint8), np.ones((size, size), np.uint8)) > 0
+    return hidden

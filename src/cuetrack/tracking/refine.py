@@ -38,7 +38,7 @@ from cuetrack.fusion import fuse
 from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import exp_twist
 from cuetrack.model.mesh import Model
-from cuetrack.render.tracking import render_tracking
+from cuetrack.render.tracking import hidden_by, render_tracking
 from cuetrack.solver import GaussNewtonSolver
 from cuetrack.tracking.config import TrackerConfig
 
@@ -199,6 +199,7 @@ def refine_pose(
     scales=(1.0,),
     max_rounds: int = 30,
     tol: float | None = None,
+    occluders=(),
 ) -> RefinementResult:
     """Refine ``pose`` on one frame with the region cue alone (Section IV).
 
@@ -223,6 +224,11 @@ def refine_pose(
         A scale stops when a round moves the vertices by less than this fraction of the
         model's diameter on average, divided by the scale (the same motion in that scale's
         pixels); default ``config.refinement_tol``.
+    occluders : sequence of (Model, Pose), optional
+        Other objects known to lie in front (not in the paper): where they hide the object
+        (:func:`cuetrack.render.tracking.hidden_by`, grown by ``occlusion_contour_margin_px``)
+        the level set sees no region term and no contour correspondence is taken, as in the
+        tracker's refinement.
 
     Returns
     -------
@@ -254,9 +260,14 @@ def refine_pose(
                 cue.config = config.region_for_silhouette(
                     int(np.count_nonzero(render.mask)), model.is_articulated
                 )
+                hidden = hidden_by(render, occluders, int(config.occlusion_contour_margin_px)) if occluders else None
                 step_start = time.perf_counter()
-                correspondences, diagnostics = cue.step(c, level_images[c], render)
+                correspondences, diagnostics = cue.step(c, level_images[c], render, hidden)
                 result.step_ms.append(1e3 * (time.perf_counter() - step_start))
+                if hidden is not None and len(correspondences):
+                    # contour correspondences along an occluder's outline describe the occluder
+                    source = np.round(correspondences.info["source_pixels"] - render.offset).astype(int)
+                    correspondences = correspondences.subset(~hidden[source[:, 1], source[:, 0]])
                 contour.append(correspondences)
                 if diagnostics["agreement"] is not None:
                     agreement.append(diagnostics["agreement"])
@@ -317,7 +328,9 @@ def search_starts(model: Model, pose: Pose, camera: Camera, degrees: float, shif
     return [Pose(motion @ object2world, np.array(pose.joint_angles, copy=True)) for motion in motions]
 
 
-def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: TrackerConfig) -> RefinementResult:
+def refine_initial_pose(
+    model: Model, cameras, images, pose: Pose, config: TrackerConfig, occluders=()
+) -> RefinementResult:
     """:func:`refine_pose` with the tracker's ``initial_refinement_*`` settings (what
     :meth:`Tracker.start <cuetrack.tracking.tracker.Tracker.start>` runs with
     ``TrackerConfig.initial_refinement``): scales from :func:`pyramid_scales`
@@ -334,7 +347,7 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
     axes and moved by ±``initial_refinement_search_shift`` diameters along them
     (:func:`search_starts`), and returns the result that agrees best if that beats the given
     start's by at least ``initial_refinement_search_gain``; ``starts`` of the returned result
-    counts the refinements run."""
+    counts the refinements run. ``occluders``: as for :func:`refine_pose`."""
     if not isinstance(config, TrackerConfig):
         raise ConfigError(f"expected a TrackerConfig for `config`, got {type(config).__name__}")
     cameras, images, _ = _check_inputs(model, cameras, images, pose, (1.0,), config.initial_refinement_rounds)
@@ -347,6 +360,7 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
             scales=pyramid_scales(model, cameras, start, config.initial_refinement_min_size_px),
             max_rounds=config.initial_refinement_rounds,
             tol=config.initial_refinement_tol,
+            occluders=occluders,
         )
 
     def agreement(result: RefinementResult) -> float:
@@ -357,7 +371,8 @@ def refine_initial_pose(model: Model, cameras, images, pose: Pose, config: Track
     # the paper's refinement (one scale, the tracker's tolerance) as a candidate too: where the
     # coarse scales or the density margin mislead (a small object with thin parts), it holds
     plain = refine_pose(
-        model, cameras, images, pose, config, max_rounds=config.initial_refinement_rounds
+        model, cameras, images, pose, config, max_rounds=config.initial_refinement_rounds,
+        occluders=occluders,
     )
     plain.starts = best.starts + 1
     if agreement(plain) >= agreement(best):

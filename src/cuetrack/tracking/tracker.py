@@ -770,7 +770,7 @@ from cuetrack.geometry.chain import Pose
 from cuetrack.geometry.twist import exp_twist, log_transform, rotation_angle_between
 from cuetrack.io.sequence import pose_record
 from cuetrack.model.mesh import Model, simplified_model
-from cuetrack.render.tracking import TrackingRender, render_tracking
+from cuetrack.render.tracking import TrackingRender, hidden_by, render_tracking
 from cuetrack.solver import GaussNewtonSolver
 from cuetrack.tracking.config import TrackerConfig
 from cuetrack.tracking.refine import largest_segment_motion, mean_vertex_motion, refine_initial_pose
@@ -1127,7 +1127,7 @@ class Tracker:
         the result's pose is the refined one and its diagnostics' ``initial_refinement`` say
         what the refinement did. A refinement that loses the object from every view keeps the
         given pose. ``occluders``: known objects in front, as for :meth:`step`; what they hide
-        is not learnt as the object's colours or appearance.
+        is not learnt as the object's colours or appearance, nor used by the initial refinement.
         """
         self._check_pose_value(pose)
         occluders = _check_occluders(occluders)
@@ -1145,7 +1145,7 @@ class Tracker:
                 "source_faces": len(self.source_model.faces),
             }
         if self.config.initial_refinement if refine is None else refine:
-            pose, diagnostics["initial_refinement"] = self._refine_initial_pose(images, pose)
+            pose, diagnostics["initial_refinement"] = self._refine_initial_pose(images, pose, occluders)
         self.frame = frame
         self.pose = pose
         self._previous_images = images
@@ -1177,12 +1177,12 @@ class Tracker:
             self._hide_known(self._renders, known)
         return FrameResult(frame, pose, "initial", diagnostics, self._renders_for_result(pose, self._renders))
 
-    def _refine_initial_pose(self, images, pose: Pose) -> tuple[Pose, dict]:
+    def _refine_initial_pose(self, images, pose: Pose, occluders=()) -> tuple[Pose, dict]:
         """:func:`refine_initial_pose` of ``pose``: the pose to start from (the given one if the
         refined one leaves every view) and the diagnostics."""
         if "region" not in self.config.cues:
             raise ConfigError(f"expected the region cue for the initial refinement, got cues {list(self.config.cues)}")
-        result = refine_initial_pose(self.model, self.cameras, images, pose, self.config)
+        result = refine_initial_pose(self.model, self.cameras, images, pose, self.config, occluders)
         rotation, _ = pose_error(result.pose, pose)
         summary = result.summary() | {
             "change_deg": round(rotation, 3),
@@ -1284,22 +1284,8 @@ class Tracker:
         occluder hides a pixel where it is nearer the camera than the object's surface there;
         outside it, where it is nearer than the median depth of the object's surface (there the
         object may move in behind it)."""
-        grow = 2 * int(self.config.occlusion_contour_margin_px) + 1
-
-        def one_camera(camera, render):
-            if not render.mask.any():
-                return None
-            surface = render.depth[render.mask]
-            own = np.where(render.mask, render.depth, np.float32(np.median(surface)))
-            hidden = np.zeros(render.mask.shape, bool)
-            for model, pose in occluders:
-                other = render_tracking(model, pose, camera, roi=render.roi, compute_sdf=False)
-                hidden |= other.mask & (other.depth < own)
-            if not hidden.any():
-                return None
-            return cv2.dilate(hidden.astype(np.uint8), np.ones((grow, grow), np.uint8)) > 0
-
-        return self._map(one_camera, self.cameras, renders)
+        grow = int(self.config.occlusion_contour_margin_px)
+        return self._map(lambda render: hidden_by(render, occluders, grow), renders)
 
     def _hide_known(self, renders: list[TrackingRender], known) -> None:
         """r(x) and the occluded vertices for the next frame's flow and SIFT (at ``renders``,
