@@ -228,7 +228,12 @@ class Scene:
 
     def gt_pose(self, frame: int) -> Pose:
         """Ground truth written for ``frame`` (object -> written world)."""
-        pose = self.target.poses[frame]
+        return self.written_pose(self.target, frame)
+
+    def written_pose(self, obj: SceneObject, frame: int) -> Pose:
+        """An object's pose at ``frame`` in the written world frame (the camera's with a moving
+        camera, module docstring); a single pose holds for every frame."""
+        pose = obj.poses[frame] if len(obj.poses) > 1 else obj.poses[0]
         if self.camera_path is None:
             return pose
         return Pose(
@@ -403,14 +408,6 @@ def _object_entry(other: SceneObject, index: int) -> dict:
     return entry
 
 
-def _object_pose(scene: Scene, other: SceneObject, frame: int) -> Pose:
-    """An object's pose at ``frame`` in the written world frame (as :meth:`Scene.gt_pose`)."""
-    pose = other.poses[frame] if len(other.poses) > 1 else other.poses[0]
-    if scene.camera_path is None:
-        return pose
-    return Pose(invert_transform(scene.camera_path[frame]) @ pose.object2world, pose.joint_angles)
-
-
 def write_scene(
     scene: Scene, out_dir, *, progress: bool = True, extra_meta: dict | None = None
 ) -> Path:
@@ -475,7 +472,7 @@ def write_scene(
             save_model(out_dir / Path(entry["model"]).parent, other.model, "model.obj")
             with PoseWriter(out_dir / entry["poses"], other.model.tree.joint_names) as writer:
                 for frame in range(scene.num_frames):
-                    writer.write(frame, _object_pose(scene, other, frame))
+                    writer.write(frame, scene.written_pose(other, frame))
     frames = range(scene.num_frames)
     if progress:
         from tqdm import tqdm

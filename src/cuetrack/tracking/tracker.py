@@ -2304,9 +2304,7 @@ def _check_occluders(occluders) -> list[tuple[Model, Pose]]:
             raise InputError(f"expected a Model for `occluders[{index}][0]`, got {type(model).__name__}")
         if not isinstance(pose, Pose):
             raise InputError(f"expected a Pose for `occluders[{index}][1]`, got {type(pose).__name__}")
-        if not (np.all(np.isfinite(pose.object2world)) and np.all(np.isfinite(pose.joint_angles))):
-            raise InputError(f"expected a finite pose for `occluders[{index}][1]`, got NaN or infinity")
-        try:
+        try:  # a Pose is finite by construction; its joint angles must fit its model
             model.tree.check_angles(pose.joint_angles)
         except CuetrackError as exc:
             raise InputError(f"expected joint angles of its model for `occluders[{index}][1]`: {exc}") from None
